@@ -1,0 +1,25 @@
+"""sandbox: a destruction-simulation sandbox on tetrahedral FEM, written in Python and Taichi.
+
+    import sandbox as sb
+    scene = sb.Scene(name="drop", duration=1.0)
+    scene.add_ground()
+    scene.add_body(sb.shapes.Sphere(radius=0.2, center=(0, 0, 1)), material=sb.materials.RUBBER,
+                   elements=1024)
+    sim = sb.Simulation(scene)
+    sim.advance(1.0)
+    print(sim.metrics())
+
+Importing sandbox starts nothing: the Taichi runtime starts with the first Simulation.
+"""
+from . import materials, shapes
+from .materials import Material
+from .mesh import MeshError, TetMesh
+from .scene import LADDER, Body, Camera, Ground, Scene, SceneParams
+from .scenes import load_scene, scene_names
+from .simulation import Simulation, SimulationUnstable
+
+__all__ = [
+    "LADDER", "Body", "Camera", "Ground", "Material", "MeshError", "Scene", "SceneParams", "Simulation",
+    "SimulationUnstable", "TetMesh", "load_scene", "materials", "scene_names", "shapes",
+]
+__version__ = "0.1.0"

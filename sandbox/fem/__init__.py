@@ -1,0 +1,1 @@
+"""Linear corotational FEM on tetrahedra: static model, per-step state, kernels, explicit stepper."""

@@ -1,0 +1,71 @@
+"""Explicit symplectic Euler stepper: thin launchers of the kernels in kernels.py.
+
+Policy by mesh size (measured, DESIGN.md section 9): small meshes run several whole substeps in one
+serial kernel launch (launch and thread-pool wake-up cost dominate); large meshes run two parallel
+kernels per substep.
+"""
+from __future__ import annotations
+
+import numpy as np
+
+from . import kernels
+from .state import DeviceArrays
+
+SERIAL_BELOW = 6000        # tets; below this the fused serial kernel is faster on a 2-core CPU
+SERIAL_CHUNK = 256         # substeps per serial launch, so Ctrl-C is seen between launches
+STEP_ITERATIONS = 24       # most rotation-extraction iterations per substep (warm-started: usually few)
+EXACT_ITERATIONS = 64      # for stress, energy and force read-outs: converged rotation
+POLICIES = ("auto", "serial", "parallel")
+
+
+class ExplicitStepper:
+    def __init__(self, arrays: DeviceArrays, *, gravity, ground, policy: str = "auto", is_gpu: bool = False):
+        if policy not in POLICIES:
+            raise ValueError(f"policy must be one of {', '.join(POLICIES)}, got {policy!r}")
+        if policy == "auto":
+            policy = "serial" if (arrays.tet_count < SERIAL_BELOW and not is_gpu) else "parallel"
+        self.policy = policy
+        self.a = arrays
+        self.gravity = np.asarray(gravity, dtype=np.float64)
+        self.ground = ground
+
+    def _ground_args(self):
+        g = self.ground
+        if g is None:
+            return 0.0, 0.0, 0.0, 0
+        return float(g.height), float(g.friction), float(g.restitution), 1
+
+    def step(self, dt: float, substeps: int) -> None:
+        """Advance `substeps` substeps of `dt` seconds each."""
+        a = self.a
+        gh, gf, gr, has = self._ground_args()
+        gravity = kernels.vec3(*self.gravity)
+        if self.policy == "serial":
+            done = 0
+            while done < substeps:
+                n = min(SERIAL_CHUNK, substeps - done)
+                kernels.step_serial(n, a.tet_count, a.vertex_count, dt, gravity, gh, gf, gr, has,
+                                    a.x, a.v, a.tet, a.Dm_inv, a.rest_volume, a.lame, a.beta, a.rotation,
+                                    STEP_ITERATIONS, a.mass,
+                                    a.pinned, a.adj_offset, a.adj_corner, a.corner_force)
+                done += n
+            return
+        for _ in range(substeps):
+            kernels.compute_corner_forces(a.tet_count, a.x, a.v, a.tet, a.Dm_inv, a.rest_volume, a.lame,
+                                          a.beta, a.rotation, STEP_ITERATIONS, a.corner_force)
+            kernels.integrate_vertices(a.vertex_count, dt, gravity, gh, gf, gr, has, a.x, a.v, a.mass,
+                                       a.pinned, a.adj_offset, a.adj_corner, a.corner_force)
+
+    def corner_forces(self) -> np.ndarray:
+        """Elastic + damping forces per tet corner [N], (E, 4, 3), at the current state."""
+        a = self.a
+        kernels.compute_corner_forces(a.tet_count, a.x, a.v, a.tet, a.Dm_inv, a.rest_volume, a.lame,
+                                      a.beta, a.rotation, EXACT_ITERATIONS, a.corner_force)
+        return a.corner_force.to_numpy().reshape(-1, 4, 3).astype(np.float64)
+
+    def stress_energy(self) -> tuple[np.ndarray, np.ndarray]:
+        """Cauchy stress (E, 3, 3) [Pa] and elastic energy (E,) [J] per tet."""
+        a = self.a
+        kernels.compute_stress_energy(a.tet_count, a.x, a.tet, a.Dm_inv, a.rest_volume, a.lame, a.rotation,
+                                      EXACT_ITERATIONS, a.stress, a.energy)
+        return a.stress.to_numpy().astype(np.float64), a.energy.to_numpy().astype(np.float64)

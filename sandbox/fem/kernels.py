@@ -1,0 +1,192 @@
+"""Taichi kernels of the explicit corotational FEM step. Math only; launchers live in explicit.py.
+
+All arrays are `ti.ndarray`s passed as arguments, so one compiled kernel serves every mesh size.
+Notation (SEED.md section 3; Sifakis & Barbic, "FEM simulation of 3D deformable solids", 2012):
+    Ds = [x1-x0, x2-x0, x3-x0],  F = Ds Dm^-1,  F = R S (R from an always-proper rotation extraction),
+    eps = sym(R^T F) - I,  sigma_local = lambda tr(eps) I + 2 mu eps,  P = R sigma_local,
+    corner forces H = -W P Dm^-T (columns for vertices 1..3, vertex 0 gets minus their sum).
+P is the exact gradient of the corotated energy psi = mu |F - R|^2 + lambda/2 tr(R^T F - I)^2
+(McAdams et al. 2011), so the forces are conservative.
+"""
+import taichi as ti
+
+vec3 = ti.math.vec3
+mat3 = ti.math.mat3
+ivec4 = ti.types.vector(4, ti.i32)
+
+V3 = ti.types.ndarray(dtype=vec3, ndim=1)
+M3 = ti.types.ndarray(dtype=mat3, ndim=1)
+I4 = ti.types.ndarray(dtype=ivec4, ndim=1)
+F1 = ti.types.ndarray(ndim=1)
+I1 = ti.types.ndarray(dtype=ti.i32, ndim=1)
+Q4 = ti.types.ndarray(dtype=ti.math.vec4, ndim=1)
+L2 = ti.types.ndarray(dtype=ti.math.vec2, ndim=1)
+
+
+ROTATION_TOLERANCE = 1e-11   # rad; extraction stops when the correction is smaller
+
+
+@ti.func
+def quat_to_matrix(q):
+    w, x, y, z = q[0], q[1], q[2], q[3]
+    return mat3([[1 - 2 * (y * y + z * z), 2 * (x * y - w * z), 2 * (x * z + w * y)],
+                 [2 * (x * y + w * z), 1 - 2 * (x * x + z * z), 2 * (y * z - w * x)],
+                 [2 * (x * z - w * y), 2 * (y * z + w * x), 1 - 2 * (x * x + y * y)]])
+
+
+@ti.func
+def extract_rotation(F, q, iterations: ti.i32):
+    """Rotation of F = R S by Mueller et al., "A robust method to extract the rotational part of
+    deformations" (MIG 2016): rotate R about omega = sum_i r_i x f_i / |sum_i r_i . f_i| until omega
+    vanishes. Always a proper rotation, so inverted tets are pushed back. Warm-started from q."""
+    for _ in range(iterations):
+        R = quat_to_matrix(q)
+        num = vec3(0.0)
+        den = 0.0
+        for c in ti.static(range(3)):
+            r = vec3(R[0, c], R[1, c], R[2, c])
+            f = vec3(F[0, c], F[1, c], F[2, c])
+            num += r.cross(f)
+            den += r.dot(f)
+        omega = num / (ti.abs(den) + 1e-9)
+        angle = omega.norm()
+        if angle < ROTATION_TOLERANCE:
+            break
+        axis = omega / angle
+        half = 0.5 * ti.min(angle, 3.0)
+        dq = ti.math.vec4(ti.cos(half), ti.sin(half) * axis[0], ti.sin(half) * axis[1], ti.sin(half) * axis[2])
+        # Hamilton product dq * q
+        q = ti.math.vec4(dq[0] * q[0] - dq[1] * q[1] - dq[2] * q[2] - dq[3] * q[3],
+                         dq[0] * q[1] + dq[1] * q[0] + dq[2] * q[3] - dq[3] * q[2],
+                         dq[0] * q[2] - dq[1] * q[3] + dq[2] * q[0] + dq[3] * q[1],
+                         dq[0] * q[3] + dq[1] * q[2] - dq[2] * q[1] + dq[3] * q[0])
+        q = q / q.norm()
+    return q
+
+
+@ti.func
+def deformation(e, x: ti.template(), tet: ti.template(), Dm_inv: ti.template()):
+    t = tet[e]
+    x0 = x[t[0]]
+    Ds = mat3(0.0)
+    for j in ti.static(range(3)):
+        d = x[t[j + 1]] - x0
+        for i in ti.static(range(3)):
+            Ds[i, j] = d[i]
+    return Ds @ Dm_inv[e]
+
+
+@ti.func
+def local_stress(eps, lam, mu):
+    """Hooke's law for an isotropic solid: lambda tr(eps) I + 2 mu eps."""
+    return lam * eps.trace() * ti.Matrix.identity(float, 3) + 2.0 * mu * eps
+
+
+@ti.func
+def tet_corner_forces(e, x: ti.template(), v: ti.template(), tet: ti.template(), Dm_inv: ti.template(),
+                      rest_volume: ti.template(), lame: ti.template(), beta: ti.template(),
+                      rotation: ti.template(), iterations, corner_force: ti.template()):
+    """Elastic + Rayleigh stiffness-damping forces of tet e into its four corner slots."""
+    F = deformation(e, x, tet, Dm_inv)
+    q = extract_rotation(F, rotation[e], iterations)
+    rotation[e] = q
+    R = quat_to_matrix(q)
+    lam, mu = lame[e][0], lame[e][1]
+    S = R.transpose() @ F
+    eps = 0.5 * (S + S.transpose()) - ti.Matrix.identity(float, 3)
+    sigma = local_stress(eps, lam, mu)
+    # Stiffness-proportional damping: beta times the stress of the corotated strain rate.
+    Fdot = deformation(e, v, tet, Dm_inv)
+    rate = R.transpose() @ Fdot
+    sigma += beta[e] * local_stress(0.5 * (rate + rate.transpose()), lam, mu)
+    H = -rest_volume[e] * (R @ sigma) @ Dm_inv[e].transpose()
+    f0 = vec3(0.0)
+    for j in ti.static(range(3)):
+        fj = vec3(H[0, j], H[1, j], H[2, j])
+        corner_force[4 * e + j + 1] = fj
+        f0 -= fj
+    corner_force[4 * e] = f0
+
+
+@ti.func
+def vertex_update(i, dt, gravity, ground_height, ground_friction, ground_restitution, has_ground,
+                  x: ti.template(), v: ti.template(), mass: ti.template(), pinned: ti.template(),
+                  adj_offset: ti.template(), adj_corner: ti.template(), corner_force: ti.template()):
+    """Symplectic Euler for vertex i: gather corner forces (CSR), kick, drift, then ground contact."""
+    if mass[i] > 0.0:
+        f = vec3(0.0)
+        for k in range(adj_offset[i], adj_offset[i + 1]):
+            f += corner_force[adj_corner[k]]
+        vi = v[i] + dt * (f / mass[i] + gravity)
+        if pinned[i] != 0:
+            vi = vec3(0.0)
+        xi = x[i] + dt * vi
+        if has_ground != 0 and xi[2] < ground_height and pinned[i] == 0:
+            # Inelastic ground: project onto the plane, reflect the normal velocity with restitution,
+            # Coulomb friction removes up to mu times the normal impulse from the tangential velocity.
+            xi[2] = ground_height
+            vn = vi[2]
+            if vn < 0.0:
+                dvn = -(1.0 + ground_restitution) * vn
+                vi[2] = -ground_restitution * vn
+                vt = ti.math.vec2(vi[0], vi[1])
+                speed = vt.norm()
+                if speed > 0.0:
+                    scale = ti.max(0.0, 1.0 - ground_friction * dvn / speed)
+                    vi[0] *= scale
+                    vi[1] *= scale
+        v[i] = vi
+        x[i] = xi
+
+
+@ti.kernel
+def compute_corner_forces(tet_count: ti.i32, x: V3, v: V3, tet: I4, Dm_inv: M3, rest_volume: F1,
+                          lame: L2, beta: F1, rotation: Q4, iterations: ti.i32, corner_force: V3):
+    for e in range(tet_count):
+        tet_corner_forces(e, x, v, tet, Dm_inv, rest_volume, lame, beta, rotation, iterations, corner_force)
+
+
+@ti.kernel
+def integrate_vertices(vertex_count: ti.i32, dt: float, gravity: vec3, ground_height: float,
+                       ground_friction: float, ground_restitution: float, has_ground: ti.i32,
+                       x: V3, v: V3, mass: F1, pinned: I1, adj_offset: I1, adj_corner: I1, corner_force: V3):
+    for i in range(vertex_count):
+        vertex_update(i, dt, gravity, ground_height, ground_friction, ground_restitution, has_ground,
+                      x, v, mass, pinned, adj_offset, adj_corner, corner_force)
+
+
+@ti.kernel
+def step_serial(substeps: ti.i32, tet_count: ti.i32, vertex_count: ti.i32, dt: float, gravity: vec3,
+                ground_height: float, ground_friction: float, ground_restitution: float, has_ground: ti.i32,
+                x: V3, v: V3, tet: I4, Dm_inv: M3, rest_volume: F1,
+                lame: L2, beta: F1, rotation: Q4, iterations: ti.i32, mass: F1, pinned: I1,
+                adj_offset: I1, adj_corner: I1, corner_force: V3):
+    """Several whole substeps in one serial launch: small meshes are dominated by launch cost."""
+    ti.loop_config(serialize=True)
+    for _ in range(substeps):
+        for e in range(tet_count):
+            tet_corner_forces(e, x, v, tet, Dm_inv, rest_volume, lame, beta, rotation, iterations, corner_force)
+        for i in range(vertex_count):
+            vertex_update(i, dt, gravity, ground_height, ground_friction, ground_restitution, has_ground,
+                          x, v, mass, pinned, adj_offset, adj_corner, corner_force)
+
+
+@ti.kernel
+def compute_stress_energy(tet_count: ti.i32, x: V3, tet: I4, Dm_inv: M3, rest_volume: F1,
+                          lame: L2, rotation: Q4, iterations: ti.i32, stress: M3, energy: F1):
+    """Cauchy stress sigma = P F^T / det F [Pa] and elastic energy W psi [J] per tet."""
+    for e in range(tet_count):
+        F = deformation(e, x, tet, Dm_inv)
+        q = extract_rotation(F, rotation[e], iterations)
+        rotation[e] = q
+        R = quat_to_matrix(q)
+        lam, mu = lame[e][0], lame[e][1]
+        S = R.transpose() @ F
+        eps = 0.5 * (S + S.transpose()) - ti.Matrix.identity(float, 3)
+        P = R @ local_stress(eps, lam, mu)
+        J = F.determinant()
+        cauchy = R @ local_stress(eps, lam, mu) @ R.transpose()   # inverted tet: the rotated Hooke stress
+        if J > 1e-12:
+            cauchy = P @ F.transpose() / J
+        stress[e] = cauchy
+        energy[e] = rest_volume[e] * (mu * (eps @ eps).trace() + 0.5 * lam * eps.trace() ** 2)

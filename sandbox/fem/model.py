@@ -1,0 +1,115 @@
+"""Model: the static data of a run (rest shape, masses, Lame constants, pinning), built from a Scene.
+
+Numpy arrays are the source of truth on the host; `upload()` mirrors them into Taichi ndarrays.
+Capacities are fixed here: fracture may add vertices (at most 4 per tet) but never tets.
+"""
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from ..mesh.generate import tetrahedralize
+from ..mesh.tetmesh import TET_FACES, TetMesh
+
+
+@dataclass
+class BodyInfo:
+    """Where one body lives in the global arrays."""
+
+    name: str
+    material: object
+    vertex_start: int
+    vertex_stop: int
+    tet_start: int
+    tet_stop: int
+    min_quality: float
+    pinned_count: int
+    mesh: TetMesh = field(repr=False)
+
+
+@dataclass
+class Model:
+    rest_pos: np.ndarray        # (V, 3) rest positions [m]
+    tets: np.ndarray            # (E, 4) int32 vertex indices (initial topology)
+    tet_body: np.ndarray        # (E,) body index
+    tet_rest_volume: np.ndarray  # (E,) [m^3]
+    tet_Dm_inv: np.ndarray      # (E, 3, 3) inverse rest edge matrix [1/m]
+    tet_lame: np.ndarray        # (E, 2) lambda, mu [Pa]
+    tet_density: np.ndarray     # (E,) [kg/m^3]
+    tet_beta: np.ndarray        # (E,) Rayleigh stiffness damping [s]
+    tet_altitude: np.ndarray    # (E,) smallest altitude [m]
+    tet_wave_speed: np.ndarray  # (E,) P-wave speed [m/s]
+    vertex_mass: np.ndarray     # (V,) lumped mass [kg]
+    vertex_pinned: np.ndarray   # (V,) bool
+    vertex_vel0: np.ndarray     # (V, 3) initial velocity [m/s]
+    bodies: list[BodyInfo]
+    vertex_capacity: int
+
+    @property
+    def tet_count(self) -> int:
+        return len(self.tets)
+
+    @property
+    def vertex_count(self) -> int:
+        return len(self.rest_pos)
+
+    @property
+    def total_mass(self) -> float:
+        """Density times volume [kg], summed over tets."""
+        return float(np.sum(self.tet_density * self.tet_rest_volume))
+
+    @classmethod
+    def build(cls, scene) -> "Model":
+        positions, tets, bodies, pinned, vel = [], [], [], [], []
+        v0 = e0 = 0
+        for index, body in enumerate(scene.bodies):
+            mesh = tetrahedralize(body.shape, body.elements)
+            mask = body.pinned_mask(mesh.vertices)
+            velocity = body.initial_velocity(mesh)
+            velocity[mask] = 0.0
+            positions.append(mesh.vertices)
+            tets.append(mesh.tets + v0)
+            pinned.append(mask)
+            vel.append(velocity)
+            bodies.append(BodyInfo(body.name or f"body{index}", body.material, v0, v0 + mesh.vertex_count,
+                                   e0, e0 + mesh.tet_count, float(mesh.quality().min()), int(mask.sum()), mesh))
+            v0 += mesh.vertex_count
+            e0 += mesh.tet_count
+        if not bodies:
+            raise ValueError(f"scene {scene.name!r} has no bodies: add one with scene.add_body(...)")
+        rest_pos = np.concatenate(positions)
+        tets = np.concatenate(tets).astype(np.int32)
+        tet_body = np.concatenate([np.full(b.tet_stop - b.tet_start, i, np.int32) for i, b in enumerate(bodies)])
+
+        def per_tet(attr):
+            return np.array([getattr(b.material, attr) for b in bodies], dtype=np.float64)[tet_body]
+
+        lam, mu, rho = per_tet("lame_lambda"), per_tet("mu"), per_tet("density")
+        p = rest_pos[tets]
+        Dm = np.stack([p[:, 1] - p[:, 0], p[:, 2] - p[:, 0], p[:, 3] - p[:, 0]], axis=2)
+        volume = np.linalg.det(Dm) / 6.0
+        face = p[:, TET_FACES]
+        area = 0.5 * np.linalg.norm(np.cross(face[:, :, 1] - face[:, :, 0], face[:, :, 2] - face[:, :, 0]), axis=2)
+        # Lumped mass: each tet gives a quarter of rho W to each of its vertices.
+        mass = np.zeros(len(rest_pos))
+        np.add.at(mass, tets.ravel(), np.repeat(rho * volume / 4.0, 4))
+        return cls(
+            rest_pos=rest_pos, tets=tets, tet_body=tet_body, tet_rest_volume=volume,
+            tet_Dm_inv=np.linalg.inv(Dm), tet_lame=np.stack([lam, mu], axis=1), tet_density=rho,
+            tet_beta=per_tet("damping"), tet_altitude=3.0 * volume / area.max(axis=1),
+            tet_wave_speed=np.sqrt((lam + 2.0 * mu) / rho), vertex_mass=mass,
+            vertex_pinned=np.concatenate(pinned), vertex_vel0=np.concatenate(vel), bodies=bodies,
+            vertex_capacity=4 * len(tets),
+        )
+
+    def stable_dt(self, cfl: float) -> float:
+        """CFL limit of the P-wave speed over the smallest altitude, reduced for Rayleigh damping.
+
+        Undamped: dt <= 2 / omega_max with omega_max = 2 c / h. A stiffness-damped mode with
+        zeta = beta omega / 2 is stable for dt <= (2 / omega) (sqrt(1 + zeta^2) - zeta)
+        (Belytschko, Liu & Moran, Nonlinear Finite Elements, 2000, eq. 6.2.30).
+        """
+        omega = 2.0 * self.tet_wave_speed / self.tet_altitude
+        zeta = 0.5 * self.tet_beta * omega
+        return float(cfl * np.min(2.0 / omega * (np.sqrt(1.0 + zeta**2) - zeta)))

@@ -1,0 +1,144 @@
+"""Materials: elastic constants, strengths and colours, in SI units, with presets.
+
+Lame constants use the corrected formula of the source talk (SEED.md section 3):
+    lambda = E nu / ((1 + nu)(1 - 2 nu)),   mu = E / (2 (1 + nu)).
+"""
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+Color = tuple[float, float, float]
+
+
+def _check_color(name: str, value) -> None:
+    if len(value) != 3 or not all(0.0 <= float(c) <= 1.0 for c in value):
+        raise ValueError(f"{name} must be three floats in [0, 1], got {value!r}")
+
+
+@dataclass(frozen=True, kw_only=True)
+class Material:
+    """An isotropic, linear-elastic material.
+
+    E: Young's modulus [Pa], > 0.  nu: Poisson's ratio, in (-1, 0.5).  density [kg/m^3], > 0.
+    tensile_strength, compressive_strength [Pa], > 0 (infinity: never breaks).
+    fracture_energy: G_f [J/m^2], > 0, or None when unknown (crack-band scaling then refuses).
+    damping: Rayleigh stiffness-proportional coefficient beta [s], >= 0; a mode of angular frequency
+        omega gets the damping ratio zeta = beta omega / 2.
+    color, interior_color: linear RGB in [0, 1] of the outer surface and of fresh crack faces.
+
+    >>> Material(E=1e6, nu=0.3, density=1000.0).mu
+    384615.3846153846
+    """
+
+    E: float
+    nu: float
+    density: float
+    tensile_strength: float = math.inf
+    compressive_strength: float = math.inf
+    fracture_energy: float | None = None
+    damping: float = 1e-6
+    color: Color = (0.7, 0.7, 0.7)
+    interior_color: Color = (0.5, 0.5, 0.5)
+    name: str = "custom"
+
+    def __post_init__(self):
+        def positive(field: str, value) -> None:
+            if not (isinstance(value, (int, float)) and value > 0 and not math.isnan(value)):
+                raise ValueError(f"{field} must be > 0, got {value!r}")
+
+        positive("E", self.E)
+        if not math.isfinite(self.E):
+            raise ValueError(f"E must be finite, got {self.E!r}")
+        if not (isinstance(self.nu, (int, float)) and -1.0 < self.nu < 0.5):
+            raise ValueError(f"nu must be in (-1, 0.5), got {self.nu!r}")
+        positive("density", self.density)
+        if not math.isfinite(self.density):
+            raise ValueError(f"density must be finite, got {self.density!r}")
+        positive("tensile_strength", self.tensile_strength)
+        positive("compressive_strength", self.compressive_strength)
+        if self.fracture_energy is not None:
+            positive("fracture_energy", self.fracture_energy)
+        if not (isinstance(self.damping, (int, float)) and 0.0 <= self.damping < 1.0):
+            raise ValueError(f"damping must be in [0, 1) s, got {self.damping!r}")
+        _check_color("color", self.color)
+        _check_color("interior_color", self.interior_color)
+
+    @property
+    def lame_lambda(self) -> float:
+        """First Lame constant [Pa]: E nu / ((1 + nu)(1 - 2 nu))."""
+        return self.E * self.nu / ((1.0 + self.nu) * (1.0 - 2.0 * self.nu))
+
+    @property
+    def mu(self) -> float:
+        """Shear modulus, the second Lame constant [Pa]: E / (2 (1 + nu))."""
+        return self.E / (2.0 * (1.0 + self.nu))
+
+    @property
+    def p_wave_speed(self) -> float:
+        """Dilatational wave speed [m/s]: sqrt((lambda + 2 mu) / rho)."""
+        return math.sqrt((self.lame_lambda + 2.0 * self.mu) / self.density)
+
+    @property
+    def breakable(self) -> bool:
+        return math.isfinite(self.tensile_strength) or math.isfinite(self.compressive_strength)
+
+
+# Presets. Values are typical handbook figures; each names its source.
+
+CONCRETE = Material(
+    # Normal-strength concrete C30/37: E_cm 33 GPa, f_ctm 2.9 MPa, f_ck 30 MPa, G_F ~ 140 J/m^2
+    # (fib Model Code 2010, 5.1.4-5.1.7); density 2400 kg/m^3 (EN 1991-1-1 table A.1).
+    name="concrete", E=33e9, nu=0.2, density=2400.0, tensile_strength=2.9e6,
+    compressive_strength=30e6, fracture_energy=140.0, damping=2e-6,
+    color=(0.62, 0.60, 0.56), interior_color=(0.80, 0.76, 0.66),
+)
+GLASS = Material(
+    # Soda-lime float glass: E 70 GPa, nu 0.22, 2500 kg/m^3 (EN 572-1); design tensile strength
+    # ~45 MPa (EN 16612 f_g;k); K_Ic 0.75 MPa m^0.5 gives G_c = K_Ic^2 / E ~ 8 J/m^2.
+    name="glass", E=70e9, nu=0.22, density=2500.0, tensile_strength=45e6,
+    compressive_strength=1.0e9, fracture_energy=8.0, damping=5e-7,
+    color=(0.70, 0.85, 0.90), interior_color=(0.85, 0.95, 1.00),
+)
+GRANITE = Material(
+    # Granite: E 50 GPa, nu 0.25, 2700 kg/m^3, tensile (Brazilian) 10 MPa, UCS 200 MPa,
+    # K_Ic 1.5 MPa m^0.5 -> G_c ~ 45 J/m^2 (Goodman, Introduction to Rock Mechanics, 1989, tables 3.1, 3.2).
+    name="granite", E=50e9, nu=0.25, density=2700.0, tensile_strength=10e6,
+    compressive_strength=200e6, fracture_energy=45.0, damping=1e-6,
+    color=(0.55, 0.52, 0.52), interior_color=(0.78, 0.72, 0.70),
+)
+CERAMIC = Material(
+    # 96% alumina: E 300 GPa, nu 0.21, 3720 kg/m^3, flexural 330 MPa, compressive 2.1 GPa,
+    # K_Ic 3.5 MPa m^0.5 -> G_c ~ 40 J/m^2 (CoorsTek AD-96 data sheet).
+    name="ceramic", E=300e9, nu=0.21, density=3720.0, tensile_strength=330e6,
+    compressive_strength=2.1e9, fracture_energy=40.0, damping=2e-7,
+    color=(0.92, 0.90, 0.86), interior_color=(0.98, 0.97, 0.95),
+)
+ICE = Material(
+    # Freshwater ice near -10 C: E 9 GPa, nu 0.33, 917 kg/m^3, tensile 1 MPa, compressive 5 MPa,
+    # K_Ic 0.1 MPa m^0.5 -> G_c ~ 1 J/m^2 (Schulson, Eng. Fract. Mech. 68, 2001).
+    name="ice", E=9e9, nu=0.33, density=917.0, tensile_strength=1.0e6,
+    compressive_strength=5.0e6, fracture_energy=1.1, damping=2e-6,
+    color=(0.80, 0.90, 0.97), interior_color=(0.92, 0.97, 1.00),
+)
+STEEL = Material(
+    # Structural steel: E 200 GPa, nu 0.3, 7850 kg/m^3 (EN 1993-1-1, 3.2.6). Unbreakable by default.
+    name="steel", E=200e9, nu=0.3, density=7850.0, damping=1e-6,
+    color=(0.56, 0.58, 0.62), interior_color=(0.75, 0.76, 0.78),
+)
+RUBBER = Material(
+    # Natural rubber (soft): small-strain E ~2 MPa, nu 0.45 (kept below 0.5 for the explicit step),
+    # 1100 kg/m^3, tensile ~20 MPa (Gent, Engineering with Rubber, 3rd ed., ch. 1).
+    name="rubber", E=2e6, nu=0.45, density=1100.0, tensile_strength=20e6,
+    compressive_strength=math.inf, fracture_energy=1.0e4, damping=1e-4,
+    color=(0.15, 0.15, 0.16), interior_color=(0.25, 0.24, 0.22),
+)
+JELLY = Material(
+    # Gelatin gel (~5 wt%): E ~10 kPa, nu 0.45, 1050 kg/m^3, fracture stress ~20 kPa,
+    # G_c ~ 1 J/m^2 (Czerner et al., Soft Matter 2016; Forte et al., Food Hydrocoll. 2015).
+    name="jelly", E=1e4, nu=0.45, density=1050.0, tensile_strength=2e4,
+    compressive_strength=2e5, fracture_energy=1.0, damping=1e-3,
+    color=(0.85, 0.20, 0.25), interior_color=(0.95, 0.45, 0.45),
+)
+
+PRESETS = {m.name: m for m in (CONCRETE, GLASS, GRANITE, CERAMIC, ICE, STEEL, RUBBER, JELLY)}

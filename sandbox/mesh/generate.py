@@ -1,0 +1,183 @@
+"""Shapes -> TetMesh at about a requested element count.
+
+Boxes use a structured grid of cubes cut into 5 or 6 tets (exact faces and edges). Curved shapes and
+surface files use a Freudenthal (Kuhn) lattice: six tets per cube, the tets whose centroid lies inside
+are kept, and the boundary vertices are projected onto the true surface, backing off wherever a
+projection would flatten or invert a tet. The lattice spacing is tuned until the count is within a few
+per cent of the target.
+"""
+from __future__ import annotations
+
+import itertools
+import math
+
+import numpy as np
+
+from ..shapes import Box, Cylinder, MeshFile, Sphere, TetFile
+from .tetmesh import MeshError, TetMesh, boundary_faces, keep_largest_piece, tet_quality, tet_signed_volumes
+
+# Kuhn (Freudenthal) split of the unit cube: one tet per axis order, each a path 000 -> 111.
+_KUHN = []
+for _perm in itertools.permutations(range(3)):
+    _corner = [0, 0, 0]
+    _path = [0]
+    for _axis in _perm:
+        _corner[_axis] = 1
+        _path.append(_corner[0] + 2 * _corner[1] + 4 * _corner[2])
+    _KUHN.append(_path)
+_KUHN = np.array(_KUHN)
+# Five-tet split: four corner tets and a central one; mirrored on odd cells so faces match.
+_FIVE_EVEN = np.array([[0, 1, 2, 4], [3, 1, 2, 7], [5, 1, 4, 7], [6, 2, 4, 7], [1, 2, 4, 7]])
+_FIVE_ODD = np.array([[1, 0, 3, 5], [2, 0, 3, 6], [4, 0, 5, 6], [7, 3, 5, 6], [0, 3, 5, 6]])
+
+MIN_QUALITY = 0.02   # projections that leave a tet below this mean-ratio quality are backed off
+
+
+def tetrahedralize(shape, elements: int | None) -> TetMesh:
+    """Mesh `shape` into about `elements` tets (ignored for TetFile, which is used as it is)."""
+    if isinstance(shape, TetMesh):
+        return shape
+    if isinstance(shape, TetFile):
+        from .io import read_tet_file
+
+        return read_tet_file(shape.path, scale=shape.scale)
+    if elements is None:
+        raise ValueError(f"elements is required for {type(shape).__name__}")
+    if not isinstance(elements, (int, np.integer)) or not 5 <= elements <= 2_000_000:
+        raise ValueError(f"elements must be an integer in [5, 2000000], got {elements!r}")
+    if isinstance(shape, Box):
+        return box_mesh(shape, int(elements))
+    if isinstance(shape, (Sphere, Cylinder)):
+        return lattice_mesh(shape, int(elements), volume=shape.volume)
+    if isinstance(shape, MeshFile):
+        from .io import SurfaceSolid
+
+        solid = SurfaceSolid.load(shape.path, scale=shape.scale, center=shape.center)
+        return lattice_mesh(solid, int(elements), volume=solid.volume)
+    raise TypeError(f"unknown shape {shape!r}")
+
+
+# ----------------------------------------------------------------------------------------------- box
+def box_cells(size, elements: int) -> tuple[tuple[int, int, int], int]:
+    """Cells per axis and tets per cell (5 or 6) that best hit `elements` with near-cubic cells."""
+    size = np.asarray(size, dtype=float)
+    best, best_score = None, math.inf
+    for per_cell in (6, 5):
+        h = (np.prod(size) * per_cell / elements) ** (1.0 / 3.0)
+        guess = np.maximum(1, np.round(size / h)).astype(int)
+        ranges = [range(max(1, g - 2), g + 3) for g in guess]
+        for n in itertools.product(*ranges):
+            count = per_cell * n[0] * n[1] * n[2]
+            cell = size / np.array(n)
+            aspect = cell.max() / cell.min()
+            score = abs(count - elements) / elements + 0.05 * (aspect - 1.0) + (0.01 if per_cell == 5 else 0)
+            if score < best_score:
+                best, best_score = (tuple(int(c) for c in n), per_cell), score
+    return best
+
+
+def box_mesh(box: Box, elements: int) -> TetMesh:
+    (nx, ny, nz), per_cell = box_cells(box.size, elements)
+    lo = np.array(box.center) - 0.5 * np.array(box.size)
+    axes = [np.linspace(lo[k], lo[k] + box.size[k], n + 1) for k, n in enumerate((nx, ny, nz))]
+    return TetMesh(*_grid_tets(axes, per_cell))
+
+
+def _grid_tets(axes, per_cell: int) -> tuple[np.ndarray, np.ndarray]:
+    """Vertices and tets of a structured grid over the coordinate `axes`."""
+    nx, ny, nz = (len(a) - 1 for a in axes)
+    gx, gy, gz = np.meshgrid(*axes, indexing="ij")
+    vertices = np.stack([gx.ravel(), gy.ravel(), gz.ravel()], axis=1)
+    i, j, k = (a.ravel() for a in np.meshgrid(np.arange(nx), np.arange(ny), np.arange(nz), indexing="ij"))
+
+    def vid(di, dj, dk):
+        return ((i + di) * (ny + 1) + (j + dj)) * (nz + 1) + (k + dk)
+
+    corners = np.stack([vid(c & 1, (c >> 1) & 1, (c >> 2) & 1) for c in range(8)], axis=1)
+    if per_cell == 6:
+        tets = corners[:, _KUHN].reshape(-1, 4)
+    else:
+        odd = ((i + j + k) % 2).astype(bool)
+        tets = np.where(odd[:, None, None], corners[:, _FIVE_ODD], corners[:, _FIVE_EVEN]).reshape(-1, 4)
+    negative = tet_signed_volumes(vertices, tets) < 0
+    tets[negative] = tets[negative][:, [0, 2, 1, 3]]
+    return vertices, tets
+
+
+# ------------------------------------------------------------------------------------------- lattice
+SNAP_BAND = 0.75     # lattice vertices closer than this many spacings to the surface snap onto it
+
+
+def lattice_mesh(solid, elements: int, *, volume: float) -> TetMesh:
+    """Carve a Kuhn lattice to `solid` (bounds, signed_distance, project) and snap it to the surface."""
+    h = (6.0 * volume / elements) ** (1.0 / 3.0)
+    best = None
+
+    def consider(candidate):
+        nonlocal best
+        if best is None or abs(len(candidate[1]) - elements) < abs(len(best[1]) - elements):
+            best = candidate
+
+    for _ in range(8):
+        candidate = _carve(solid, h, 0.0)
+        consider(candidate)
+        count = len(candidate[1])
+        if abs(count - elements) <= 0.03 * elements or count == 0:
+            break
+        h *= (count / elements) ** (1.0 / 3.0)
+    def close() -> bool:
+        return abs(len(best[1]) - elements) <= 0.05 * elements
+
+    if not close() and elements <= 20000:
+        # Coarse lattices jump in count: scan spacings and offsets for the nearest.
+        for scale in np.linspace(0.7, 1.4, 15):
+            for offset in itertools.product((0.0, 0.25, 0.5), repeat=3):
+                consider(_carve(solid, h * scale, np.array(offset)))
+                if close():
+                    break
+            if close():
+                break
+    vertices, tets = best
+    if len(tets) < 1:
+        raise MeshError(f"the shape is too small or thin for {elements} elements")
+    return TetMesh(_snap_to_surface(solid, vertices, tets), tets)
+
+
+def _carve(solid, h: float, offset: float) -> tuple[np.ndarray, np.ndarray]:
+    """Lattice of spacing h; vertices near the surface snap onto it; tets with the centroid inside stay."""
+    lo, hi = (np.asarray(b, dtype=float) for b in solid.bounds())
+    n = np.maximum(1, np.ceil((hi - lo) / h).astype(int) + 2)
+    start = 0.5 * (lo + hi) - 0.5 * n * h + offset * h
+    axes = [start[k] + h * np.arange(n[k] + 1) for k in range(3)]
+    vertices, tets = _grid_tets(axes, 6)
+    phi = solid.signed_distance(vertices)
+    near = np.abs(phi) < SNAP_BAND * h
+    vertices[near] = solid.project(vertices[near])
+    phi[near] = 0.0
+    on_surface = near[tets].all(axis=1)   # four vertices on a curved surface: a sliver
+    keep = (phi[tets].mean(axis=1) < 0.0) & ~on_surface
+    if not keep.any():
+        return vertices[:0], tets[:0]
+    return keep_largest_piece(vertices, tets[keep])
+
+
+def _snap_to_surface(solid, vertices: np.ndarray, tets: np.ndarray) -> np.ndarray:
+    """Move boundary vertices onto the surface; halve any move that leaves a poor tet, then revert."""
+    boundary = np.unique(boundary_faces(tets))
+    start = vertices[boundary].copy()
+    target = solid.project(start)
+    weight = np.ones(len(boundary))
+    slot = np.full(len(vertices), -1)
+    slot[boundary] = np.arange(len(boundary))
+    touching = np.flatnonzero((slot[tets] >= 0).any(axis=1))
+    out = vertices.copy()
+    for attempt in range(12):
+        out[boundary] = start + weight[:, None] * (target - start)
+        q = tet_quality(out, tets[touching])
+        bad = touching[q < MIN_QUALITY]
+        if len(bad) == 0:
+            break
+        moved = slot[tets[bad]].ravel()
+        moved = np.unique(moved[moved >= 0])
+        weight[moved] = 0.0 if attempt >= 10 else weight[moved] * 0.5
+    return out

@@ -1,0 +1,145 @@
+"""Reading meshes from files: closed surfaces (trimesh) and tetrahedral meshes (meshio)."""
+from __future__ import annotations
+
+from pathlib import Path
+
+import numpy as np
+
+from .tetmesh import MeshError, TetMesh
+
+
+def read_tet_file(path, *, scale: float = 1.0) -> TetMesh:
+    """A tetrahedral mesh from gmsh .msh, .vtu, .vtk or any format meshio reads."""
+    import meshio
+
+    path = Path(path)
+    try:
+        data = meshio.read(path)
+    except Exception as exc:  # meshio raises many types; say which file and why
+        raise MeshError(f"{path}: meshio could not read it: {exc}") from None
+    blocks = [c.data for c in data.cells if c.type == "tetra"]
+    if not blocks:
+        kinds = sorted({c.type for c in data.cells}) or ["none"]
+        raise MeshError(f"{path}: no tetrahedra in the file (cell types: {', '.join(kinds)})")
+    tets = np.concatenate(blocks).astype(np.int64)
+    vertices = np.asarray(data.points, dtype=np.float64)[:, :3] * scale
+    used = np.unique(tets)
+    remap = np.full(len(vertices), -1, dtype=np.int64)
+    remap[used] = np.arange(len(used))
+    try:
+        return TetMesh(vertices[used], remap[tets], allow_pieces=True)
+    except MeshError as exc:
+        raise MeshError(f"{path}: {exc}") from None
+
+
+class SurfaceSolid:
+    """A closed triangle surface as a solid: signed distance and projection for the lattice mesher."""
+
+    def __init__(self, vertices: np.ndarray, faces: np.ndarray, source: str = "surface"):
+        import trimesh
+        from scipy.spatial import cKDTree
+
+        self.mesh = trimesh.Trimesh(vertices, faces, process=True)
+        if not self.mesh.is_watertight:
+            open_edges = int(len(trimesh.grouping.group_rows(self.mesh.edges_sorted, require_count=1)))
+            raise MeshError(f"{source}: the surface is not closed ({open_edges} edges belong to one face only)")
+        if self.mesh.volume < 0:
+            self.mesh.invert()
+        self.volume = float(self.mesh.volume)
+        if not self.volume > 0:
+            raise MeshError(f"{source}: the surface encloses no volume")
+        self.triangles = self.mesh.triangles
+        self._centroids = cKDTree(self.triangles.mean(axis=1))
+        self._samples = cKDTree(self._dense_samples())
+
+    @classmethod
+    def load(cls, path, *, scale: float = 1.0, center=None) -> "SurfaceSolid":
+        import trimesh
+
+        path = Path(path)
+        try:
+            loaded = trimesh.load(path, force="mesh", process=False)
+        except Exception as exc:
+            raise MeshError(f"{path}: trimesh could not read it: {exc}") from None
+        if not isinstance(loaded, trimesh.Trimesh) or len(loaded.faces) == 0:
+            raise MeshError(f"{path}: holds no triangle surface")
+        vertices = np.asarray(loaded.vertices, dtype=np.float64) * scale
+        if center is not None:
+            lo, hi = vertices.min(axis=0), vertices.max(axis=0)
+            vertices = vertices + (np.asarray(center) - 0.5 * (lo + hi))
+        return cls(vertices, np.asarray(loaded.faces), source=str(path))
+
+    def _dense_samples(self) -> np.ndarray:
+        tri = self.triangles
+        edge = np.linalg.norm(tri - np.roll(tri, 1, axis=1), axis=2).max()
+        spacing = max(np.ptp(self.mesh.bounds, axis=0).max() / 200.0, 1e-12)
+        k = int(min(8, max(1, np.ceil(edge / spacing))))
+        a, b = np.meshgrid(np.arange(k + 1), np.arange(k + 1), indexing="ij")
+        keep = a + b <= k
+        w = np.stack([a[keep], b[keep]], axis=1) / k
+        bary = np.column_stack([1 - w.sum(axis=1), w])
+        return np.einsum("sk,fkd->fsd", bary, tri).reshape(-1, 3)
+
+    def bounds(self):
+        return self.mesh.bounds[0], self.mesh.bounds[1]
+
+    def inside(self, p: np.ndarray) -> np.ndarray:
+        """Point-in-solid by the parity of crossings of a vertical ray (z up) with the surface."""
+        tri = self.triangles
+        # A tiny irrational shift keeps rays off edges and vertices of axis-aligned surfaces.
+        q = p[:, :2] + np.array([1.3e-7, 0.7e-7]) * max(np.ptp(self.mesh.bounds, axis=0).max(), 1e-9)
+        crossings = np.zeros(len(p), dtype=np.int64)
+        lo, hi = tri[:, :, :2].min(axis=1), tri[:, :, :2].max(axis=1)
+        order = np.argsort(q[:, 0])
+        qs = q[order]
+        for f in range(0, len(tri), 256):
+            sl = slice(f, f + 256)
+            i0 = np.searchsorted(qs[:, 0], lo[sl, 0])
+            i1 = np.searchsorted(qs[:, 0], hi[sl, 0], side="right")
+            for t, (a, b) in enumerate(zip(i0, i1)):
+                if a == b:
+                    continue
+                idx = order[a:b]
+                pts = q[idx]
+                m = (pts[:, 1] >= lo[f + t, 1]) & (pts[:, 1] <= hi[f + t, 1])
+                if not m.any():
+                    continue
+                idx, pts = idx[m], pts[m]
+                v = tri[f + t]
+                d = _barycentric_2d(v[:, :2], pts)
+                hit = np.all(d >= 0, axis=1)
+                if hit.any():
+                    z = d[hit] @ v[:, 2]
+                    above = z > p[idx[hit], 2]
+                    np.add.at(crossings, idx[hit][above], 1)
+        return crossings % 2 == 1
+
+    def signed_distance(self, p: np.ndarray) -> np.ndarray:
+        dist = self._samples.query(p)[0]
+        return np.where(self.inside(p), -dist, dist)
+
+    def project(self, p: np.ndarray) -> np.ndarray:
+        """Closest points on the surface, among the triangles nearest by centroid."""
+        import trimesh
+
+        k = min(16, len(self.triangles))
+        _, cand = self._centroids.query(p, k=k)
+        cand = cand.reshape(len(p), k)
+        best = np.empty_like(p)
+        best_d = np.full(len(p), np.inf)
+        for j in range(k):
+            c = trimesh.triangles.closest_point(self.triangles[cand[:, j]], p)
+            d = np.sum((c - p) ** 2, axis=1)
+            better = d < best_d
+            best[better], best_d[better] = c[better], d[better]
+        return best
+
+
+def _barycentric_2d(v: np.ndarray, pts: np.ndarray) -> np.ndarray:
+    (x1, y1), (x2, y2), (x3, y3) = v
+    det = (y2 - y3) * (x1 - x3) + (x3 - x2) * (y1 - y3)
+    if abs(det) < 1e-300:
+        return np.full((len(pts), 3), -1.0)
+    l1 = ((y2 - y3) * (pts[:, 0] - x3) + (x3 - x2) * (pts[:, 1] - y3)) / det
+    l2 = ((y3 - y1) * (pts[:, 0] - x3) + (x1 - x3) * (pts[:, 1] - y3)) / det
+    return np.stack([l1, l2, 1 - l1 - l2], axis=1)

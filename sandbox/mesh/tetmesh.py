@@ -1,0 +1,146 @@
+"""TetMesh: vertices (V, 3) float64 [m] and tets (E, 4) int32, validated on construction."""
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+# Faces of a positively oriented tet (a, b, c, d), each wound so that its normal points outward.
+TET_FACES = np.array([[0, 2, 1], [0, 1, 3], [0, 3, 2], [1, 2, 3]], dtype=np.int64)
+
+
+class MeshError(ValueError):
+    """A mesh that cannot be simulated: says what is wrong and where."""
+
+
+def tet_signed_volumes(vertices: np.ndarray, tets: np.ndarray) -> np.ndarray:
+    """Signed volumes det[b-a, c-a, d-a] / 6 [m^3], positive for the canonical orientation."""
+    p = vertices[tets]
+    return np.einsum("ij,ij->i", np.cross(p[:, 1] - p[:, 0], p[:, 2] - p[:, 0]), p[:, 3] - p[:, 0]) / 6.0
+
+
+def tet_quality(vertices: np.ndarray, tets: np.ndarray) -> np.ndarray:
+    """Mean-ratio quality 12 (3 V)^(2/3) / sum(edge^2): 1 for a regular tet, 0 for a flat one."""
+    p = vertices[tets]
+    vol = tet_signed_volumes(vertices, tets)
+    edges = [(0, 1), (0, 2), (0, 3), (1, 2), (1, 3), (2, 3)]
+    l2 = sum(np.sum((p[:, i] - p[:, j]) ** 2, axis=1) for i, j in edges)
+    return 12.0 * np.cbrt(3.0 * vol) ** 2 / l2 * np.sign(vol)
+
+
+def face_components(tets: np.ndarray) -> np.ndarray:
+    """Connected component label per tet, tets being connected through shared faces."""
+    from scipy.sparse import coo_matrix
+    from scipy.sparse.csgraph import connected_components
+
+    e = len(tets)
+    if e == 0:
+        return np.zeros(0, dtype=np.int64)
+    faces = np.sort(tets[:, TET_FACES].reshape(-1, 3), axis=1)
+    owner = np.repeat(np.arange(e), 4)
+    _, inverse = np.unique(faces, axis=0, return_inverse=True)
+    inverse = inverse.ravel()
+    order = np.argsort(inverse, kind="stable")
+    same = inverse[order][1:] == inverse[order][:-1]
+    a, b = owner[order][:-1][same], owner[order][1:][same]
+    graph = coo_matrix((np.ones(len(a)), (a, b)), shape=(e, e))
+    return connected_components(graph, directed=False)[1]
+
+
+@dataclass(frozen=True, eq=False)
+class TetMesh:
+    """A validated tetrahedral mesh.
+
+    vertices: (V, 3) float64 rest positions [m]. tets: (E, 4) int32 vertex indices, every tet with
+    positive volume (inverted ones are reoriented on construction). Raises `MeshError` for indices out
+    of range, repeated or degenerate tets, unused vertices, and (unless `allow_pieces`) more than one
+    connected piece.
+    """
+
+    vertices: np.ndarray
+    tets: np.ndarray
+    allow_pieces: bool = False
+
+    def __post_init__(self):
+        v = np.asarray(self.vertices, dtype=np.float64)
+        t = np.asarray(self.tets)
+        if v.ndim != 2 or v.shape[1] != 3 or len(v) < 4:
+            raise MeshError(f"vertices must be an (N>=4, 3) array, got shape {v.shape}")
+        if not np.all(np.isfinite(v)):
+            raise MeshError(f"vertices contain {int(np.sum(~np.isfinite(v)))} non-finite coordinates")
+        if t.ndim != 2 or t.shape[1] != 4 or len(t) < 1:
+            raise MeshError(f"tets must be an (E>=1, 4) integer array, got shape {t.shape}")
+        if not np.issubdtype(t.dtype, np.integer):
+            raise MeshError(f"tets must hold integers, got dtype {t.dtype}")
+        t = t.astype(np.int32)
+        if t.min() < 0 or t.max() >= len(v):
+            raise MeshError(f"tet vertex indices must be in [0, {len(v) - 1}], got [{t.min()}, {t.max()}]")
+        s = np.sort(t, axis=1)
+        repeated = np.flatnonzero(np.any(s[:, 1:] == s[:, :-1], axis=1))
+        if len(repeated):
+            raise MeshError(f"{len(repeated)} tets repeat a vertex (first: tet {repeated[0]}: {t[repeated[0]]})")
+        vol = tet_signed_volumes(v, t)
+        extent = float(np.max(np.ptp(v, axis=0)))
+        tiny = 1e-12 * max(extent, 1e-300) ** 3
+        degenerate = np.flatnonzero(np.abs(vol) <= tiny)
+        if len(degenerate):
+            raise MeshError(f"{len(degenerate)} degenerate (zero-volume) tets, first: tet {degenerate[0]}")
+        inverted = vol < 0
+        if np.any(inverted):
+            t[inverted] = t[inverted][:, [0, 2, 1, 3]]
+        _, counts = np.unique(s, axis=0, return_counts=True)
+        if np.any(counts > 1):
+            raise MeshError(f"{int(np.sum(counts > 1))} tets appear more than once")
+        used = np.zeros(len(v), dtype=bool)
+        used[t.ravel()] = True
+        if not used.all():
+            raise MeshError(f"{int(np.sum(~used))} vertices belong to no tet (first: vertex {np.argmin(used)})")
+        if not self.allow_pieces:
+            pieces = int(face_components(t).max()) + 1
+            if pieces > 1:
+                raise MeshError(f"the mesh has {pieces} separate pieces; a body must be one connected piece")
+        object.__setattr__(self, "vertices", v)
+        object.__setattr__(self, "tets", t)
+        object.__setattr__(self, "reoriented", int(np.sum(inverted)))
+
+    @property
+    def vertex_count(self) -> int:
+        return len(self.vertices)
+
+    @property
+    def tet_count(self) -> int:
+        return len(self.tets)
+
+    def volumes(self) -> np.ndarray:
+        """Per-tet rest volume [m^3], (E,)."""
+        return tet_signed_volumes(self.vertices, self.tets)
+
+    def quality(self) -> np.ndarray:
+        """Per-tet mean-ratio quality in (0, 1], (E,)."""
+        return tet_quality(self.vertices, self.tets)
+
+    def boundary_faces(self) -> np.ndarray:
+        """Faces that belong to one tet only, wound outward, (F, 3) int32."""
+        return boundary_faces(self.tets)
+
+    def boundary_vertices(self) -> np.ndarray:
+        """Indices of the vertices on the boundary surface."""
+        return np.unique(self.boundary_faces())
+
+
+def boundary_faces(tets: np.ndarray) -> np.ndarray:
+    """Faces of `tets` shared by no other tet, wound outward, (F, 3) int32."""
+    faces = tets[:, TET_FACES].reshape(-1, 3)
+    key = np.sort(faces, axis=1)
+    _, inverse, counts = np.unique(key, axis=0, return_inverse=True, return_counts=True)
+    return faces[counts[inverse.ravel()] == 1].astype(np.int32)
+
+
+def keep_largest_piece(vertices: np.ndarray, tets: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """The largest face-connected piece, with unused vertices dropped and indices compacted."""
+    labels = face_components(tets)
+    tets = tets[labels == np.argmax(np.bincount(labels))]
+    used = np.unique(tets)
+    remap = np.full(len(vertices), -1, dtype=np.int64)
+    remap[used] = np.arange(len(used))
+    return vertices[used], remap[tets].astype(np.int32)

@@ -1,0 +1,161 @@
+"""Scene description: bodies, ground, camera, duration. Pure Python; no Taichi here."""
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+from typing import Callable
+
+import numpy as np
+
+from .materials import Material
+from .mesh.tetmesh import TetMesh
+from .shapes import Box, Cylinder, MeshFile, Sphere, TetFile, _vec3
+
+SHAPES = (Box, Sphere, Cylinder, MeshFile, TetFile, TetMesh)
+LADDER = (64, 256, 1024, 4096, 16384)
+
+
+@dataclass(frozen=True, kw_only=True)
+class SceneParams:
+    """What a scene script's `build` is called with: the element count asked for and the seed."""
+
+    elements: int = 4096
+    seed: int = 0
+
+    def __post_init__(self):
+        if not isinstance(self.elements, int) or not 5 <= self.elements <= 2_000_000:
+            raise ValueError(f"elements must be an integer in [5, 2000000], got {self.elements!r}")
+        if not isinstance(self.seed, int) or self.seed < 0:
+            raise ValueError(f"seed must be an integer >= 0, got {self.seed!r}")
+
+
+@dataclass(frozen=True, kw_only=True)
+class Body:
+    """A deformable body: a shape meshed into about `elements` tets of one material.
+
+    `shape` may also be a ready TetMesh (or a TetFile), used as it is; `elements` is then ignored.
+    """
+
+    shape: object
+    material: Material
+    elements: int | None
+    pinned: Callable[[np.ndarray], np.ndarray] | None = None
+    velocity: tuple[float, float, float] = (0.0, 0.0, 0.0)           # [m/s]
+    angular_velocity: tuple[float, float, float] = (0.0, 0.0, 0.0)   # [rad/s] about the centre of mass
+    name: str | None = None
+
+    def __post_init__(self):
+        if not isinstance(self.shape, SHAPES):
+            raise ValueError(f"shape must be one of {', '.join(s.__name__ for s in SHAPES)}, got {self.shape!r}")
+        if not isinstance(self.material, Material):
+            raise ValueError(f"material must be a sandbox Material, got {self.material!r}")
+        if self.elements is None and not isinstance(self.shape, (TetFile, TetMesh)):
+            raise ValueError(f"elements is required for a {type(self.shape).__name__}")
+        if self.elements is not None and (not isinstance(self.elements, (int, np.integer))
+                                          or not 5 <= self.elements <= 2_000_000):
+            raise ValueError(f"elements must be an integer in [5, 2000000], got {self.elements!r}")
+        if self.pinned is not None and not callable(self.pinned):
+            raise ValueError(f"pinned must be a function of rest positions (N, 3) -> bool (N,), got {self.pinned!r}")
+        object.__setattr__(self, "velocity", _vec3("velocity", self.velocity))
+        object.__setattr__(self, "angular_velocity", _vec3("angular_velocity", self.angular_velocity))
+
+    def pinned_mask(self, rest_pos: np.ndarray) -> np.ndarray:
+        """Evaluate the `pinned` predicate on the rest positions: a boolean (N,) mask."""
+        if self.pinned is None:
+            return np.zeros(len(rest_pos), dtype=bool)
+        mask = np.asarray(self.pinned(rest_pos.copy()))
+        if mask.shape != (len(rest_pos),) or mask.dtype != bool:
+            raise ValueError(f"pinned of body {self.name or '?'} must return a boolean array of shape "
+                             f"({len(rest_pos)},), got {mask.dtype} {mask.shape}")
+        return mask
+
+    def initial_velocity(self, mesh) -> np.ndarray:
+        """v = v0 + omega x (x - c), c the centre of mass of the rest mesh."""
+        vol = mesh.volumes()
+        centroid = mesh.vertices[mesh.tets].mean(axis=1)
+        com = (vol[:, None] * centroid).sum(axis=0) / vol.sum()
+        return np.array(self.velocity) + np.cross(np.array(self.angular_velocity), mesh.vertices - com)
+
+
+@dataclass(frozen=True, kw_only=True)
+class Ground:
+    """The plane z = height: Coulomb friction coefficient and coefficient of restitution in [0, 1]."""
+
+    height: float = 0.0
+    friction: float = 0.5
+    restitution: float = 0.0
+
+    def __post_init__(self):
+        if not math.isfinite(self.height):
+            raise ValueError(f"ground height must be finite [m], got {self.height!r}")
+        if not (0.0 <= self.friction <= 10.0):
+            raise ValueError(f"ground friction must be in [0, 10], got {self.friction!r}")
+        if not (0.0 <= self.restitution <= 1.0):
+            raise ValueError(f"ground restitution must be in [0, 1], got {self.restitution!r}")
+
+
+@dataclass(frozen=True, kw_only=True)
+class Camera:
+    """A look-at camera: eye and target [m], vertical field of view [degrees], up vector."""
+
+    eye: tuple[float, float, float]
+    target: tuple[float, float, float]
+    fov: float = 40.0
+    up: tuple[float, float, float] = (0.0, 0.0, 1.0)
+
+    def __post_init__(self):
+        for name in ("eye", "target", "up"):
+            object.__setattr__(self, name, _vec3(name, getattr(self, name)))
+        if not (1.0 <= self.fov <= 170.0):
+            raise ValueError(f"fov must be in [1, 170] degrees, got {self.fov!r}")
+        if np.allclose(self.eye, self.target):
+            raise ValueError("camera eye and target must differ")
+
+
+@dataclass
+class Scene:
+    """What to simulate: bodies, a ground, a camera and a duration [s].
+
+    >>> import sandbox as sb
+    >>> scene = sb.Scene(name="drop", duration=1.0)
+    >>> scene.add_ground(friction=0.6)
+    Ground(height=0.0, friction=0.6, restitution=0.0)
+    >>> cube = scene.add_body(sb.shapes.Box(size=(0.2, 0.2, 0.2), center=(0, 0, 0.5)),
+    ...                       material=sb.materials.RUBBER, elements=256)
+    """
+
+    name: str
+    duration: float
+    gravity: tuple[float, float, float] = (0.0, 0.0, -9.81)
+    seed: int = 0
+    bodies: list[Body] = field(default_factory=list)
+    ground: Ground | None = None
+    camera: Camera | None = None
+    description: str = ""
+
+    def __post_init__(self):
+        if not isinstance(self.name, str) or not self.name:
+            raise ValueError(f"name must be a non-empty string, got {self.name!r}")
+        if not (isinstance(self.duration, (int, float)) and 0 < self.duration <= 3600):
+            raise ValueError(f"duration must be in (0, 3600] s, got {self.duration!r}")
+        self.gravity = _vec3("gravity", self.gravity)
+        if not isinstance(self.seed, (int, np.integer)) or self.seed < 0:
+            raise ValueError(f"seed must be an integer >= 0, got {self.seed!r}")
+
+    def add_body(self, shape, *, material: Material, elements: int | None, pinned=None,
+                 velocity=(0.0, 0.0, 0.0), angular_velocity=(0.0, 0.0, 0.0), name: str | None = None) -> Body:
+        """Add a deformable body; returns its (frozen) description."""
+        body = Body(shape=shape, material=material, elements=elements, pinned=pinned, velocity=velocity,
+                    angular_velocity=angular_velocity, name=name or f"body{len(self.bodies)}")
+        self.bodies.append(body)
+        return body
+
+    def add_ground(self, height: float = 0.0, friction: float = 0.5, restitution: float = 0.0) -> Ground:
+        """Add the ground plane z = height."""
+        self.ground = Ground(height=height, friction=friction, restitution=restitution)
+        return self.ground
+
+    def add_camera(self, eye, target, fov: float = 40.0, up=(0.0, 0.0, 1.0)) -> Camera:
+        """Set the camera the renderer uses."""
+        self.camera = Camera(eye=eye, target=target, fov=fov, up=up)
+        return self.camera

@@ -1,0 +1,148 @@
+"""Simulation: one run of a Scene. The step loop reads like the algorithm; kernels hold the math."""
+from __future__ import annotations
+
+import math
+
+import numpy as np
+
+from . import runtime
+from .fem.model import Model
+
+
+class SimulationUnstable(RuntimeError):
+    """The explicit integration blew up; the message says when, where and what to try."""
+
+
+class Simulation:
+    """Simulate `scene` on `arch` (cpu | cuda | vulkan | auto).
+
+    `cfl` scales the stable time step (<= 1); `policy` picks the kernel launch strategy
+    (auto | serial | parallel). `precision` is f64 or f32 (default: f64 on the CPU, f32 on a GPU).
+
+    >>> import sandbox as sb
+    >>> scene = sb.Scene(name="drop", duration=0.1)
+    >>> _ = scene.add_body(sb.shapes.Box(size=(0.1, 0.1, 0.1), center=(0, 0, 1)),
+    ...                    material=sb.materials.RUBBER, elements=64)
+    >>> sim = sb.Simulation(scene)
+    >>> sim.advance(0.1)
+    >>> round(float(sim.snapshot()["vertex_pos"][:, 2].mean()), 3)   # 1 - g t^2 / 2
+    0.951
+    """
+
+    def __init__(self, scene, arch: str = "cpu", *, cfl: float = 0.5, policy: str = "auto",
+                 precision: str | None = None):
+        if not (isinstance(cfl, (int, float)) and 0.0 < cfl <= 1.0):
+            raise ValueError(f"cfl must be in (0, 1], got {cfl!r}")
+        self.scene = scene
+        self.runtime = runtime.ensure(arch, precision)
+        from .fem.explicit import ExplicitStepper
+        from .fem.state import DeviceArrays
+
+        self.model = Model.build(scene)
+        self.arrays = DeviceArrays(self.model)
+        self.stepper = ExplicitStepper(self.arrays, gravity=scene.gravity, ground=scene.ground,
+                                       policy=policy, is_gpu=self.runtime.is_gpu)
+        self.dt = self.model.stable_dt(cfl)
+        self.time = 0.0
+        self.steps = 0
+        self._speed_limit = max(1e3, 20.0 * float(self.model.tet_wave_speed.max()),
+                                20.0 * float(np.abs(self.model.vertex_vel0).max(initial=0.0)))
+
+    # ------------------------------------------------------------------------------------ stepping
+    def advance(self, seconds: float) -> None:
+        """Advance the simulated time by `seconds`, in equal substeps no longer than `dt`."""
+        if not (isinstance(seconds, (int, float)) and seconds >= 0 and math.isfinite(seconds)):
+            raise ValueError(f"seconds must be a finite number >= 0, got {seconds!r}")
+        if seconds == 0:
+            return
+        substeps = max(1, math.ceil(seconds / self.dt - 1e-9))
+        self.stepper.step(seconds / substeps, substeps)
+        self.time += seconds
+        self.steps += substeps
+        self._check_stable()
+
+    def settle(self, max_seconds: float = 5.0, tolerance: float = 1e-10, chunk: int = 10) -> float:
+        """Static equilibrium by dynamic relaxation with kinetic damping (Cundall 1976).
+
+        Steps without advancing `time`, zeroing every velocity each time the kinetic energy peaks,
+        until it falls below `tolerance` x the elastic energy. Returns the pseudo-time spent [s].
+        """
+        previous, spent = 0.0, 0.0
+        while spent < max_seconds:
+            self.stepper.step(self.dt, chunk)
+            spent += chunk * self.dt
+            kinetic = self._kinetic()
+            if kinetic < previous:
+                self.arrays.set_velocities(np.zeros((self.model.vertex_count, 3)))
+                elastic = float(self.stepper.stress_energy()[1].sum())
+                if kinetic <= tolerance * max(elastic, 1e-300):
+                    break
+                kinetic = 0.0
+            previous = kinetic
+        self._check_stable()
+        return spent
+
+    def _kinetic(self) -> float:
+        v = self.arrays.velocities()
+        return float(0.5 * np.sum(self.model.vertex_mass * np.sum(v * v, axis=1)))
+
+    def _check_stable(self) -> None:
+        x, v = self.arrays.positions(), self.arrays.velocities()
+        speed = np.sqrt(np.sum(v * v, axis=1))
+        bad = ~np.isfinite(speed) | ~np.all(np.isfinite(x), axis=1) | (speed > self._speed_limit)
+        if bad.any():
+            i = int(np.flatnonzero(bad)[0])
+            body = next(b for b in self.model.bodies if b.vertex_start <= i < b.vertex_stop)
+            raise SimulationUnstable(
+                f"unstable at t={self.time:.6g} s: vertex {i} of body {body.name!r} ({body.material.name}) "
+                f"reached speed {speed[i]:.3g} m/s (limit {self._speed_limit:.3g}); dt={self.dt:.3g} s, "
+                f"min tet quality {body.min_quality:.3f}. Try a smaller cfl or a coarser/better mesh.")
+
+    # ------------------------------------------------------------------------------------- reading
+    def snapshot(self) -> dict[str, np.ndarray]:
+        """Numpy copies of the state (see DESIGN.md section 5)."""
+        stress, _ = self.stepper.stress_energy()
+        return {
+            "time": self.time,
+            "vertex_pos": self.arrays.positions(),
+            "vertex_vel": self.arrays.velocities(),
+            "vertex_mass": self.model.vertex_mass.copy(),
+            "tets": self.model.tets.copy(),
+            "tet_body": self.model.tet_body.copy(),
+            "tet_stress": stress,
+            "fragment_id": np.zeros(self.model.tet_count, dtype=np.int32),
+            "particle_pos": np.zeros((0, 3)),
+            "particle_vel": np.zeros((0, 3)),
+            "particle_radius": np.zeros(0),
+            "impactor_pos": np.zeros((0, 3)),
+            "impactor_vel": np.zeros((0, 3)),
+        }
+
+    def metrics(self) -> dict:
+        """Summary numbers of the current state: counts, energies [J], momenta, mass [kg]."""
+        x, v, m = self.arrays.positions(), self.arrays.velocities(), self.model.vertex_mass
+        _, energy = self.stepper.stress_energy()
+        g = np.array(self.scene.gravity)
+        total_mass = float(m.sum())
+        expected = self.model.total_mass
+        return {
+            "scene": self.scene.name,
+            "elements": self.model.tet_count,
+            "vertices": self.model.vertex_count,
+            "seed": int(self.scene.seed),
+            "arch": self.runtime.actual,
+            "time": self.time,
+            "dt": self.dt,
+            "steps": self.steps,
+            "fragments": len(self.model.bodies),
+            "total_mass": total_mass,
+            "mass_error": abs(total_mass - expected) / expected,
+            "energy": {
+                "kinetic": float(0.5 * np.sum(m * np.sum(v * v, axis=1))),
+                "elastic": float(energy.sum()),
+                "gravity": float(-np.sum(m * (x @ g))),
+            },
+            "linear_momentum": (m[:, None] * v).sum(axis=0).tolist(),
+            "angular_momentum": np.cross(x, m[:, None] * v).sum(axis=0).tolist(),
+            "min_tet_quality": float(min(b.min_quality for b in self.model.bodies)),
+        }

@@ -1,0 +1,141 @@
+"""Whole-body physics against analytic solutions and conservation laws."""
+import dataclasses
+
+import numpy as np
+import pytest
+
+import sandbox as sb
+from conftest import box_scene
+
+G = 9.81
+
+
+def test_free_fall_matches_half_g_t_squared(cpu):
+    scene = box_scene(size=(0.2, 0.2, 0.2), center=(0, 0, 5.0), elements=64, gravity=(0, 0, -G),
+                      velocity=(1.0, 0.0, 2.0))
+    sim = sb.Simulation(scene)
+    start = sim.snapshot()["vertex_pos"].mean(axis=0)
+    t = 0.5
+    sim.advance(t)
+    end = sim.snapshot()["vertex_pos"].mean(axis=0)
+    n = sim.steps
+    dt = t / n
+    # Symplectic Euler gives x_n = v0 t - g dt^2 n (n + 1) / 2 exactly: z is off from g t^2 / 2 by
+    # g t dt / 2; compare to the analytic law within that bound (plus rounding).
+    assert end[0] - start[0] == pytest.approx(1.0 * t, rel=1e-12)
+    expected = 2.0 * t - 0.5 * G * t**2
+    assert abs((end[2] - start[2]) - expected) <= 0.5 * G * t * dt * (1 + 1e-9)
+    assert (end[2] - start[2]) == pytest.approx(2.0 * t - 0.5 * G * dt**2 * n * (n + 1), rel=1e-12)
+
+
+def test_hanging_bar_elongation(cpu):
+    """A bar hanging from its top face stretches by rho g L^2 / (2 E) (nu = 0: exactly 1D)."""
+    material = sb.Material(E=1e6, nu=0.0, density=1000.0, damping=1e-4)
+    length = 1.0
+    scene = box_scene(size=(0.1, 0.1, length), center=(0, 0, -length / 2), material=material,
+                      elements=800, gravity=(0, 0, -G), pinned=lambda p: p[:, 2] > -1e-9)
+    sim = sb.Simulation(scene)
+    sim.settle(max_seconds=10.0)
+    x, rest = sim.snapshot()["vertex_pos"], sim.model.rest_pos
+    bottom = rest[:, 2] < -length + 1e-9
+    elongation = -(x[bottom, 2] - rest[bottom, 2]).mean()
+    # Linear tets represent the linear stress field of the bar exactly; what is left is the lumping of
+    # gravity to vertices and the settle tolerance: 1% is generous (measured 3e-5).
+    assert elongation == pytest.approx(material.density * G * length**2 / (2 * material.E), rel=1e-2)
+
+
+def cantilever_sag(elements):
+    material = sb.Material(E=1e8, nu=0.0, density=1000.0, damping=1e-5)
+    length, side = 1.0, 0.1
+    scene = box_scene(size=(length, side, side), center=(length / 2, 0, 0), material=material,
+                      elements=elements, gravity=(0, 0, -G), pinned=lambda p: p[:, 0] < 1e-9)
+    sim = sb.Simulation(scene)
+    sim.settle(max_seconds=20.0, tolerance=1e-12)
+    x, rest = sim.snapshot()["vertex_pos"], sim.model.rest_pos
+    tip = rest[:, 0] > length - 1e-9
+    sag = -(x[tip, 2] - rest[tip, 2]).mean()
+    q = material.density * G * side**2
+    euler_bernoulli = q * length**4 / (8 * material.E * side**4 / 12)
+    cells = round((sim.model.tet_count / 6 / 8) ** (1 / 3))  # cells across the thickness
+    return sag / euler_bernoulli, cells
+
+
+def test_cantilever_sag_approaches_euler_bernoulli(cpu):
+    """Linear tets lock in bending: the sag is too small on coarse meshes and converges from below."""
+    ratios, cells = zip(*(cantilever_sag(n) for n in (48, 384, 1296)))
+    assert list(cells) == [1, 2, 3]
+    assert ratios[0] < ratios[1] < ratios[2] < 1.02
+    # Measured 0.21, 0.63, 0.80: the finest must be within 30% of the beam theory (shear and locking).
+    assert ratios[2] > 0.7
+    # Error decays at least linearly in the cell size (linear elements: about h^1 to h^2 here).
+    order = np.polyfit(np.log(1.0 / np.array(cells)), np.log(1.0 - np.array(ratios)), 1)[0]
+    assert order > 0.9
+
+
+@pytest.mark.slow
+def test_cantilever_sag_fine(cpu):
+    ratio, cells = cantilever_sag(3072)
+    assert cells == 4 and 0.85 < ratio < 1.02  # measured 0.876
+
+
+@pytest.mark.parametrize("damping, tolerance", [(0.0, 1e-9), (1e-4, 1e-5)])
+def test_spinning_body_keeps_momentum_and_volumes(cpu, damping, tolerance):
+    omega = np.array([0.0, 3.0, 8.0])
+    material = dataclasses.replace(sb.materials.RUBBER, damping=damping)
+    scene = box_scene(size=(0.4, 0.2, 0.1), elements=256, material=material,
+                      angular_velocity=tuple(omega), velocity=(0.5, 0, 0))
+    sim = sb.Simulation(scene)
+    m0 = sim.metrics()
+    sim.advance(0.5)
+    m1 = sim.metrics()
+    L0, L1 = np.array(m0["angular_momentum"]), np.array(m1["angular_momentum"])
+    p0, p1 = np.array(m0["linear_momentum"]), np.array(m1["linear_momentum"])
+    # Elastic forces are rotation invariant, hence torque-free, and symplectic Euler then conserves L
+    # to the rotation-extraction tolerance (measured 3e-11). The stiffness damping, computed in the
+    # element's rotated frame, has a torque of order strain x damping (measured 2e-6 here).
+    assert np.linalg.norm(L1 - L0) < tolerance * np.linalg.norm(L0)
+    assert np.linalg.norm(p1 - p0) < 1e-12 * np.linalg.norm(p0)
+    snap = sim.snapshot()
+    from sandbox.mesh.tetmesh import tet_signed_volumes
+
+    ratio = tet_signed_volumes(snap["vertex_pos"], snap["tets"]) / sim.model.tet_rest_volume
+    # Centrifugal stretch rho omega^2 r^2 / E is ~1e-3 for rubber here: volumes within 1%.
+    assert np.all(np.abs(ratio - 1.0) < 1e-2)
+
+
+def test_cube_dropped_on_ground_comes_to_rest(cpu):
+    scene = box_scene(size=(0.2, 0.2, 0.2), center=(0, 0, 0.5), elements=64, gravity=(0, 0, -G),
+                      ground={"friction": 0.5, "restitution": 0.0}, velocity=(0.3, 0, 0))
+    sim = sb.Simulation(scene)
+    sim.advance(2.0)
+    m = sim.metrics()
+    x = sim.snapshot()["vertex_pos"]
+    assert x[:, 2].min() > -1e-6                           # nothing below the ground
+    assert m["energy"]["kinetic"] < 1e-6 * m["total_mass"]  # at rest: speed ~ 1 mm/s or less
+    assert x[:, 2].mean() == pytest.approx(0.1, abs=0.005)  # resting on its face (rubber sags a little)
+
+
+def test_pinned_vertices_stay_exactly_fixed(cpu):
+    scene = box_scene(size=(1.0, 0.1, 0.1), center=(0.5, 0, 0), elements=96, gravity=(0, 0, -G),
+                      pinned=lambda p: p[:, 0] < 1e-9)
+    sim = sb.Simulation(scene)
+    sim.advance(0.2)
+    x = sim.snapshot()["vertex_pos"]
+    pinned = sim.model.vertex_pinned
+    assert pinned.sum() > 0
+    assert np.array_equal(x[pinned], sim.model.rest_pos[pinned])
+
+
+def test_stiff_concrete_wall_is_stable(cpu):
+    """Real stiffness: a 16k-tet concrete wall, pinned at its base, stays bounded."""
+    scene = sb.Scene(name="wall", duration=1.0)
+    scene.add_ground()
+    scene.add_body(sb.shapes.Box(size=(2.0, 0.25, 1.5), center=(0, 0, 0.75)), material=sb.materials.CONCRETE,
+                   elements=16384, pinned=lambda p: p[:, 2] < 1e-6, velocity=(0, 1.0, 0))
+    sim = sb.Simulation(scene)
+    sim.advance(400 * sim.dt)   # a few wave transits through the thickness
+    m = sim.metrics()
+    e0 = 0.5 * m["total_mass"] * 1.0**2
+    # No energy source but the initial kick (gravity's work on a pinned wall is tiny): bounded by it.
+    assert m["energy"]["kinetic"] + m["energy"]["elastic"] < 1.2 * e0
+    assert sim.model.tet_count == pytest.approx(16384, rel=0.15)
