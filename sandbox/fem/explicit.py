@@ -11,9 +11,9 @@ import numpy as np
 from . import kernels
 from .state import DeviceArrays
 
-SERIAL_BELOW = 6000        # tets; below this the fused serial kernel is faster on a 2-core CPU
+SERIAL_BELOW = 3000        # tets; below this the fused serial kernel is faster on a 2-core CPU (bench)
 SERIAL_CHUNK = 256         # substeps per serial launch, so Ctrl-C is seen between launches
-STEP_ITERATIONS = 24       # most rotation-extraction iterations per substep (warm-started: usually few)
+STEP_ITERATIONS = 8        # most Newton iterations of the rotation per substep (warm-started: one or two)
 EXACT_ITERATIONS = 64      # for stress, energy and force read-outs: converged rotation
 POLICIES = ("auto", "serial", "parallel")
 

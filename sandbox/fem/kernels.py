@@ -35,31 +35,43 @@ def quat_to_matrix(q):
 
 
 @ti.func
+def quat_mul(a, b):
+    """Hamilton product a * b of quaternions (w, x, y, z)."""
+    return ti.math.vec4(a[0] * b[0] - a[1] * b[1] - a[2] * b[2] - a[3] * b[3],
+                        a[0] * b[1] + a[1] * b[0] + a[2] * b[3] - a[3] * b[2],
+                        a[0] * b[2] - a[1] * b[3] + a[2] * b[0] + a[3] * b[1],
+                        a[0] * b[3] + a[1] * b[2] - a[2] * b[1] + a[3] * b[0])
+
+
+@ti.func
 def extract_rotation(F, q, iterations: ti.i32):
-    """Rotation of F = R S by Mueller et al., "A robust method to extract the rotational part of
-    deformations" (MIG 2016): rotate R about omega = sum_i r_i x f_i / |sum_i r_i . f_i| until omega
-    vanishes. Always a proper rotation, so inverted tets are pushed back. Warm-started from q."""
+    """The rotation R of the polar decomposition F = R S, warm-started from the quaternion q.
+
+    Newton's method on skew(R^T F) = 0 with R <- R exp([d]x): with S = R^T F and
+    a = axial(skew(S)), the step solves (tr(S) I - S^T) d = 2 a (quadratic convergence, one or two
+    iterations per substep when warm-started). Where that matrix is not positive definite (a badly
+    inverted tet) it takes the always-convergent step of Mueller et al. (MIG 2016) instead,
+    d = 2 a / |tr S|. R is always a proper rotation, so inverted tets are pushed back.
+    """
     for _ in range(iterations):
         R = quat_to_matrix(q)
-        num = vec3(0.0)
-        den = 0.0
-        for c in ti.static(range(3)):
-            r = vec3(R[0, c], R[1, c], R[2, c])
-            f = vec3(F[0, c], F[1, c], F[2, c])
-            num += r.cross(f)
-            den += r.dot(f)
-        omega = num / (ti.abs(den) + 1e-9)
-        angle = omega.norm()
+        S = R.transpose() @ F
+        a = 0.5 * vec3(S[2, 1] - S[1, 2], S[0, 2] - S[2, 0], S[1, 0] - S[0, 1])
+        tr = S.trace()
+        A = tr * ti.Matrix.identity(float, 3) - S.transpose()
+        d = vec3(0.0)
+        det = A.determinant()
+        if det > 1e-6 * ti.abs(tr) ** 3 and A[0, 0] > 0 and A[1, 1] > 0 and A[2, 2] > 0:
+            d = 2.0 * (A.inverse() @ a)
+        else:
+            d = 2.0 * a / (ti.abs(tr) + 1e-12)
+        angle = d.norm()
         if angle < ROTATION_TOLERANCE:
             break
-        axis = omega / angle
-        half = 0.5 * ti.min(angle, 3.0)
+        axis = d / angle
+        half = 0.5 * ti.min(angle, 1.0)
         dq = ti.math.vec4(ti.cos(half), ti.sin(half) * axis[0], ti.sin(half) * axis[1], ti.sin(half) * axis[2])
-        # Hamilton product dq * q
-        q = ti.math.vec4(dq[0] * q[0] - dq[1] * q[1] - dq[2] * q[2] - dq[3] * q[3],
-                         dq[0] * q[1] + dq[1] * q[0] + dq[2] * q[3] - dq[3] * q[2],
-                         dq[0] * q[2] - dq[1] * q[3] + dq[2] * q[0] + dq[3] * q[1],
-                         dq[0] * q[3] + dq[1] * q[2] - dq[2] * q[1] + dq[3] * q[0])
+        q = quat_mul(q, dq)       # local-frame increment: R <- R exp([d]x)
         q = q / q.norm()
     return q
 

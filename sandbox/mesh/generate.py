@@ -128,22 +128,25 @@ def lattice_mesh(solid, elements: int, *, volume: float) -> TetMesh:
     def close() -> bool:
         return abs(len(best[1]) - elements) <= 0.05 * elements
 
-    if not close() and elements <= 20000:
-        # Coarse lattices jump in count: scan spacings and offsets for the nearest.
-        for scale in np.linspace(0.7, 1.4, 15):
-            for offset in itertools.product((0.0, 0.25, 0.5), repeat=3):
+    if not close():
+        # Lattices jump in count (most on coarse ones): scan spacings and offsets for the nearest.
+        spread = 0.3 if elements < 2000 else 0.08
+        scales = sorted(np.linspace(1 - spread, 1 + spread, 13), key=lambda c: abs(c - 1))
+        offsets = list(itertools.product((0.0, 0.5, 0.25), repeat=3))
+        for scale in scales:
+            for offset in offsets:
                 consider(_carve(solid, h * scale, np.array(offset)))
                 if close():
                     break
             if close():
                 break
-    vertices, tets = best
+    vertices, tets, near = best
     if len(tets) < 1:
         raise MeshError(f"the shape is too small or thin for {elements} elements")
-    return TetMesh(_snap_to_surface(solid, vertices, tets), tets)
+    return TetMesh(_snap_to_surface(solid, vertices, tets, near), tets)
 
 
-def _carve(solid, h: float, offset: float) -> tuple[np.ndarray, np.ndarray]:
+def _carve(solid, h: float, offset) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """Lattice of spacing h; vertices near the surface snap onto it; tets with the centroid inside stay."""
     lo, hi = (np.asarray(b, dtype=float) for b in solid.bounds())
     n = np.maximum(1, np.ceil((hi - lo) / h).astype(int) + 2)
@@ -151,19 +154,21 @@ def _carve(solid, h: float, offset: float) -> tuple[np.ndarray, np.ndarray]:
     axes = [start[k] + h * np.arange(n[k] + 1) for k in range(3)]
     vertices, tets = _grid_tets(axes, 6)
     phi = solid.signed_distance(vertices)
-    near = np.abs(phi) < SNAP_BAND * h
-    vertices[near] = solid.project(vertices[near])
+    near = np.abs(phi) < SNAP_BAND * h     # these will snap onto the surface: count them as on it
     phi[near] = 0.0
     on_surface = near[tets].all(axis=1)   # four vertices on a curved surface: a sliver
     keep = (phi[tets].mean(axis=1) < 0.0) & ~on_surface
     if not keep.any():
-        return vertices[:0], tets[:0]
-    return keep_largest_piece(vertices, tets[keep])
+        return vertices[:0], tets[:0], near[:0]
+    index = np.arange(len(vertices))
+    kept, tets = keep_largest_piece(np.column_stack([vertices, index]), tets[keep])
+    return kept[:, :3], tets, near[kept[:, 3].astype(np.int64)]
 
 
-def _snap_to_surface(solid, vertices: np.ndarray, tets: np.ndarray) -> np.ndarray:
-    """Move boundary vertices onto the surface; halve any move that leaves a poor tet, then revert."""
-    boundary = np.unique(boundary_faces(tets))
+def _snap_to_surface(solid, vertices: np.ndarray, tets: np.ndarray, near: np.ndarray) -> np.ndarray:
+    """Move near-surface and boundary vertices onto the surface; halve any move that leaves a poor tet,
+    and give up on it after ten halvings."""
+    boundary = np.union1d(np.unique(boundary_faces(tets)), np.flatnonzero(near))
     start = vertices[boundary].copy()
     target = solid.project(start)
     weight = np.ones(len(boundary))

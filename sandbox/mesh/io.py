@@ -86,32 +86,24 @@ class SurfaceSolid:
     def inside(self, p: np.ndarray) -> np.ndarray:
         """Point-in-solid by the parity of crossings of a vertical ray (z up) with the surface."""
         tri = self.triangles
-        # A tiny irrational shift keeps rays off edges and vertices of axis-aligned surfaces.
+        # A tiny irrational shift keeps rays off the edges and vertices of axis-aligned surfaces.
         q = p[:, :2] + np.array([1.3e-7, 0.7e-7]) * max(np.ptp(self.mesh.bounds, axis=0).max(), 1e-9)
         crossings = np.zeros(len(p), dtype=np.int64)
-        lo, hi = tri[:, :, :2].min(axis=1), tri[:, :, :2].max(axis=1)
-        order = np.argsort(q[:, 0])
-        qs = q[order]
-        for f in range(0, len(tri), 256):
-            sl = slice(f, f + 256)
-            i0 = np.searchsorted(qs[:, 0], lo[sl, 0])
-            i1 = np.searchsorted(qs[:, 0], hi[sl, 0], side="right")
-            for t, (a, b) in enumerate(zip(i0, i1)):
-                if a == b:
-                    continue
-                idx = order[a:b]
-                pts = q[idx]
-                m = (pts[:, 1] >= lo[f + t, 1]) & (pts[:, 1] <= hi[f + t, 1])
-                if not m.any():
-                    continue
-                idx, pts = idx[m], pts[m]
-                v = tri[f + t]
-                d = _barycentric_2d(v[:, :2], pts)
-                hit = np.all(d >= 0, axis=1)
-                if hit.any():
-                    z = d[hit] @ v[:, 2]
-                    above = z > p[idx[hit], 2]
-                    np.add.at(crossings, idx[hit][above], 1)
+        chunk = max(1, 2_000_000 // max(len(p), 1))
+        for f in range(0, len(tri), chunk):
+            t = tri[f:f + chunk]                                   # (T, 3, 3)
+            a, b, c = t[:, 0, :2], t[:, 1, :2], t[:, 2, :2]
+            det = (b[:, 1] - c[:, 1]) * (a[:, 0] - c[:, 0]) + (c[:, 0] - b[:, 0]) * (a[:, 1] - c[:, 1])
+            ok = np.abs(det) > 1e-300
+            t, a, b, c, det = t[ok], a[ok], b[ok], c[ok], det[ok]
+            dx = q[:, None, 0] - c[None, :, 0]
+            dy = q[:, None, 1] - c[None, :, 1]
+            l1 = ((b[:, 1] - c[:, 1]) * dx + (c[:, 0] - b[:, 0]) * dy) / det
+            l2 = ((c[:, 1] - a[:, 1]) * dx + (a[:, 0] - c[:, 0]) * dy) / det
+            l3 = 1.0 - l1 - l2
+            hit = (l1 >= 0) & (l2 >= 0) & (l3 >= 0)
+            z = l1 * t[:, 0, 2] + l2 * t[:, 1, 2] + l3 * t[:, 2, 2]
+            crossings += np.sum(hit & (z > p[:, None, 2]), axis=1)
         return crossings % 2 == 1
 
     def signed_distance(self, p: np.ndarray) -> np.ndarray:
@@ -133,13 +125,3 @@ class SurfaceSolid:
             better = d < best_d
             best[better], best_d[better] = c[better], d[better]
         return best
-
-
-def _barycentric_2d(v: np.ndarray, pts: np.ndarray) -> np.ndarray:
-    (x1, y1), (x2, y2), (x3, y3) = v
-    det = (y2 - y3) * (x1 - x3) + (x3 - x2) * (y1 - y3)
-    if abs(det) < 1e-300:
-        return np.full((len(pts), 3), -1.0)
-    l1 = ((y2 - y3) * (pts[:, 0] - x3) + (x3 - x2) * (pts[:, 1] - y3)) / det
-    l2 = ((y3 - y1) * (pts[:, 0] - x3) + (x1 - x3) * (pts[:, 1] - y3)) / det
-    return np.stack([l1, l2, 1 - l1 - l2], axis=1)

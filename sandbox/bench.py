@@ -1,0 +1,84 @@
+"""Benchmarks behind `sandbox bench`: throughput of the explicit step, per launch policy.
+
+Each size is measured with both launch policies in the same run, so the figures compare against a
+baseline taken on the same machine at the same time.
+"""
+from __future__ import annotations
+
+import json
+import platform
+import time
+from pathlib import Path
+
+DEFAULT_ELEMENTS = (1024, 4096, 16384, 65536)
+
+
+def _wall_scene(elements: int):
+    from . import materials, shapes
+    from .scene import Scene
+
+    scene = Scene(name="bench_wall", duration=1.0)
+    scene.add_ground()
+    scene.add_body(shapes.Box(size=(2.0, 0.25, 1.5), center=(0.0, 0.0, 0.75)), material=materials.CONCRETE,
+                   elements=elements, pinned=lambda p: p[:, 2] < 1e-6, velocity=(0.0, 1.0, 0.0))
+    return scene
+
+
+def bench_step(elements: int, policy: str, arch: str, seconds: float = 1.0) -> dict:
+    """Time the explicit step on a concrete wall of about `elements` tets."""
+    import taichi as ti
+
+    from .simulation import Simulation
+
+    sim = Simulation(_wall_scene(elements), arch=arch, policy=policy)
+    sim.stepper.step(sim.dt, 4)   # compile and warm up
+    ti.sync()
+    steps, start = 0, time.perf_counter()
+    batch = 8
+    while time.perf_counter() - start < seconds:
+        sim.stepper.step(sim.dt, batch)
+        ti.sync()
+        steps += batch
+        batch = min(batch * 2, 4096)
+    wall = time.perf_counter() - start
+    return {
+        "elements": sim.model.tet_count,
+        "vertices": sim.model.vertex_count,
+        "policy": sim.stepper.policy,
+        "dt": sim.dt,
+        "steps": steps,
+        "ms_per_step": 1e3 * wall / steps,
+        "million_element_steps_per_s": sim.model.tet_count * steps / wall / 1e6,
+        "realtime_factor": sim.dt * steps / wall,
+    }
+
+
+def run(elements=DEFAULT_ELEMENTS, arch: str = "cpu", json_path=None, seconds: float = 1.0, echo=print) -> dict:
+    from . import runtime
+
+    rt = runtime.ensure(arch)
+    results = []
+    echo(f"explicit step, concrete wall, arch={rt.actual}, precision={rt.precision}")
+    echo(f"{'tets':>8} {'policy':>9} {'dt [s]':>10} {'ms/step':>9} {'M el-steps/s':>13} {'sim s / wall s':>15}")
+    for n in elements:
+        for policy in ("serial", "parallel"):
+            if rt.is_gpu and policy == "serial":
+                continue
+            r = bench_step(n, policy, arch, seconds)
+            results.append(r)
+            echo(f"{r['elements']:>8} {r['policy']:>9} {r['dt']:>10.3g} {r['ms_per_step']:>9.3f} "
+                 f"{r['million_element_steps_per_s']:>13.2f} {r['realtime_factor']:>15.2e}")
+    report = {
+        "benchmark": "explicit_step",
+        "arch": rt.actual,
+        "precision": rt.precision,
+        "machine": {"platform": platform.platform(), "processor": platform.processor(),
+                    "python": platform.python_version()},
+        "results": results,
+    }
+    if json_path is not None:
+        path = Path(json_path)
+        path.parent.mkdir(parents=True, exist_ok=True)
+        path.write_text(json.dumps(report, indent=2))
+        echo(f"wrote {path}")
+    return report

@@ -1,0 +1,129 @@
+"""The `sandbox` command line: render, scenes, bench.
+
+Exit status: 0 on success, 2 on bad input (one line naming the bad value), 1 otherwise.
+"""
+from __future__ import annotations
+
+import argparse
+import sys
+
+
+class BadInput(Exception):
+    """Bad command-line input: exit status 2."""
+
+
+class _Parser(argparse.ArgumentParser):
+    def error(self, message):
+        raise BadInput(message)
+
+
+def _int_list(text: str) -> list[int]:
+    try:
+        values = [int(v) for v in text.split(",") if v.strip()]
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"expected comma-separated integers, got {text!r}") from None
+    if not values or any(v < 5 for v in values):
+        raise argparse.ArgumentTypeError(f"element counts must be integers >= 5, got {text!r}")
+    return values
+
+
+def _size(text: str) -> tuple[int, int]:
+    try:
+        w, h = (int(v) for v in text.lower().split("x"))
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"--size must be WIDTHxHEIGHT like 1280x720, got {text!r}") from None
+    if not (16 <= w <= 7680 and 16 <= h <= 4320):
+        raise argparse.ArgumentTypeError(f"--size must be within 16x16 and 7680x4320, got {text!r}")
+    return w, h
+
+
+def _positive(kind):
+    def parse(text):
+        try:
+            value = kind(text)
+        except ValueError:
+            raise argparse.ArgumentTypeError(f"expected a number, got {text!r}") from None
+        if not value > 0:
+            raise argparse.ArgumentTypeError(f"must be > 0, got {text!r}")
+        return value
+    return parse
+
+
+def _nonnegative_int(text):
+    try:
+        value = int(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"expected an integer, got {text!r}") from None
+    if value < 0:
+        raise argparse.ArgumentTypeError(f"must be >= 0, got {text!r}")
+    return value
+
+
+def build_parser() -> argparse.ArgumentParser:
+    from .scenes import DEFAULT_SCENE
+
+    parser = _Parser(prog="sandbox", description="Destruction-simulation sandbox: FEM bodies that break.")
+    sub = parser.add_subparsers(dest="command", required=True, parser_class=_Parser)
+
+    render = sub.add_parser("render", help="simulate a scene and record it to MP4 (and a metrics JSON)")
+    render.add_argument("scene", nargs="?", default=DEFAULT_SCENE, help=f"name under scenes/ or a path (default {DEFAULT_SCENE})")
+    render.add_argument("--elements", type=_positive(int), help="elements per body (the scene's default otherwise)")
+    render.add_argument("--seed", type=_nonnegative_int, default=0)
+    render.add_argument("--seconds", type=_positive(float), help="simulated seconds (default: the scene's duration)")
+    render.add_argument("--fps", type=_positive(int), default=30)
+    render.add_argument("--size", type=_size, default=(1280, 720), help="WIDTHxHEIGHT (default 1280x720)")
+    render.add_argument("--out", help="output MP4 path (default recordings/<scene>.mp4)")
+    render.add_argument("--color", choices=("material", "stress", "fragments"), default="material")
+    render.add_argument("--frames", metavar="DIR", help="also write every frame as PNG into DIR")
+    render.add_argument("--still", type=float, metavar="T", help="render one PNG at simulated time T, no video")
+    render.add_argument("--no-hud", action="store_true", help="hide the text overlay")
+    render.add_argument("--check", action="store_true", help="run the scene's check(result); exit 1 if it fails")
+    render.add_argument("--arch", choices=("cpu", "cuda", "vulkan", "auto"), default="cpu")
+
+    sub.add_parser("scenes", help="list the scenes with their descriptions")
+
+    bench = sub.add_parser("bench", help="measure the explicit step (million element-steps per second)")
+    bench.add_argument("--elements", type=_int_list, default=None, help="comma-separated (default 1024,4096,16384,65536)")
+    bench.add_argument("--json", default="recordings/bench.json", help="where to write the JSON (default recordings/bench.json)")
+    bench.add_argument("--seconds", type=_positive(float), default=1.0, help="time per measurement")
+    bench.add_argument("--arch", choices=("cpu", "cuda", "vulkan", "auto"), default="cpu")
+    return parser
+
+
+def main(argv=None) -> int:
+    parser = build_parser()
+    try:
+        args = parser.parse_args(argv)
+        if args.command == "scenes":
+            return _scenes()
+        if args.command == "bench":
+            from . import bench
+
+            bench.run(elements=args.elements or bench.DEFAULT_ELEMENTS, arch=args.arch, json_path=args.json,
+                      seconds=args.seconds)
+            return 0
+        if args.command == "render":
+            from .run import render_command
+
+            return render_command(args)
+    except BadInput as exc:
+        print(f"sandbox: error: {exc}", file=sys.stderr)
+        return 2
+    except KeyboardInterrupt:
+        print("sandbox: interrupted", file=sys.stderr)
+        return 1
+    return 1
+
+
+def _scenes() -> int:
+    from .scenes import describe, load_scene, scene_names
+
+    names = scene_names()
+    width = max((len(n) for n in names), default=0)
+    for name in names:
+        try:
+            text = describe(load_scene(name))
+        except ValueError as exc:
+            text = f"(broken: {exc})"
+        print(f"{name:<{width}}  {text}")
+    return 0

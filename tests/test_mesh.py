@@ -1,0 +1,170 @@
+"""Meshing: element counts, curved boundaries, validation, and mesh files."""
+import numpy as np
+import pytest
+
+import sandbox as sb
+from sandbox.mesh.generate import tetrahedralize
+from sandbox.mesh.tetmesh import MeshError, TetMesh
+
+SHAPES = {
+    "box": sb.shapes.Box(size=(2.0, 0.25, 1.5)),
+    "sphere": sb.shapes.Sphere(radius=0.5, center=(1, 2, 3)),
+    "cylinder": sb.shapes.Cylinder(radius=0.3, height=1.0, axis="x"),
+    "tilted_cylinder": sb.shapes.Cylinder(radius=0.2, height=0.8, axis=(1, 1, 0)),
+}
+
+
+@pytest.mark.parametrize("elements", [64, 256, 1024, 4096, 16384])
+@pytest.mark.parametrize("name", list(SHAPES))
+def test_element_count_within_15_percent(name, elements):
+    mesh = tetrahedralize(SHAPES[name], elements)
+    assert abs(mesh.tet_count - elements) <= 0.15 * elements
+    assert mesh.quality().min() > 0.05          # no sliver or inverted tet
+    assert np.all(mesh.volumes() > 0)
+
+
+@pytest.mark.parametrize("name", list(SHAPES))
+def test_element_count_65536(name):
+    mesh = tetrahedralize(SHAPES[name], 65536)
+    assert abs(mesh.tet_count - 65536) <= 0.15 * 65536
+
+
+@pytest.mark.parametrize("name", ["sphere", "cylinder", "tilted_cylinder"])
+def test_curved_boundary_vertices_lie_on_the_surface(name):
+    shape = SHAPES[name]
+    mesh = tetrahedralize(shape, 4096)
+    b = mesh.boundary_vertices()
+    # The projection is exact to rounding; 1e-9 m on a metre-sized body.
+    assert np.all(np.abs(shape.signed_distance(mesh.vertices[b])) < 1e-9)
+
+
+def test_sphere_volume_converges():
+    errors = [1 - tetrahedralize(SHAPES["sphere"], n).volumes().sum() / SHAPES["sphere"].volume
+              for n in (1024, 4096, 16384)]
+    # Inscribed facets: volume from below, error ~ h^2 (factor ~2.5 per 4x elements); measured 4.4%, 1.7%, 0.7%.
+    assert all(e > 0 for e in errors)
+    assert errors[0] > errors[1] > errors[2]
+    assert errors[2] < 0.015
+
+
+def test_box_mesh_is_exact():
+    box = sb.shapes.Box(size=(2.0, 0.25, 1.5), center=(0, 0, 0.75))
+    mesh = tetrahedralize(box, 1024)
+    assert mesh.volumes().sum() == pytest.approx(box.volume, rel=1e-12)
+    assert np.allclose(mesh.vertices.min(axis=0), [-1.0, -0.125, 0.0])
+    assert np.allclose(mesh.vertices.max(axis=0), [1.0, 0.125, 1.5])
+
+
+def test_tetmesh_reorients_inverted_tets():
+    v = np.array([[0, 0, 0], [1, 0, 0], [0, 1, 0], [0, 0, 1.0]])
+    mesh = TetMesh(v, np.array([[0, 2, 1, 3]]))
+    assert mesh.volumes()[0] == pytest.approx(1 / 6)
+    assert mesh.reoriented == 1
+
+
+@pytest.mark.parametrize("vertices, tets, message", [
+    (np.array([[0, 0, 0], [1, 0, 0], [0, 1, 0], [1, 1, 0.0]]), [[0, 1, 2, 3]], "degenerate"),
+    (np.array([[0, 0, 0], [1, 0, 0], [0, 1, 0], [0, 0, 1.0]]), [[0, 1, 2, 4]], "indices"),
+    (np.array([[0, 0, 0], [1, 0, 0], [0, 1, 0], [0, 0, 1.0]]), [[0, 1, 1, 3]], "repeat"),
+    (np.array([[0, 0, 0], [1, 0, 0], [0, 1, 0], [0, 0, 1.0], [5, 5, 5]]), [[0, 1, 2, 3]], "belong to no tet"),
+    (np.array([[0, 0, 0], [1, 0, 0], [0, 1, 0], [0, 0, 1.0], [5, 5, 5], [6, 5, 5], [5, 6, 5], [5, 5, 6]]),
+     [[0, 1, 2, 3], [4, 5, 6, 7]], "separate pieces"),
+    (np.array([[0, 0, 0], [1, 0, 0], [0, 1, 0], [0, 0, np.nan]]), [[0, 1, 2, 3]], "non-finite"),
+])
+def test_tetmesh_rejects_bad_meshes(vertices, tets, message):
+    with pytest.raises(MeshError, match=message):
+        TetMesh(vertices, np.array(tets))
+
+
+def test_boundary_faces_point_outward():
+    mesh = tetrahedralize(SHAPES["sphere"], 1024)
+    f = mesh.vertices[mesh.boundary_faces()]
+    normal = np.cross(f[:, 1] - f[:, 0], f[:, 2] - f[:, 0])
+    outward = f.mean(axis=1) - np.array(SHAPES["sphere"].center)
+    assert np.all(np.einsum("ij,ij->i", normal, outward) > 0)
+
+
+def test_gmsh_tet_file_loads(tmp_path):
+    import meshio
+
+    box = tetrahedralize(sb.shapes.Box(size=(1, 1, 1)), 300)
+    path = tmp_path / "block.msh"
+    meshio.write(path, meshio.Mesh(box.vertices, [("tetra", box.tets)]), file_format="gmsh22", binary=False)
+    mesh = tetrahedralize(sb.shapes.TetFile(path), None)
+    assert mesh.tet_count == box.tet_count
+    assert mesh.volumes().sum() == pytest.approx(1.0, rel=1e-9)
+
+
+def test_vtu_tet_file_loads_and_scales(tmp_path):
+    import meshio
+
+    box = tetrahedralize(sb.shapes.Box(size=(1, 1, 1)), 64)
+    path = tmp_path / "block.vtu"
+    meshio.write(path, meshio.Mesh(box.vertices, [("tetra", box.tets)]))
+    mesh = tetrahedralize(sb.shapes.TetFile(path, scale=0.5), None)
+    assert mesh.volumes().sum() == pytest.approx(0.125, rel=1e-9)
+
+
+def test_tet_file_without_tets_says_so(tmp_path):
+    import meshio
+
+    path = tmp_path / "tri.vtu"
+    meshio.write(path, meshio.Mesh(np.eye(3), [("triangle", np.array([[0, 1, 2]]))]))
+    with pytest.raises(MeshError, match="no tetrahedra"):
+        tetrahedralize(sb.shapes.TetFile(path), None)
+
+
+def test_obj_surface_loads_through_meshfile(tmp_path):
+    import trimesh
+
+    path = tmp_path / "ball.obj"
+    trimesh.creation.icosphere(subdivisions=3, radius=1.0).export(path)
+    shape = sb.shapes.MeshFile(path, scale=0.25, center=(0, 0, 1))
+    mesh = tetrahedralize(shape, 2000)
+    assert abs(mesh.tet_count - 2000) <= 0.15 * 2000
+    assert mesh.quality().min() > 0.05
+    # Inside the icosphere of radius 0.25 m (slightly smaller than the ball): volume within 10%.
+    assert mesh.volumes().sum() == pytest.approx(4 / 3 * np.pi * 0.25**3, rel=0.10)
+    r = np.linalg.norm(mesh.vertices[mesh.boundary_vertices()] - [0, 0, 1], axis=1)
+    assert r.max() <= 0.25 + 1e-9 and r.min() > 0.24
+
+
+def test_open_surface_is_rejected(tmp_path):
+    import trimesh
+
+    surface = trimesh.creation.box()
+    surface.update_faces(np.arange(len(surface.faces) - 1))
+    path = tmp_path / "open.stl"
+    surface.export(path)
+    with pytest.raises(MeshError, match="not closed"):
+        tetrahedralize(sb.shapes.MeshFile(path), 500)
+
+
+def test_concave_surface_mesh(tmp_path):
+    """An L-shaped prism: the ray-parity inside test must carve the notch away."""
+    import trimesh
+
+    outline = [(0, 0), (2, 0), (2, 1), (1, 1), (1, 2), (0, 2)]
+    vertices = [(x, y, 0.0) for x, y in outline] + [(x, y, 1.0) for x, y in outline]
+    bottom = [(0, 2, 1), (0, 3, 2), (0, 5, 3), (5, 4, 3)]
+    faces = bottom + [(a + 6, c + 6, b + 6) for a, b, c in bottom]
+    for i in range(6):
+        j = (i + 1) % 6
+        faces += [(i, j, j + 6), (i, j + 6, i + 6)]
+    surface = trimesh.Trimesh(vertices, faces)
+    assert surface.is_watertight and surface.volume == pytest.approx(3.0)
+    path = tmp_path / "ell.ply"
+    surface.export(path)
+    mesh = tetrahedralize(sb.shapes.MeshFile(path), 3000)
+    # Sharp edges are not detected as features, so each is chamfered by about a lattice spacing:
+    # 7% of the volume at this resolution (measured 5.3%).
+    assert mesh.volumes().sum() == pytest.approx(3.0, rel=0.07)
+    centroids = mesh.vertices[mesh.tets].mean(axis=1)
+    assert not np.any((centroids[:, 0] > 1.05) & (centroids[:, 1] > 1.05))   # nothing in the notch
+
+
+def test_unreadable_mesh_file(tmp_path):
+    path = tmp_path / "junk.obj"
+    path.write_text("this is not a mesh\n")
+    with pytest.raises(MeshError):
+        tetrahedralize(sb.shapes.MeshFile(path), 500)
