@@ -25,7 +25,7 @@ class Material:
     fracture_energy: G_f [J/m^2], > 0, or None when unknown (crack-band scaling then refuses).
     damping: Rayleigh stiffness-proportional coefficient beta [s], >= 0; a mode of angular frequency
         omega gets the damping ratio zeta = beta omega / 2.
-    color, interior_color: linear RGB in [0, 1] of the outer surface and of fresh crack faces.
+    color, interior_color: sRGB in [0, 1] of the outer surface and of fresh crack faces.
 
     >>> Material(E=1e6, nu=0.3, density=1000.0).mu
     384615.3846153846

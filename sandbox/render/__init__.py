@@ -1,0 +1,1 @@
+"""Offscreen rendering in Taichi kernels: camera, rasterizer, shading, HUD and video."""

@@ -1,0 +1,126 @@
+"""Shading kernels: sky gradient, gridded ground, Blinn-Phong with a shadow map, 2x2 downsampling.
+
+Colours are linear RGB; the final downsample applies the sRGB transfer curve.
+"""
+import taichi as ti
+
+from .raster import KEY_SCALE, F1, I2, V3, pixel_ray, ray_sphere, to_light
+
+vec3 = ti.math.vec3
+SKY_ZENITH = vec3(0.20, 0.36, 0.66)
+SKY_HORIZON = vec3(0.72, 0.78, 0.86)
+GROUND = vec3(0.26, 0.25, 0.23)
+AMBIENT = 0.32
+DIFFUSE = 0.85
+SPECULAR = 0.22
+SHININESS = 48.0
+
+
+@ti.func
+def sky(d):
+    u = ti.math.clamp(d.normalized()[2] * 1.6, 0.0, 1.0)
+    return SKY_HORIZON * (1.0 - u) + SKY_ZENITH * u
+
+
+@ti.func
+def shadow_factor(p, n, light_dir, light_right, light_up, origin, extent, height_lo, height_span,
+                  shadow: ti.template()):
+    """Fraction of the light reaching p: 3x3 percentage-closer filtering with a slope-scaled bias."""
+    res = shadow.shape[0]
+    q, h = to_light(p, light_right, light_up, light_dir, origin, extent, height_lo, height_span, res)
+    texel = extent / res
+    slope = ti.sqrt(ti.max(1.0 - n.dot(light_dir) ** 2, 0.0)) / ti.max(ti.abs(n.dot(light_dir)), 0.2)
+    bias = (1.5 + 2.0 * slope) * texel / height_span
+    lit = 0.0
+    for dy, dx in ti.static(ti.ndrange((-1, 2), (-1, 2))):
+        x = ti.cast(ti.floor(q[0]), ti.i32) + dx
+        y = ti.cast(ti.floor(q[1]), ti.i32) + dy
+        blocked = 0.0
+        if 0 <= x < res and 0 <= y < res:
+            stored = shadow[y, x]      # 0: nothing between this texel and the light
+            if stored > 0 and stored > ti.cast((h + bias) * KEY_SCALE, ti.i32):
+                blocked = 1.0
+        lit += 1.0 - blocked
+    return lit / 9.0
+
+
+@ti.kernel
+def shade(depth: I2, ids: I2, face_count: ti.i32, corners: V3, corner_normals: V3, face_color: V3,
+          center: V3, radius: F1, sphere_color: V3,
+          eye: vec3, right: vec3, up: vec3, forward: vec3, th: float, aspect: float,
+          has_ground: ti.i32, ground_height: float, grid: float,
+          light_dir: vec3, light_right: vec3, light_up: vec3, origin: vec3, extent: float,
+          height_lo: float, height_span: float, shadow: I2, image: V3):
+    height, width = depth.shape[0], depth.shape[1]
+    for py, px in ti.ndrange(height, width):
+        d = pixel_ray(px, py, right, up, forward, th, aspect, width, height)
+        dn = d.normalized()
+        hit = ids[py, px]
+        t_obj = 1e30
+        n = vec3(0.0, 0.0, 1.0)
+        albedo = vec3(0.0)
+        shiny = 1.0
+        if hit >= 0 and hit < face_count:
+            a, b, c = corners[3 * hit], corners[3 * hit + 1], corners[3 * hit + 2]
+            fn = (b - a).cross(c - a)
+            t_obj = fn.dot(a - eye) / fn.dot(d)
+            p = eye + t_obj * d
+            # Barycentric weights of p for the corner normals (smooth where the surface is smooth).
+            area = fn.dot(fn)
+            w0 = (c - b).cross(p - b).dot(fn) / area
+            w1 = (a - c).cross(p - c).dot(fn) / area
+            w2 = 1.0 - w0 - w1
+            n = (w0 * corner_normals[3 * hit] + w1 * corner_normals[3 * hit + 1]
+                 + w2 * corner_normals[3 * hit + 2]).normalized()
+            if n.dot(dn) > 0.0:
+                n = -n
+            albedo = face_color[hit]
+        elif hit >= face_count:
+            s = hit - face_count
+            t_obj = ray_sphere(eye, d, center[s], radius[s])
+            n = (eye + t_obj * d - center[s]).normalized()
+            albedo = sphere_color[s]
+            shiny = 1.6
+        color = sky(d)
+        if has_ground != 0 and d[2] < 0.0:
+            t_ground = (ground_height - eye[2]) / d[2]
+            if 0.0 < t_ground < t_obj:
+                t_obj = t_ground
+                n = vec3(0.0, 0.0, 1.0)
+                p = eye + t_ground * d
+                # A faint grid: lines every `grid` metres, width growing with distance.
+                width_m = 0.012 * grid + 0.0015 * t_ground
+                gx = ti.abs(p[0] / grid - ti.round(p[0] / grid)) * grid
+                gy = ti.abs(p[1] / grid - ti.round(p[1] / grid)) * grid
+                line = 1.0 if ti.min(gx, gy) < width_m else 0.0
+                albedo = GROUND * (1.0 - 0.18 * line)
+                shiny = 0.15
+                hit = -2
+        if hit != -1:
+            p = eye + t_obj * d
+            lit = shadow_factor(p, n, light_dir, light_right, light_up, origin, extent, height_lo,
+                                height_span, shadow)
+            diffuse = ti.max(n.dot(light_dir), 0.0)
+            half = (light_dir - dn).normalized()
+            spec = ti.max(n.dot(half), 0.0) ** SHININESS * SPECULAR * shiny
+            ambient = AMBIENT * (0.75 + 0.25 * n[2])
+            color = albedo * (ambient + DIFFUSE * diffuse * lit) + spec * lit
+            if hit == -2:
+                # Distance haze on the ground so the horizon blends into the sky.
+                fog = 1.0 - ti.exp(-0.012 * t_obj)
+                color = color * (1.0 - fog) + sky(d) * fog
+        image[py * width + px] = color
+
+
+@ti.kernel
+def downsample(ss: ti.i32, width: ti.i32, image: V3, out: ti.types.ndarray(dtype=ti.u8, ndim=3)):
+    """Average ss x ss samples per pixel, then encode with the sRGB curve into 8 bits."""
+    for y, x in ti.ndrange(out.shape[0], out.shape[1]):
+        acc = vec3(0.0)
+        for j, i in ti.ndrange(ss, ss):
+            acc += image[(y * ss + j) * width + x * ss + i]
+        c = acc / (ss * ss)
+        for k in ti.static(range(3)):
+            v = ti.math.clamp(c[k], 0.0, 1.0)
+            srgb = 12.92 * v if v <= 0.0031308 else 1.055 * v ** (1.0 / 2.4) - 0.055
+            out[y, x, k] = ti.cast(srgb * 255.0 + 0.5, ti.u8)

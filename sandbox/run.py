@@ -1,0 +1,274 @@
+"""run(): the one simulate-render-record loop shared by the CLI, tests and notebooks."""
+from __future__ import annotations
+
+import json
+import math
+import signal
+import sys
+import time
+from contextlib import contextmanager
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import numpy as np
+
+from .simulation import Simulation, SimulationUnstable
+
+
+@dataclass
+class RunResult:
+    """What a run produced: the summary metrics (as written to JSON) and the paths it wrote."""
+
+    metrics: dict
+    video: Path | None = None
+    metrics_path: Path | None = None
+    still: Path | None = None
+    frames: int = 0
+    simulation: Simulation | None = field(default=None, repr=False)
+
+    @property
+    def status(self) -> str:
+        return self.metrics["status"]
+
+
+@contextmanager
+def _sigterm_as_interrupt():
+    """SIGTERM ends the run like Ctrl-C does: video closed, metrics written."""
+    def handler(signum, frame):
+        raise KeyboardInterrupt(f"signal {signum}")
+
+    try:
+        previous = signal.signal(signal.SIGTERM, handler)
+    except ValueError:      # not the main thread: leave signals alone
+        yield
+        return
+    try:
+        yield
+    finally:
+        signal.signal(signal.SIGTERM, previous)
+
+
+def summary(sim: Simulation, *, status: str, wall_seconds: float, timeline: list, duration: float) -> dict:
+    """The metrics JSON of DESIGN.md section 7, with the keys that exist so far."""
+    m = sim.metrics()
+    masses = [float(sim.model.vertex_mass[b.vertex_start:b.vertex_stop].sum()) for b in sim.model.bodies]
+    total = float(sum(masses))
+    return {
+        "scene": m["scene"], "elements": m["elements"], "vertices": m["vertices"], "seed": m["seed"],
+        "arch": m["arch"], "duration": duration, "simulated_time": sim.time, "dt": m["dt"], "steps": m["steps"],
+        "wall_seconds": wall_seconds, "status": status, "fragments": len(masses),
+        "largest_fragment_fraction": max(masses) / total, "broken_faces": 0, "crack_area": 0.0,
+        "debris_particles": 0, "debris_mass": 0.0, "dust_mass": 0.0,
+        "total_mass": m["total_mass"], "mass_error": m["mass_error"], "energy": m["energy"],
+        "linear_momentum": m["linear_momentum"], "angular_momentum": m["angular_momentum"],
+        "fragment_masses": sorted(masses, reverse=True), "min_tet_quality": m["min_tet_quality"],
+        "timeline": timeline,
+    }
+
+
+def run(scene, *, video=None, metrics=None, size=(1280, 720), fps: int = 30, seconds: float | None = None,
+        arch: str = "cpu", progress: bool = True, color: str = "material", frames_dir=None, still=None,
+        hud: bool = True, simulation: Simulation | None = None) -> RunResult:
+    """Simulate `scene`, render every frame offscreen and stream it to `video` (MP4), write `metrics` (JSON).
+
+    Frames are taken at t = k / fps for k = 0 .. round(seconds * fps) - 1, whatever the substep.
+    `still=T` renders one PNG at simulated time T (to `video`'s path with .png, or `still_path`) instead.
+    Ctrl-C or SIGTERM stop the run with status "interrupted", an unstable run with "unstable"; either
+    way the video is closed (playable) and the metrics are written.
+
+    >>> import sandbox as sb
+    >>> scene = sb.load_scene("wall_impact").build(sb.SceneParams(elements=256))
+    >>> result = sb.run(scene, video=None, metrics=None, seconds=0.1, progress=False)
+    >>> result.status
+    'ok'
+    """
+    from .render.draw import SceneDrawer
+    from .render.hud import draw_hud
+    from .render.renderer import Renderer
+
+    seconds = scene.duration if seconds is None else seconds
+    if not (isinstance(seconds, (int, float)) and 0 < seconds <= 3600):
+        raise ValueError(f"seconds must be in (0, 3600], got {seconds!r}")
+    if not (isinstance(fps, int) and 1 <= fps <= 240):
+        raise ValueError(f"fps must be an integer in [1, 240], got {fps!r}")
+    width, height = size
+    wall_start = time.perf_counter()
+    sim = simulation or Simulation(scene, arch=arch)
+    drawer = SceneDrawer(sim, color=color)
+    renderer = Renderer(width, height)
+    view = drawer.view(width, height)
+
+    def picture():
+        snap = sim.snapshot()
+        image = renderer.render(drawer.frame(snap), view)
+        if hud:
+            lines = [f"{scene.name}", f"t = {sim.time:6.3f} s", f"elements {sim.model.tet_count}",
+                     f"fragments {len(sim.model.bodies)}   debris 0"]
+            draw_hud(image, lines, stress_range=drawer.stress_range if color == "stress" else None)
+        return image
+
+    if still is not None:
+        if not (isinstance(still, (int, float)) and 0 <= still <= 3600):
+            raise ValueError(f"still must be a time in [0, 3600] s, got {still!r}")
+        path = Path(still_path(video, scene))
+        status = "ok"
+        try:
+            sim.advance(still)
+        except SimulationUnstable as exc:
+            print(f"sandbox: {exc}", file=sys.stderr)
+            status = "unstable"
+        write_png(path, picture())
+        result = summary(sim, status=status, wall_seconds=time.perf_counter() - wall_start, timeline=[],
+                         duration=seconds)
+        _write_json(metrics, result)
+        return RunResult(result, still=path, metrics_path=_path(metrics), frames=1, simulation=sim)
+
+    frame_count = max(1, round(seconds * fps))
+    frames_dir = Path(frames_dir) if frames_dir is not None else None
+    if frames_dir is not None:
+        frames_dir.mkdir(parents=True, exist_ok=True)
+    timeline, status, written = [], "ok", 0
+    writer = None
+    timing = {"simulate_s": 0.0, "rasterize_s": 0.0, "shade_s": 0.0, "encode_s": 0.0}
+    bar = None
+    if progress:
+        from tqdm import tqdm
+
+        bar = tqdm(total=frame_count, unit="frame", desc=scene.name, dynamic_ncols=True)
+    try:
+        with _sigterm_as_interrupt():
+            if video is not None:
+                from .render.video import VideoWriter
+
+                writer = VideoWriter(video, fps, (width, height))
+            for k in range(frame_count):
+                t_frame = k / fps
+                t0 = time.perf_counter()
+                sim.advance(max(0.0, t_frame - sim.time))
+                t1 = time.perf_counter()
+                image = picture()
+                t2 = time.perf_counter()
+                if writer is not None:
+                    writer.write(image)
+                if frames_dir is not None:
+                    write_png(frames_dir / f"frame_{k:05d}.png", image)
+                t3 = time.perf_counter()
+                timing["simulate_s"] += t1 - t0
+                timing["rasterize_s"] += renderer.timing["rasterize_ms"] / 1e3
+                timing["shade_s"] += renderer.timing["shade_ms"] / 1e3
+                timing["encode_s"] += t3 - t2
+                written += 1
+                e = sim.metrics()["energy"]
+                timeline.append({"t": sim.time, "fragments": len(sim.model.bodies), "debris_particles": 0,
+                                 "kinetic": e["kinetic"], "elastic": e["elastic"], "broken_faces": 0})
+                if bar is not None:
+                    bar.set_postfix_str(f"t={sim.time:.3f}s")
+                    bar.update(1)
+    except KeyboardInterrupt:
+        status = "interrupted"
+    except SimulationUnstable as exc:
+        status = "unstable"
+        print(f"\nsandbox: {exc}", file=sys.stderr)
+    finally:
+        if writer is not None:
+            writer.close()
+        if bar is not None:
+            bar.close()
+    result = summary(sim, status=status, wall_seconds=time.perf_counter() - wall_start, timeline=timeline,
+                     duration=seconds)
+    result["frames"] = written
+    result["fps"] = fps
+    result["size"] = [width, height]
+    result["video_codec"] = writer.codec if writer is not None else None
+    result["timing"] = timing
+    _write_json(metrics, result)
+    return RunResult(result, video=_path(video), metrics_path=_path(metrics), frames=written, simulation=sim)
+
+
+def still_path(video, scene) -> Path:
+    if video is None:
+        return Path("recordings") / f"{scene.name}.png"
+    return Path(video).with_suffix(".png")
+
+
+def write_png(path, image: np.ndarray) -> None:
+    import cv2
+
+    path = Path(path)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    if not cv2.imwrite(str(path), image[:, :, ::-1]):
+        raise RuntimeError(f"could not write {path}")
+
+
+def _path(p):
+    return None if p is None else Path(p)
+
+
+def _write_json(path, data: dict) -> None:
+    if path is None:
+        return
+    path = Path(path)
+    path.parent.mkdir(parents=True, exist_ok=True)
+
+    def clean(o):
+        if isinstance(o, float) and not math.isfinite(o):
+            return None
+        if isinstance(o, dict):
+            return {k: clean(v) for k, v in o.items()}
+        if isinstance(o, (list, tuple)):
+            return [clean(v) for v in o]
+        if isinstance(o, np.generic):
+            return clean(o.item())
+        return o
+
+    path.write_text(json.dumps(clean(data), indent=2))
+
+
+def render_command(args) -> int:
+    """`sandbox render`: load the scene, run it, print where the outputs went."""
+    from .cli import BadInput
+    from .scene import SceneParams
+    from .scenes import load_scene
+
+    try:
+        module = load_scene(args.scene)
+    except ValueError as exc:
+        raise BadInput(str(exc)) from None
+    elements = args.elements or getattr(module, "DEFAULT_ELEMENTS", 4096)
+    try:
+        params = SceneParams(elements=elements, seed=args.seed)
+        scene = module.build(params)
+    except ValueError as exc:
+        raise BadInput(f"scene {args.scene}: {exc}") from None
+    out = Path(args.out) if args.out else Path("recordings") / f"{scene.name}.mp4"
+    if out.suffix.lower() != ".mp4" and args.still is None:
+        raise BadInput(f"--out must end in .mp4, got {str(out)!r}")
+    if args.still is not None and args.still < 0:
+        raise BadInput(f"--still must be a time >= 0 s, got {args.still}")
+    metrics_path = out.with_suffix(".json")
+    try:
+        result = run(scene, video=out, metrics=metrics_path, size=args.size, fps=args.fps, seconds=args.seconds,
+                     arch=args.arch, progress=True, color=args.color, frames_dir=args.frames, still=args.still,
+                     hud=not args.no_hud)
+    except ValueError as exc:
+        raise BadInput(str(exc)) from None
+    if result.still is not None:
+        print(f"still:   {result.still}")
+    else:
+        print(f"video:   {result.video}  ({result.frames} frames, {result.metrics.get('video_codec')})")
+    print(f"metrics: {result.metrics_path}")
+    if result.status != "ok":
+        print(f"status:  {result.status}", file=sys.stderr)
+        return 1
+    if args.check:
+        check = getattr(module, "check", None)
+        if check is None:
+            print(f"scene {args.scene} defines no check(result)", file=sys.stderr)
+            return 1
+        try:
+            check(result)
+        except AssertionError as exc:
+            print(f"check failed: {exc}", file=sys.stderr)
+            return 1
+        print("check:   passed")
+    return 0
