@@ -16,10 +16,11 @@ from .materials import Material
 from .mesh import MeshError, TetMesh
 from .scene import LADDER, Body, Camera, Ground, Scene, SceneParams
 from .scenes import load_scene, scene_names
+from .run import RunResult, run
 from .simulation import Simulation, SimulationUnstable
 
 __all__ = [
-    "LADDER", "Body", "Camera", "Ground", "Material", "MeshError", "Scene", "SceneParams", "Simulation",
+    "LADDER", "Body", "RunResult", "run", "Camera", "Ground", "Material", "MeshError", "Scene", "SceneParams", "Simulation",
     "SimulationUnstable", "TetMesh", "load_scene", "materials", "scene_names", "shapes",
 ]
 __version__ = "0.1.0"

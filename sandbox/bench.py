@@ -53,7 +53,45 @@ def bench_step(elements: int, policy: str, arch: str, seconds: float = 1.0) -> d
     }
 
 
-def run(elements=DEFAULT_ELEMENTS, arch: str = "cpu", json_path=None, seconds: float = 1.0, echo=print) -> dict:
+def bench_render(elements: int = 16384, particles: int = 100_000, size=(1280, 720), frames: int = 3,
+                 arch: str = "cpu", seed: int = 0) -> dict:
+    """Milliseconds per frame for a body of `elements` tets plus `particles` spheres, by stage."""
+    import tempfile
+
+    import numpy as np
+
+    from .render.draw import SceneDrawer
+    from .render.renderer import Renderer
+    from .render.video import VideoWriter
+    from .simulation import Simulation
+
+    sim = Simulation(_wall_scene(elements), arch=arch)
+    drawer = SceneDrawer(sim)
+    width, height = size
+    renderer = Renderer(width, height)
+    view = drawer.view(width, height)
+    rng = np.random.default_rng(seed)
+    frame = drawer.frame(sim.snapshot())
+    frame.sphere_center = rng.uniform([-1.5, -1.5, 0.0], [1.5, -0.3, 1.0], size=(particles, 3))
+    frame.sphere_radius = rng.uniform(0.004, 0.02, size=particles)
+    frame.sphere_color = np.tile([0.5, 0.48, 0.45], (particles, 1))
+    renderer.render(frame, view)   # compile
+    raster = shade = encode = 0.0
+    with tempfile.TemporaryDirectory() as tmp, VideoWriter(Path(tmp) / "bench.mp4", 30, size) as writer:
+        for _ in range(frames):
+            image = renderer.render(frame, view)
+            raster += renderer.timing["rasterize_ms"]
+            shade += renderer.timing["shade_ms"]
+            t = time.perf_counter()
+            writer.write(image)
+            encode += 1e3 * (time.perf_counter() - t)
+    return {"elements": sim.model.tet_count, "triangles": len(frame.corners), "particles": particles,
+            "size": list(size), "rasterize_ms": raster / frames, "shade_ms": shade / frames,
+            "encode_ms": encode / frames, "total_ms": (raster + shade + encode) / frames}
+
+
+def run(elements=DEFAULT_ELEMENTS, arch: str = "cpu", json_path=None, seconds: float = 1.0, echo=print,
+        render: bool = True) -> dict:
     from . import runtime
 
     rt = runtime.ensure(arch)
@@ -76,6 +114,12 @@ def run(elements=DEFAULT_ELEMENTS, arch: str = "cpu", json_path=None, seconds: f
                     "python": platform.python_version()},
         "results": results,
     }
+    if render:
+        r = bench_render(arch=arch)
+        report["render"] = r
+        echo(f"render {r['size'][0]}x{r['size'][1]}, {r['elements']} tets ({r['triangles']} triangles) + "
+             f"{r['particles']} particles: rasterize {r['rasterize_ms']:.1f} ms, shade {r['shade_ms']:.1f} ms, "
+             f"encode {r['encode_ms']:.1f} ms, total {r['total_ms']:.1f} ms/frame")
     if json_path is not None:
         path = Path(json_path)
         path.parent.mkdir(parents=True, exist_ok=True)

@@ -1,6 +1,6 @@
 """Explicit symplectic Euler stepper: thin launchers of the kernels in kernels.py.
 
-Policy by mesh size (measured, DESIGN.md section 9): small meshes run several whole substeps in one
+Policy by mesh size (measured by `sandbox bench`): meshes below SERIAL_BELOW run many whole substeps in one
 serial kernel launch (launch and thread-pool wake-up cost dominate); large meshes run two parallel
 kernels per substep.
 """
@@ -11,7 +11,7 @@ import numpy as np
 from . import kernels
 from .state import DeviceArrays
 
-SERIAL_BELOW = 3000        # tets; below this the fused serial kernel is faster on a 2-core CPU (bench)
+SERIAL_BELOW = 40000       # tets; below this one fused serial launch beats two parallel ones (sandbox bench)
 SERIAL_CHUNK = 256         # substeps per serial launch, so Ctrl-C is seen between launches
 STEP_ITERATIONS = 8        # most Newton iterations of the rotation per substep (warm-started: one or two)
 EXACT_ITERATIONS = 64      # for stress, energy and force read-outs: converged rotation

@@ -1,0 +1,79 @@
+"""The command line as a user runs it: bad input exits 2 with a named reason, Ctrl-C keeps the video."""
+import json
+import os
+import signal
+import subprocess
+import sys
+import time
+
+import pytest
+
+from sandbox.cli import main
+
+
+@pytest.mark.parametrize("argv, named", [
+    (["render", "--size", "12x"], "--size"),
+    (["render", "--seconds", "-1"], "--seconds"),
+    (["render", "no_such_scene"], "no_such_scene"),
+    (["render", "--fps", "0"], "--fps"),
+    (["render", "--color", "pink"], "--color"),
+    (["render", "--out", "recordings/x.avi"], "--out"),
+    (["bench", "--elements", "10,abc"], "--elements"),
+    (["frobnicate"], "frobnicate"),
+])
+def test_bad_input_exits_2_naming_it(argv, named, capsys):
+    assert main(argv) == 2
+    err = capsys.readouterr().err.strip()
+    assert named in err and len(err.splitlines()) == 1
+
+
+def test_scenes_lists_names_with_descriptions(capsys):
+    assert main(["scenes"]) == 0
+    lines = capsys.readouterr().out.splitlines()
+    wall = [line for line in lines if line.startswith("wall_impact")]
+    assert wall and "concrete wall" in wall[0]
+
+
+def test_bench_writes_json(tmp_path, capsys):
+    out = tmp_path / "bench.json"
+    assert main(["bench", "--elements", "64", "--seconds", "0.05", "--json", str(out), "--no-render"]) == 0
+    data = json.loads(out.read_text())
+    policies = {r["policy"] for r in data["results"]}
+    assert policies == {"serial", "parallel"}
+    assert all(r["million_element_steps_per_s"] > 0 and r["dt"] > 0 for r in data["results"])
+    assert "M el-steps/s" in capsys.readouterr().out
+
+
+def test_render_still_writes_png_and_json(tmp_path, capsys):
+    out = tmp_path / "wall.mp4"
+    code = main(["render", "--elements", "64", "--still", "0.05", "--size", "64x48", "--out", str(out), "--check"])
+    assert code == 0
+    assert (tmp_path / "wall.png").stat().st_size > 0
+    assert json.loads((tmp_path / "wall.json").read_text())["status"] == "ok"
+    assert not out.exists()
+
+
+def test_sigint_leaves_a_playable_video_and_interrupted_json(tmp_path):
+    import cv2
+
+    out = tmp_path / "long.mp4"
+    frames = tmp_path / "frames"
+    proc = subprocess.Popen(
+        [sys.executable, "-m", "sandbox", "render", "wall_impact", "--elements", "64", "--seconds", "30",
+         "--size", "64x48", "--fps", "30", "--out", str(out), "--frames", str(frames)],
+        stdout=subprocess.PIPE, stderr=subprocess.PIPE, env=dict(os.environ, PYTHONUNBUFFERED="1"))
+    deadline = time.time() + 120
+    while time.time() < deadline and len(list(frames.glob("*.png"))) < 4:
+        time.sleep(0.2)
+        assert proc.poll() is None, proc.stderr.read().decode()
+    proc.send_signal(signal.SIGINT)
+    proc.communicate(timeout=60)
+    assert proc.returncode == 1
+    data = json.loads(out.with_suffix(".json").read_text())
+    assert data["status"] == "interrupted"
+    assert 4 <= data["frames"] < 900
+    cap = cv2.VideoCapture(str(out))
+    count = 0
+    while cap.read()[0]:
+        count += 1
+    assert count == data["frames"]

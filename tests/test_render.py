@@ -1,0 +1,171 @@
+"""Renderer: occlusion, shadows, crack colours, a fuzzy golden image, and the video file."""
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+import sandbox as sb
+from sandbox.render.camera import View
+from sandbox.render.renderer import Frame, Renderer
+from sandbox.render.surface import Surface, srgb_to_linear
+
+GOLDEN = Path(__file__).parent / "golden"
+W, H = 160, 90
+
+
+def box_triangles(center, size):
+    mesh = sb.TetMesh(*_box(center, size))
+    s = Surface(mesh.tets)
+    corners = s.corners(mesh.vertices)
+    return corners, s.corner_normals(corners)
+
+
+def _box(center, size):
+    from sandbox.mesh.generate import box_mesh
+
+    m = box_mesh(sb.shapes.Box(size=size, center=center), 6)
+    return m.vertices, m.tets
+
+
+def frame(tris=None, spheres=(), ground=0.0, tri_color=(0.8, 0.1, 0.1), sphere_color=(0.1, 0.1, 0.8)):
+    corners, normals = tris if tris is not None else (np.zeros((0, 3, 3)), np.zeros((0, 3, 3)))
+    c = np.array([s[0] for s in spheres]).reshape(-1, 3)
+    r = np.array([s[1] for s in spheres], dtype=float)
+    return Frame(corners=corners, corner_normals=normals, face_color=np.tile(tri_color, (len(corners), 1)),
+                 sphere_center=c, sphere_radius=r, sphere_color=np.tile(sphere_color, (len(c), 1)),
+                 ground_height=ground)
+
+
+VIEW = View.look_at(eye=(0, -5, 1.0), target=(0, 0, 1.0), fov=40, aspect=W / H)
+
+
+def centre_pixel(image):
+    return image[H // 2 - 2:H // 2 + 3, W // 2 - 2:W // 2 + 3].reshape(-1, 3).mean(axis=0)
+
+
+def test_sphere_in_front_of_box_occludes_it(cpu):
+    img = Renderer(W, H).render(frame(box_triangles((0, 1, 1), (1, 0.5, 1)), [((0, -0.5, 1.0), 0.3)]), VIEW)
+    r, g, b = centre_pixel(img)
+    assert b > 2 * r    # blue sphere seen, red box hidden behind it
+
+
+def test_box_in_front_of_sphere_occludes_it(cpu):
+    img = Renderer(W, H).render(frame(box_triangles((0, -0.5, 1), (1, 0.5, 1)), [((0, 1.0, 1.0), 0.3)]), VIEW)
+    r, g, b = centre_pixel(img)
+    assert r > 2 * b
+
+
+def test_sphere_intersecting_a_box_is_clipped_per_pixel(cpu):
+    """True spheres: a ball half sunk into the box front shows its cap only, per-pixel depth."""
+    img = Renderer(W, H).render(frame(box_triangles((0, 0.5, 1), (2, 1, 1.6)), [((0, 0.0, 1.0), 0.3)]), VIEW)
+    centre = centre_pixel(img)
+    assert centre[2] > 2 * centre[0]                        # the cap pokes out in the middle
+    edge = img[H // 2, W // 2 + 9]                          # near the silhouette the box wins
+    assert edge[0] > edge[2]
+
+
+def luminance(px):
+    return float(np.asarray(px, dtype=float) @ [0.2126, 0.7152, 0.0722])
+
+
+def test_ground_under_a_lit_body_is_darker(cpu):
+    from sandbox.render.renderer import LIGHT_DIR
+
+    center = np.array([0.0, 0.0, 1.2])
+    img = Renderer(W, H).render(frame(None, [(tuple(center), 0.4)]), VIEW)
+    # Where the light ray through the ball's centre meets the ground, and a point beside it.
+    shadow_point = center - LIGHT_DIR * (center[2] / LIGHT_DIR[2])
+    lit_point = shadow_point + np.array([1.2, 0.0, 0.0])
+    (sx, sy, _), (lx, ly, _) = VIEW.project(np.array([shadow_point, lit_point]))
+    dark = img[int(sy * H), int(sx * W)]
+    lit = img[int(ly * H), int(lx * W)]
+    assert luminance(dark) < 0.75 * luminance(lit)
+
+
+def test_crack_faces_get_the_interior_colour(cpu):
+    """Splitting a mesh exposes faces that were interior at rest: they are drawn as crack faces."""
+    from sandbox.render.draw import SceneDrawer
+
+    scene = sb.Scene(name="crack", duration=1.0, gravity=(0, 0, 0))
+    scene.add_body(sb.shapes.Box(size=(1, 1, 1), center=(0, 0, 1)), material=sb.materials.CONCRETE, elements=64)
+    sim = sb.Simulation(scene)
+    drawer = SceneDrawer(sim)
+    snap = sim.snapshot()
+    assert not drawer.surface.crack.any()
+    before = drawer.frame(snap).face_color
+    # Remove the tets of the front half (y < 0): the mid-plane faces become boundary: crack faces.
+    centroid = snap["vertex_pos"][snap["tets"]].mean(axis=1)
+    snap = dict(snap, tets=snap["tets"][centroid[:, 1] > 0], tet_body=snap["tet_body"][centroid[:, 1] > 0])
+    after = drawer.frame(snap)
+    crack = drawer.surface.crack
+    assert crack.any() and not crack.all()
+    interior = srgb_to_linear(sb.materials.CONCRETE.interior_color)
+    assert np.allclose(after.face_color[crack], interior)
+    assert not np.allclose(before[0], interior)
+    # And they show: the camera looks at the cut from the front.
+    view = View.look_at(eye=(0, -4, 1.0), target=(0, 0, 1.0), fov=30, aspect=W / H)
+    img = Renderer(W, H).render(after, view)
+    outer = Renderer(W, H).render(drawer.frame(sim.snapshot()), view)
+    assert np.abs(centre_pixel(img) - centre_pixel(outer)).max() > 20
+
+
+def fuzzy_difference(a, b):
+    import cv2
+
+    a = cv2.GaussianBlur(a.astype(np.float32), (5, 5), 1.5)
+    b = cv2.GaussianBlur(b.astype(np.float32), (5, 5), 1.5)
+    return np.abs(a - b).mean(), np.percentile(np.abs(a - b), 99)
+
+
+def test_golden_image(cpu, tmp_path):
+    import cv2
+
+    scene = sb.Scene(name="golden", duration=1.0)
+    scene.add_ground()
+    scene.add_body(sb.shapes.Box(size=(1.0, 0.3, 0.8), center=(0, 0.3, 0.4)), material=sb.materials.CONCRETE,
+                   elements=256)
+    scene.add_body(sb.shapes.Sphere(radius=0.3, center=(-0.5, -0.5, 0.6)), material=sb.materials.JELLY,
+                   elements=256)
+    scene.add_camera(eye=(2.0, -3.0, 1.6), target=(0, 0, 0.4), fov=40)
+    out = tmp_path / "golden.mp4"
+    result = sb.run(scene, video=out, still=0.0, size=(W, H), progress=False, hud=False)
+    image = cv2.imread(str(result.still))[:, :, ::-1]
+    golden_path = GOLDEN / "scene_160x90.png"
+    if not golden_path.exists():
+        pytest.fail(f"golden image missing: {golden_path} (copy {result.still} there after looking at it)")
+    golden = cv2.imread(str(golden_path))[:, :, ::-1]
+    mean, p99 = fuzzy_difference(image, golden)
+    # Blurred difference: rounding and rasterization order differ across platforms by a level or two.
+    assert mean < 2.0 and p99 < 16.0, (mean, p99)
+    # The check can fail: a shifted camera gives a clearly different image.
+    assert fuzzy_difference(np.roll(image, 6, axis=1), golden)[0] > 2.0
+
+
+def test_video_has_exact_frames_size_and_h264(cpu, tmp_path):
+    import cv2
+    import imageio_ffmpeg
+
+    scene = sb.load_scene("wall_impact").build(sb.SceneParams(elements=64))
+    out = tmp_path / "clip.mp4"
+    result = sb.run(scene, video=out, metrics=tmp_path / "clip.json", size=(96, 64), fps=20, seconds=0.5,
+                    progress=False)
+    assert result.status == "ok" and result.frames == 10
+    cap = cv2.VideoCapture(str(out))
+    frames = []
+    while True:
+        ok, f = cap.read()
+        if not ok:
+            break
+        frames.append(f)
+    assert len(frames) == 10
+    assert frames[0].shape == (64, 96, 3)
+    assert all(f.std() > 5 for f in frames)           # not blank
+    reader = imageio_ffmpeg.read_frames(str(out))
+    meta = next(reader)
+    reader.close()
+    assert meta["codec"].startswith("h264")
+    import json
+
+    data = json.loads((tmp_path / "clip.json").read_text())
+    assert data["status"] == "ok" and len(data["timeline"]) == 10
+    assert [round(e["t"], 9) for e in data["timeline"]] == [round(k / 20, 9) for k in range(10)]
