@@ -139,3 +139,24 @@ def test_stiff_concrete_wall_is_stable(cpu):
     # No energy source but the initial kick (gravity's work on a pinned wall is tiny): bounded by it.
     assert m["energy"]["kinetic"] + m["energy"]["elastic"] < 1.2 * e0
     assert sim.model.tet_count == pytest.approx(16384, rel=0.15)
+
+
+def test_simulations_of_different_sizes_share_compiled_kernels(cpu):
+    """State lives in ndarrays: a resolution sweep compiles each kernel once, whatever the size."""
+    from sandbox.fem import kernels
+
+    for n in (64, 300, 1000, 3000):
+        sim = sb.Simulation(box_scene(elements=n))
+        sim.advance(2 * sim.dt)
+        sim.metrics()
+        del sim
+    for k in (kernels.step_serial, kernels.compute_stress_energy):
+        assert len(k._primal.compiled_kernels) == 1
+
+
+def test_unstable_run_stops_with_a_diagnosis(cpu):
+    scene = box_scene(size=(0.2, 0.2, 0.2), elements=64, material=sb.materials.STEEL, velocity=(0, 0, 1.0))
+    sim = sb.Simulation(scene)
+    sim.dt *= 30.0          # far past the CFL limit
+    with pytest.raises(sb.SimulationUnstable, match="unstable at t=.*body 'body0'.*smaller cfl"):
+        sim.advance(2000 * sim.dt)

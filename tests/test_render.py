@@ -169,3 +169,23 @@ def test_video_has_exact_frames_size_and_h264(cpu, tmp_path):
     data = json.loads((tmp_path / "clip.json").read_text())
     assert data["status"] == "ok" and len(data["timeline"]) == 10
     assert [round(e["t"], 9) for e in data["timeline"]] == [round(k / 20, 9) for k in range(10)]
+
+
+def test_unstable_run_keeps_its_frames(cpu, tmp_path):
+    import json
+
+    import cv2
+
+    scene = sb.load_scene("wall_impact").build(sb.SceneParams(elements=64))
+    sim = sb.Simulation(scene)
+    sim.dt *= 40.0          # past the CFL limit: it blows up after a few frames
+    result = sb.run(scene, video=tmp_path / "boom.mp4", metrics=tmp_path / "boom.json", size=(64, 48), fps=30,
+                    seconds=1.0, progress=False, simulation=sim)
+    data = json.loads((tmp_path / "boom.json").read_text())
+    assert result.status == "unstable" and data["status"] == "unstable"
+    assert 1 <= data["frames"] < 30
+    cap = cv2.VideoCapture(str(tmp_path / "boom.mp4"))
+    count = 0
+    while cap.read()[0]:
+        count += 1
+    assert count == data["frames"]
