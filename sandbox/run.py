@@ -51,17 +51,16 @@ def _sigterm_as_interrupt():
 def summary(sim: Simulation, *, status: str, wall_seconds: float, timeline: list, duration: float) -> dict:
     """The metrics JSON of DESIGN.md section 7, with the keys that exist so far."""
     m = sim.metrics()
-    masses = [float(sim.model.vertex_mass[b.vertex_start:b.vertex_stop].sum()) for b in sim.model.bodies]
-    total = float(sum(masses))
     return {
         "scene": m["scene"], "elements": m["elements"], "vertices": m["vertices"], "seed": m["seed"],
         "arch": m["arch"], "duration": duration, "simulated_time": sim.time, "dt": m["dt"], "steps": m["steps"],
-        "wall_seconds": wall_seconds, "status": status, "fragments": len(masses),
-        "largest_fragment_fraction": max(masses) / total, "broken_faces": 0, "crack_area": 0.0,
+        "wall_seconds": wall_seconds, "status": status, "fragments": m["fragments"],
+        "largest_fragment_fraction": m["largest_fragment_fraction"], "broken_faces": m["broken_faces"],
+        "crack_area": m["crack_area"], "first_fracture_time": m["first_fracture_time"],
         "debris_particles": 0, "debris_mass": 0.0, "dust_mass": 0.0,
         "total_mass": m["total_mass"], "mass_error": m["mass_error"], "energy": m["energy"],
         "linear_momentum": m["linear_momentum"], "angular_momentum": m["angular_momentum"],
-        "fragment_masses": sorted(masses, reverse=True), "min_tet_quality": m["min_tet_quality"],
+        "fragment_masses": m["fragment_masses"], "min_tet_quality": m["min_tet_quality"],
         "timeline": timeline,
     }
 
@@ -103,7 +102,7 @@ def run(scene, *, video=None, metrics=None, size=(1280, 720), fps: int = 30, sec
         image = renderer.render(drawer.frame(snap), view)
         if hud:
             lines = [f"{scene.name}", f"t = {sim.time:6.3f} s", f"elements {sim.model.tet_count}",
-                     f"fragments {len(sim.model.bodies)}   debris 0"]
+                     f"fragments {int(sim.fracture.labels.max()) + 1}   debris 0"]
             draw_hud(image, lines, stress_range=drawer.stress_range if color == "stress" else None)
         return image
 
@@ -158,9 +157,10 @@ def run(scene, *, video=None, metrics=None, size=(1280, 720), fps: int = 30, sec
                 timing["shade_s"] += renderer.timing["shade_ms"] / 1e3
                 timing["encode_s"] += t3 - t2
                 written += 1
-                e = sim.metrics()["energy"]
-                timeline.append({"t": sim.time, "fragments": len(sim.model.bodies), "debris_particles": 0,
-                                 "kinetic": e["kinetic"], "elastic": e["elastic"], "broken_faces": 0})
+                m = sim.metrics()
+                timeline.append({"t": sim.time, "fragments": m["fragments"], "debris_particles": 0,
+                                 "kinetic": m["energy"]["kinetic"], "elastic": m["energy"]["elastic"],
+                                 "broken_faces": m["broken_faces"]})
                 if bar is not None:
                     bar.set_postfix_str(f"t={sim.time:.3f}s")
                     bar.update(1)

@@ -7,6 +7,7 @@ from typing import Callable
 
 import numpy as np
 
+from .fracture import Fracture
 from .materials import Material
 from .mesh.tetmesh import TetMesh
 from .shapes import Box, Cylinder, MeshFile, Sphere, TetFile, _vec3
@@ -43,6 +44,7 @@ class Body:
     velocity: tuple[float, float, float] = (0.0, 0.0, 0.0)           # [m/s]
     angular_velocity: tuple[float, float, float] = (0.0, 0.0, 0.0)   # [rad/s] about the centre of mass
     name: str | None = None
+    fracture: Fracture | None = field(default_factory=Fracture)        # None: unbreakable
 
     def __post_init__(self):
         if not isinstance(self.shape, SHAPES):
@@ -54,6 +56,8 @@ class Body:
         if self.elements is not None and (not isinstance(self.elements, (int, np.integer))
                                           or not 5 <= self.elements <= 2_000_000):
             raise ValueError(f"elements must be an integer in [5, 2000000], got {self.elements!r}")
+        if self.fracture is not None and not isinstance(self.fracture, Fracture):
+            raise ValueError(f"fracture must be a sandbox.Fracture or None, got {self.fracture!r}")
         if self.pinned is not None and not callable(self.pinned):
             raise ValueError(f"pinned must be a function of rest positions (N, 3) -> bool (N,), got {self.pinned!r}")
         object.__setattr__(self, "velocity", _vec3("velocity", self.velocity))
@@ -132,6 +136,7 @@ class Scene:
     ground: Ground | None = None
     camera: Camera | None = None
     description: str = ""
+    gravity_mode: str = "all"     # "all", or "detached": only fragments free of every pinned vertex fall
 
     def __post_init__(self):
         if not isinstance(self.name, str) or not self.name:
@@ -141,12 +146,16 @@ class Scene:
         self.gravity = _vec3("gravity", self.gravity)
         if not isinstance(self.seed, (int, np.integer)) or self.seed < 0:
             raise ValueError(f"seed must be an integer >= 0, got {self.seed!r}")
+        if self.gravity_mode not in ("all", "detached"):
+            raise ValueError(f"gravity_mode must be 'all' or 'detached', got {self.gravity_mode!r}")
 
     def add_body(self, shape, *, material: Material, elements: int | None, pinned=None,
-                 velocity=(0.0, 0.0, 0.0), angular_velocity=(0.0, 0.0, 0.0), name: str | None = None) -> Body:
-        """Add a deformable body; returns its (frozen) description."""
+                 velocity=(0.0, 0.0, 0.0), angular_velocity=(0.0, 0.0, 0.0), name: str | None = None,
+                 fracture: Fracture | None = Fracture()) -> Body:
+        """Add a deformable body; returns its (frozen) description. `fracture=None`: unbreakable."""
         body = Body(shape=shape, material=material, elements=elements, pinned=pinned, velocity=velocity,
-                    angular_velocity=angular_velocity, name=name or f"body{len(self.bodies)}")
+                    angular_velocity=angular_velocity, name=name or f"body{len(self.bodies)}",
+                    fracture=fracture)
         self.bodies.append(body)
         return body
 

@@ -37,11 +37,17 @@ class Simulation:
         self.runtime = runtime.ensure(arch, precision)
         from .fem.explicit import ExplicitStepper
         from .fem.state import DeviceArrays
+        from .fracture.process import Fracturing
 
         self.model = Model.build(scene)
         self.arrays = DeviceArrays(self.model)
         self.stepper = ExplicitStepper(self.arrays, gravity=scene.gravity, ground=scene.ground,
-                                       policy=policy, is_gpu=self.runtime.is_gpu)
+                                       policy=policy, is_gpu=self.runtime.is_gpu,
+                                       check_every=self.model.check_every)
+        self.fracture = Fracturing(self.model, self.arrays, scene)
+        self.fracture.serial = self.stepper.policy == "serial"
+        if self.fracture.gravity_mode_active:
+            self.arrays.set_gravity_scale(self.fracture.gravity_scale)
         self.dt = self.model.stable_dt(cfl)
         self.time = 0.0
         self.steps = 0
@@ -56,10 +62,22 @@ class Simulation:
         if seconds == 0:
             return
         substeps = max(1, math.ceil(seconds / self.dt - 1e-9))
-        self.stepper.step(seconds / substeps, substeps)
-        self.time += seconds
-        self.steps += substeps
+        h = seconds / substeps
+        start = self.time
+        done = 0
+        while done < substeps:
+            done += self._step(h, substeps - done)
+            self.time = start + done * h
+        self.time = start + seconds
         self._check_stable()
+
+    def _step(self, h: float, substeps: int) -> int:
+        """Up to `substeps` substeps; a fracture pass when the screen flag went up. Returns substeps done."""
+        done, flagged = self.stepper.step(h, substeps)
+        self.steps += done
+        if flagged and self.arrays.screening:
+            self.fracture.process(self.time + done * h)   # its kernel lowers the flag
+        return done
 
     def settle(self, max_seconds: float = 5.0, tolerance: float = 1e-10, chunk: int = 10) -> float:
         """Static equilibrium by dynamic relaxation with kinetic damping (Cundall 1976).
@@ -69,11 +87,10 @@ class Simulation:
         """
         previous, spent = 0.0, 0.0
         while spent < max_seconds:
-            self.stepper.step(self.dt, chunk)
-            spent += chunk * self.dt
+            spent += self._step(self.dt, chunk) * self.dt
             kinetic = self._kinetic()
             if kinetic < previous:
-                self.arrays.set_velocities(np.zeros((self.model.vertex_count, 3)))
+                self.arrays.set_velocities(np.zeros((self.arrays.vertex_count, 3)))
                 elastic = float(self.stepper.stress_energy()[1].sum())
                 if kinetic <= tolerance * max(elastic, 1e-300):
                     break
@@ -84,7 +101,7 @@ class Simulation:
 
     def _kinetic(self) -> float:
         v = self.arrays.velocities()
-        return float(0.5 * np.sum(self.model.vertex_mass * np.sum(v * v, axis=1)))
+        return float(0.5 * np.sum(self.fracture.mass * np.sum(v * v, axis=1)))
 
     def _check_stable(self) -> None:
         x, v = self.arrays.positions(), self.arrays.velocities()
@@ -92,7 +109,8 @@ class Simulation:
         bad = ~np.isfinite(speed) | ~np.all(np.isfinite(x), axis=1) | (speed > self._speed_limit)
         if bad.any():
             i = int(np.flatnonzero(bad)[0])
-            body = next(b for b in self.model.bodies if b.vertex_start <= i < b.vertex_stop)
+            rest = self.fracture.origin[i]
+            body = next(b for b in self.model.bodies if b.vertex_start <= rest < b.vertex_stop)
             raise SimulationUnstable(
                 f"unstable at t={self.time:.6g} s: vertex {i} of body {body.name!r} ({body.material.name}) "
                 f"reached speed {speed[i]:.3g} m/s (limit {self._speed_limit:.3g}); dt={self.dt:.3g} s, "
@@ -102,15 +120,17 @@ class Simulation:
     def snapshot(self) -> dict[str, np.ndarray]:
         """Numpy copies of the state (see DESIGN.md section 5)."""
         stress, _ = self.stepper.stress_energy()
+        fr = self.fracture
         return {
             "time": self.time,
             "vertex_pos": self.arrays.positions(),
             "vertex_vel": self.arrays.velocities(),
-            "vertex_mass": self.model.vertex_mass.copy(),
-            "tets": self.model.tets.copy(),
+            "vertex_mass": fr.mass.copy(),
+            "vertex_origin": fr.origin.copy(),
+            "tets": fr.tets.copy(),
             "tet_body": self.model.tet_body.copy(),
             "tet_stress": stress,
-            "fragment_id": np.zeros(self.model.tet_count, dtype=np.int32),
+            "fragment_id": fr.labels.copy(),
             "particle_pos": np.zeros((0, 3)),
             "particle_vel": np.zeros((0, 3)),
             "particle_radius": np.zeros(0),
@@ -120,8 +140,10 @@ class Simulation:
 
     def metrics(self) -> dict:
         """Summary numbers of the current state: counts, energies [J], momenta, mass [kg]."""
-        x, v, m = self.arrays.positions(), self.arrays.velocities(), self.model.vertex_mass
+        fr = self.fracture
+        x, v, m = self.arrays.positions(), self.arrays.velocities(), fr.mass
         _, energy = self.stepper.stress_energy()
+        fragment_masses = np.bincount(fr.labels, weights=self.model.tet_mass)
         g = np.array(self.scene.gravity)
         total_mass = float(m.sum())
         expected = self.model.total_mass
@@ -134,7 +156,12 @@ class Simulation:
             "time": self.time,
             "dt": self.dt,
             "steps": self.steps,
-            "fragments": len(self.model.bodies),
+            "fragments": len(fragment_masses),
+            "largest_fragment_fraction": float(fragment_masses.max() / fragment_masses.sum()),
+            "fragment_masses": sorted(fragment_masses.tolist(), reverse=True),
+            "broken_faces": fr.broken_faces,
+            "crack_area": fr.crack_area,
+            "first_fracture_time": fr.first_fracture_time,
             "total_mass": total_mass,
             "mass_error": abs(total_mass - expected) / expected,
             "energy": {

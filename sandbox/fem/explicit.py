@@ -19,7 +19,8 @@ POLICIES = ("auto", "serial", "parallel")
 
 
 class ExplicitStepper:
-    def __init__(self, arrays: DeviceArrays, *, gravity, ground, policy: str = "auto", is_gpu: bool = False):
+    def __init__(self, arrays: DeviceArrays, *, gravity, ground, policy: str = "auto", is_gpu: bool = False,
+                 check_every: int = 1):
         if policy not in POLICIES:
             raise ValueError(f"policy must be one of {', '.join(POLICIES)}, got {policy!r}")
         if policy == "auto":
@@ -28,6 +29,7 @@ class ExplicitStepper:
         self.a = arrays
         self.gravity = np.asarray(gravity, dtype=np.float64)
         self.ground = ground
+        self.check_every = int(check_every)
 
     def _ground_args(self):
         g = self.ground
@@ -35,32 +37,40 @@ class ExplicitStepper:
             return 0.0, 0.0, 0.0, 0
         return float(g.height), float(g.friction), float(g.restitution), 1
 
-    def step(self, dt: float, substeps: int) -> None:
-        """Advance `substeps` substeps of `dt` seconds each."""
+    def step(self, dt: float, substeps: int) -> tuple[int, bool]:
+        """Advance up to `substeps` substeps of `dt` seconds. Returns how many were done (fewer when the
+        fracture screen raised its flag, checked every `check_every` substeps) and whether it is up."""
         a = self.a
         gh, gf, gr, has = self._ground_args()
         gravity = kernels.vec3(*self.gravity)
+        done = 0
         if self.policy == "serial":
-            done = 0
             while done < substeps:
                 n = min(SERIAL_CHUNK, substeps - done)
-                kernels.step_serial(n, a.tet_count, a.vertex_count, dt, gravity, gh, gf, gr, has,
-                                    a.x, a.v, a.tet, a.Dm_inv, a.rest_volume, a.lame, a.beta, a.rotation,
-                                    STEP_ITERATIONS, a.mass,
-                                    a.pinned, a.adj_offset, a.adj_corner, a.corner_force)
-                done += n
-            return
-        for _ in range(substeps):
+                k = kernels.step_serial(n, self.check_every, a.tet_count, a.vertex_count, dt, gravity, gh, gf, gr,
+                                        has, a.x, a.v, a.tet, a.Dm_inv, a.rest_volume, a.lame, a.beta, a.rotation,
+                                        STEP_ITERATIONS, a.mass, a.gravity_scale, a.pinned, a.adj_offset,
+                                        a.adj_corner, a.corner_force, a.screen, a.flag)
+                done += abs(k)
+                if k < 0:
+                    return done, True
+            return done, False
+        while done < substeps:
             kernels.compute_corner_forces(a.tet_count, a.x, a.v, a.tet, a.Dm_inv, a.rest_volume, a.lame,
-                                          a.beta, a.rotation, STEP_ITERATIONS, a.corner_force)
+                                          a.beta, a.rotation, STEP_ITERATIONS, a.corner_force, a.screen, a.flag)
             kernels.integrate_vertices(a.vertex_count, dt, gravity, gh, gf, gr, has, a.x, a.v, a.mass,
-                                       a.pinned, a.adj_offset, a.adj_corner, a.corner_force)
+                                       a.gravity_scale, a.pinned, a.adj_offset, a.adj_corner, a.corner_force)
+            done += 1
+            if a.screening and done % self.check_every == 0 and a.flag_raised():
+                return done, True
+        return done, False
 
     def corner_forces(self) -> np.ndarray:
         """Elastic + damping forces per tet corner [N], (E, 4, 3), at the current state."""
         a = self.a
         kernels.compute_corner_forces(a.tet_count, a.x, a.v, a.tet, a.Dm_inv, a.rest_volume, a.lame,
-                                      a.beta, a.rotation, EXACT_ITERATIONS, a.corner_force)
+                                      a.beta, a.rotation, EXACT_ITERATIONS, a.corner_force, a.no_screen,
+                                      a.scratch_flag)
         return a.corner_force.to_numpy().reshape(-1, 4, 3).astype(np.float64)
 
     def stress_energy(self) -> tuple[np.ndarray, np.ndarray]:

@@ -95,10 +95,22 @@ def local_stress(eps, lam, mu):
 
 
 @ti.func
+def fracture_bound(sigma):
+    """An upper bound of every criterion's equivalent stress from invariants, without eigenvalues:
+    s1 <= p + (2/3) q and s1 - s3 <= (2/sqrt 3) q with p the mean stress and q the von Mises stress."""
+    p = sigma.trace() / 3.0
+    dev = sigma - p * ti.Matrix.identity(float, 3)
+    q = ti.sqrt(1.5 * (dev * dev).sum())
+    return ti.abs(p) + 1.1547005383792517 * q
+
+
+@ti.func
 def tet_corner_forces(e, x: ti.template(), v: ti.template(), tet: ti.template(), Dm_inv: ti.template(),
                       rest_volume: ti.template(), lame: ti.template(), beta: ti.template(),
-                      rotation: ti.template(), iterations, corner_force: ti.template()):
-    """Elastic + Rayleigh stiffness-damping forces of tet e into its four corner slots."""
+                      rotation: ti.template(), iterations, corner_force: ti.template(),
+                      screen: ti.template(), flag: ti.template()):
+    """Elastic + Rayleigh stiffness-damping forces of tet e into its four corner slots; raises `flag`
+    when the stress may pass the fracture threshold `screen` of a node of the tet."""
     F = deformation(e, x, tet, Dm_inv)
     q = extract_rotation(F, rotation[e], iterations)
     rotation[e] = q
@@ -107,6 +119,8 @@ def tet_corner_forces(e, x: ti.template(), v: ti.template(), tet: ti.template(),
     S = R.transpose() @ F
     eps = 0.5 * (S + S.transpose()) - ti.Matrix.identity(float, 3)
     sigma = local_stress(eps, lam, mu)
+    if fracture_bound(sigma) >= screen[e]:
+        flag[0] = 1
     # Stiffness-proportional damping: beta times the stress of the corotated strain rate.
     Fdot = deformation(e, v, tet, Dm_inv)
     rate = R.transpose() @ Fdot
@@ -122,14 +136,15 @@ def tet_corner_forces(e, x: ti.template(), v: ti.template(), tet: ti.template(),
 
 @ti.func
 def vertex_update(i, dt, gravity, ground_height, ground_friction, ground_restitution, has_ground,
-                  x: ti.template(), v: ti.template(), mass: ti.template(), pinned: ti.template(),
+                  x: ti.template(), v: ti.template(), mass: ti.template(), gravity_scale: ti.template(),
+                  pinned: ti.template(),
                   adj_offset: ti.template(), adj_corner: ti.template(), corner_force: ti.template()):
     """Symplectic Euler for vertex i: gather corner forces (CSR), kick, drift, then ground contact."""
     if mass[i] > 0.0:
         f = vec3(0.0)
         for k in range(adj_offset[i], adj_offset[i + 1]):
             f += corner_force[adj_corner[k]]
-        vi = v[i] + dt * (f / mass[i] + gravity)
+        vi = v[i] + dt * (f / mass[i] + gravity_scale[i] * gravity)
         if pinned[i] != 0:
             vi = vec3(0.0)
         xi = x[i] + dt * vi
@@ -153,34 +168,48 @@ def vertex_update(i, dt, gravity, ground_height, ground_friction, ground_restitu
 
 @ti.kernel
 def compute_corner_forces(tet_count: ti.i32, x: V3, v: V3, tet: I4, Dm_inv: M3, rest_volume: F1,
-                          lame: L2, beta: F1, rotation: Q4, iterations: ti.i32, corner_force: V3):
+                          lame: L2, beta: F1, rotation: Q4, iterations: ti.i32, corner_force: V3,
+                          screen: F1, flag: I1):
     for e in range(tet_count):
-        tet_corner_forces(e, x, v, tet, Dm_inv, rest_volume, lame, beta, rotation, iterations, corner_force)
+        tet_corner_forces(e, x, v, tet, Dm_inv, rest_volume, lame, beta, rotation, iterations, corner_force,
+                          screen, flag)
 
 
 @ti.kernel
 def integrate_vertices(vertex_count: ti.i32, dt: float, gravity: vec3, ground_height: float,
                        ground_friction: float, ground_restitution: float, has_ground: ti.i32,
-                       x: V3, v: V3, mass: F1, pinned: I1, adj_offset: I1, adj_corner: I1, corner_force: V3):
+                       x: V3, v: V3, mass: F1, gravity_scale: F1, pinned: I1, adj_offset: I1, adj_corner: I1,
+                       corner_force: V3):
     for i in range(vertex_count):
         vertex_update(i, dt, gravity, ground_height, ground_friction, ground_restitution, has_ground,
-                      x, v, mass, pinned, adj_offset, adj_corner, corner_force)
+                      x, v, mass, gravity_scale, pinned, adj_offset, adj_corner, corner_force)
 
 
 @ti.kernel
-def step_serial(substeps: ti.i32, tet_count: ti.i32, vertex_count: ti.i32, dt: float, gravity: vec3,
-                ground_height: float, ground_friction: float, ground_restitution: float, has_ground: ti.i32,
-                x: V3, v: V3, tet: I4, Dm_inv: M3, rest_volume: F1,
-                lame: L2, beta: F1, rotation: Q4, iterations: ti.i32, mass: F1, pinned: I1,
-                adj_offset: I1, adj_corner: I1, corner_force: V3):
-    """Several whole substeps in one serial launch: small meshes are dominated by launch cost."""
-    ti.loop_config(serialize=True)
-    for _ in range(substeps):
+def step_serial(substeps: ti.i32, check_every: ti.i32, tet_count: ti.i32, vertex_count: ti.i32, dt: float,
+                gravity: vec3, ground_height: float, ground_friction: float, ground_restitution: float,
+                has_ground: ti.i32, x: V3, v: V3, tet: I4, Dm_inv: M3, rest_volume: F1, lame: L2, beta: F1,
+                rotation: Q4, iterations: ti.i32, mass: F1, gravity_scale: F1, pinned: I1, adj_offset: I1,
+                adj_corner: I1, corner_force: V3, screen: F1, flag: I1) -> ti.i32:
+    """Up to `substeps` whole substeps in one serial launch (small meshes are dominated by launch
+    cost). Clears `flag`, then stops early, after a multiple of `check_every` substeps, once it is
+    raised again. Returns the number of substeps done, negated when the flag is up."""
+    flag[0] = 0
+    done = 0
+    while done < substeps:
         for e in range(tet_count):
-            tet_corner_forces(e, x, v, tet, Dm_inv, rest_volume, lame, beta, rotation, iterations, corner_force)
+            tet_corner_forces(e, x, v, tet, Dm_inv, rest_volume, lame, beta, rotation, iterations, corner_force,
+                              screen, flag)
         for i in range(vertex_count):
             vertex_update(i, dt, gravity, ground_height, ground_friction, ground_restitution, has_ground,
-                          x, v, mass, pinned, adj_offset, adj_corner, corner_force)
+                          x, v, mass, gravity_scale, pinned, adj_offset, adj_corner, corner_force)
+        done += 1
+        if flag[0] != 0 and done % check_every == 0:
+            break
+    result = done
+    if flag[0] != 0:
+        result = -done
+    return result
 
 
 @ti.kernel

@@ -9,8 +9,14 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
+from ..fracture.criteria import Fracture, tet_strengths
 from ..mesh.generate import tetrahedralize
 from ..mesh.tetmesh import TET_FACES, TetMesh
+
+
+def lumped_mass(tets: np.ndarray, tet_mass: np.ndarray, vertex_count: int) -> np.ndarray:
+    """Each tet gives a quarter of its mass to each of its vertices [kg]."""
+    return np.bincount(tets.ravel(), weights=np.repeat(tet_mass / 4.0, 4), minlength=vertex_count)
 
 
 @dataclass
@@ -45,6 +51,13 @@ class Model:
     vertex_vel0: np.ndarray     # (V, 3) initial velocity [m/s]
     bodies: list[BodyInfo]
     vertex_capacity: int
+    tet_strength: np.ndarray    # (E,) critical equivalent stress [Pa], inf: unbreakable
+    vertex_criterion: np.ndarray  # (V,) Criterion value of the vertex's body
+    check_every: int            # substeps between fracture checks (smallest over bodies)
+
+    @property
+    def tet_mass(self) -> np.ndarray:
+        return self.tet_density * self.tet_rest_volume
 
     @property
     def tet_count(self) -> int:
@@ -91,16 +104,23 @@ class Model:
         volume = np.linalg.det(Dm) / 6.0
         face = p[:, TET_FACES]
         area = 0.5 * np.linalg.norm(np.cross(face[:, :, 1] - face[:, :, 0], face[:, :, 2] - face[:, :, 0]), axis=2)
-        # Lumped mass: each tet gives a quarter of rho W to each of its vertices.
-        mass = np.zeros(len(rest_pos))
-        np.add.at(mass, tets.ravel(), np.repeat(rho * volume / 4.0, 4))
+        mass = lumped_mass(tets, rho * volume, len(rest_pos))
+        strength = np.concatenate([
+            tet_strengths(body.fracture, body.material, volume[b.tet_start:b.tet_stop],
+                          np.random.default_rng([int(scene.seed), index]))
+            for index, (body, b) in enumerate(zip(scene.bodies, bodies))])
+        criterion = np.concatenate([
+            np.full(b.vertex_stop - b.vertex_start, (body.fracture or Fracture()).criterion.value, np.int32)
+            for body, b in zip(scene.bodies, bodies)])
+        checks = [body.fracture.check_every for body in scene.bodies if body.fracture is not None]
         return cls(
             rest_pos=rest_pos, tets=tets, tet_body=tet_body, tet_rest_volume=volume,
             tet_Dm_inv=np.linalg.inv(Dm), tet_lame=np.stack([lam, mu], axis=1), tet_density=rho,
             tet_beta=per_tet("damping"), tet_altitude=3.0 * volume / area.max(axis=1),
             tet_wave_speed=np.sqrt((lam + 2.0 * mu) / rho), vertex_mass=mass,
             vertex_pinned=np.concatenate(pinned), vertex_vel0=np.concatenate(vel), bodies=bodies,
-            vertex_capacity=4 * len(tets),
+            vertex_capacity=4 * len(tets), tet_strength=strength, vertex_criterion=criterion,
+            check_every=min(checks, default=1),
         )
 
     def stable_dt(self, cfl: float) -> float:

@@ -62,6 +62,14 @@ class DeviceArrays:
         offset, corner = vertex_corner_csr(model.tets, cap)
         self.adj_offset = _array(ti.i32, offset)
         self.adj_corner = _array(ti.i32, corner)
+        real = ti.f64 if fp is np.float64 else ti.f32
+        # Fracture screen: per-tet threshold of the invariant stress bound (inf: never), and its flag.
+        self.screen = _array(real, np.full(model.tet_count, np.inf, dtype=fp))
+        self.no_screen = _array(real, np.full(model.tet_count, np.inf, dtype=fp))
+        self.flag = _array(ti.i32, np.zeros(1, dtype=np.int32))
+        self.scratch_flag = _array(ti.i32, np.zeros(1, dtype=np.int32))
+        self.screening = False
+        self.gravity_scale = _array(real, np.ones(cap, dtype=fp))
         self.stress = ti.ndarray(dtype=mat3, shape=model.tet_count)
         self.energy = ti.ndarray(dtype=ti.f64 if fp is np.float64 else ti.f32, shape=model.tet_count)
 
@@ -70,6 +78,43 @@ class DeviceArrays:
 
     def velocities(self) -> np.ndarray:
         return self.v.to_numpy()[: self.vertex_count].astype(np.float64)
+
+    def set_screen(self, threshold: np.ndarray) -> None:
+        """Per-tet threshold of the fracture screen [Pa] (inf: the tet cannot trigger a check)."""
+        self.screen.from_numpy(threshold.astype(self.fp))
+        self.screening = bool((threshold < np.inf).any())
+
+    def clear_flag(self) -> None:
+        self.flag.from_numpy(np.zeros(1, dtype=np.int32))
+
+    def flag_raised(self) -> bool:
+        return bool(self.flag.to_numpy()[0])
+
+    def set_topology(self, tets: np.ndarray, vertex_count: int, mass: np.ndarray, pinned: np.ndarray,
+                     x: np.ndarray, v: np.ndarray, gravity_scale: np.ndarray) -> None:
+        """Upload a rewritten topology (same tet count, vertices appended) and its vertex data."""
+        cap = self.x.shape[0]
+        self.vertex_count = vertex_count
+        self.tet.from_numpy(tets.astype(np.int32))
+        offset, corner = vertex_corner_csr(tets, cap)
+        self.adj_offset.from_numpy(offset)
+        self.adj_corner.from_numpy(corner)
+
+        def padded(a, dtype):
+            full = np.zeros((cap,) + a.shape[1:], dtype=dtype)
+            full[: len(a)] = a
+            return full
+
+        self.mass.from_numpy(padded(mass, self.fp))
+        self.pinned.from_numpy(padded(pinned.astype(np.int32), np.int32))
+        self.x.from_numpy(padded(x, self.fp))
+        self.v.from_numpy(padded(v, self.fp))
+        self.gravity_scale.from_numpy(padded(gravity_scale, self.fp))
+
+    def set_gravity_scale(self, scale: np.ndarray) -> None:
+        full = np.ones(self.x.shape[0], dtype=self.fp)
+        full[: len(scale)] = scale
+        self.gravity_scale.from_numpy(full)
 
     def set_velocities(self, vel: np.ndarray) -> None:
         full = self.v.to_numpy()

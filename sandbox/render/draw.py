@@ -28,7 +28,7 @@ class SceneDrawer:
     def frame(self, snap: dict) -> Frame:
         tets = snap["tets"]
         if tets.shape != self._topology.shape or not np.array_equal(tets, self._topology):
-            self.surface.update(tets)
+            self.surface.update(tets, snap.get("vertex_origin"))
             self._topology = tets.copy()
         s = self.surface
         corners = s.corners(snap["vertex_pos"])

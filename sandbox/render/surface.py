@@ -37,9 +37,10 @@ class Surface:
         self.rest_keys = np.sort(face_keys(boundary_with_owner(rest_tets)[0]))
         self.update(rest_tets)
 
-    def update(self, tets: np.ndarray) -> None:
+    def update(self, tets: np.ndarray, origin: np.ndarray | None = None) -> None:
+        """Re-extract from `tets`; `origin` maps split vertices to the rest vertex they came from."""
         self.faces, self.face_tet = boundary_with_owner(tets)
-        keys = face_keys(self.faces)
+        keys = face_keys(self.faces if origin is None else origin[self.faces])
         pos = np.searchsorted(self.rest_keys, keys)
         pos = np.minimum(pos, len(self.rest_keys) - 1)
         self.crack = self.rest_keys[pos] != keys

@@ -1,0 +1,103 @@
+"""Fracture settings and per-element strengths (host side, numpy).
+
+Criteria (SEED.md section 4) reduce a node's stress to an equivalent stress compared with its strength:
+    RANKINE            s1                                    (largest principal stress)
+    TRESCA             s1 - s3                               (twice the largest shear stress)
+    VON_MISES          sqrt(((s1-s2)^2 + (s2-s3)^2 + (s3-s1)^2) / 2)
+    SEPARATION_TENSOR  largest eigenvalue of O'Brien & Hodgins' (1999) separation tensor over the
+                       node's effective area (lumped volume)^(2/3), so that it is a stress.
+"""
+from __future__ import annotations
+
+import enum
+import math
+from dataclasses import dataclass
+
+import numpy as np
+
+
+class Criterion(enum.Enum):
+    RANKINE = 0
+    TRESCA = 1
+    VON_MISES = 2
+    SEPARATION_TENSOR = 3
+
+
+class StrengthScaling(enum.Enum):
+    """NONE: the material's tensile strength at every resolution (the talk's experiment).
+    CRACK_BAND: sigma_c(h) = sqrt(2 E G_f / h) per element size h, so the energy per crack area
+    does not depend on the mesh (Bazant & Oh 1983, in the LEFM form of the issue)."""
+
+    NONE = "none"
+    CRACK_BAND = "crack_band"
+
+
+@dataclass(frozen=True, kw_only=True)
+class Fracture:
+    """How a body breaks.
+
+    criterion: which equivalent stress is compared with the strength.
+    scaling: StrengthScaling.NONE or CRACK_BAND.
+    direction_jitter: the crack normal is tilted by up to this many degrees, in [0, 90] (seeded).
+    strength_spread: coefficient of variation of a per-tet Weibull strength, in [0, 1) (0: uniform).
+    check_every: substeps between fracture checks, >= 1.
+    """
+
+    criterion: Criterion = Criterion.RANKINE
+    scaling: StrengthScaling = StrengthScaling.NONE
+    direction_jitter: float = 0.0
+    strength_spread: float = 0.0
+    check_every: int = 1
+
+    def __post_init__(self):
+        if not isinstance(self.criterion, Criterion):
+            raise ValueError(f"criterion must be a sandbox.Criterion, got {self.criterion!r}")
+        if not isinstance(self.scaling, StrengthScaling):
+            raise ValueError(f"scaling must be a sandbox.StrengthScaling, got {self.scaling!r}")
+        if not (isinstance(self.direction_jitter, (int, float)) and 0.0 <= self.direction_jitter <= 90.0):
+            raise ValueError(f"direction_jitter must be in [0, 90] degrees, got {self.direction_jitter!r}")
+        if not (isinstance(self.strength_spread, (int, float)) and 0.0 <= self.strength_spread < 1.0):
+            raise ValueError(f"strength_spread must be in [0, 1), got {self.strength_spread!r}")
+        if not (isinstance(self.check_every, int) and 1 <= self.check_every <= 10_000):
+            raise ValueError(f"check_every must be an integer in [1, 10000], got {self.check_every!r}")
+
+
+def element_size(volume: np.ndarray) -> np.ndarray:
+    """Edge length of the regular tet of the same volume: h = (6 sqrt(2) V)^(1/3) [m]."""
+    return np.cbrt(6.0 * math.sqrt(2.0) * volume)
+
+
+def crack_band_strength(material, volume: np.ndarray) -> np.ndarray:
+    """sigma_c(h) = sqrt(2 E G_f / h) [Pa] per tet."""
+    if material.fracture_energy is None:
+        raise ValueError(f"StrengthScaling.CRACK_BAND needs the material's fracture_energy "
+                         f"(material {material.name!r} has None)")
+    return np.sqrt(2.0 * material.E * material.fracture_energy / element_size(volume))
+
+
+def weibull_shape(cov: float) -> float:
+    """Weibull modulus k whose coefficient of variation is `cov`, by bisection on
+    cov^2 = Gamma(1 + 2/k) / Gamma(1 + 1/k)^2 - 1 (decreasing in k)."""
+    def cv(k):
+        return math.sqrt(math.exp(math.lgamma(1 + 2 / k) - 2 * math.lgamma(1 + 1 / k)) - 1)
+
+    lo, hi = 0.1, 500.0
+    for _ in range(100):
+        mid = math.sqrt(lo * hi)
+        lo, hi = (mid, hi) if cv(mid) > cov else (lo, mid)
+    return math.sqrt(lo * hi)
+
+
+def tet_strengths(fracture: Fracture | None, material, volume: np.ndarray, rng: np.random.Generator) -> np.ndarray:
+    """Per-tet critical stress [Pa]: inf when unbreakable; scaled and spread as `fracture` says."""
+    if fracture is None or not math.isfinite(material.tensile_strength):
+        return np.full(len(volume), math.inf)
+    if fracture.scaling is StrengthScaling.CRACK_BAND:
+        base = crack_band_strength(material, volume)
+    else:
+        base = np.full(len(volume), float(material.tensile_strength))
+    if fracture.strength_spread > 0:
+        k = weibull_shape(fracture.strength_spread)
+        # Unit-mean Weibull samples: scale 1 / Gamma(1 + 1/k).
+        base = base * rng.weibull(k, size=len(volume)) / math.gamma(1 + 1 / k)
+    return base
