@@ -13,15 +13,69 @@ from pathlib import Path
 DEFAULT_ELEMENTS = (1024, 4096, 16384, 65536)
 
 
-def _wall_scene(elements: int):
+def _wall_scene(elements: int, fracture="default"):
     from . import materials, shapes
+    from .fracture import Fracture
     from .scene import Scene
 
     scene = Scene(name="bench_wall", duration=1.0)
     scene.add_ground()
     scene.add_body(shapes.Box(size=(2.0, 0.25, 1.5), center=(0.0, 0.0, 0.75)), material=materials.CONCRETE,
-                   elements=elements, pinned=lambda p: p[:, 2] < 1e-6, velocity=(0.0, 1.0, 0.0))
+                   elements=elements, pinned=lambda p: p[:, 2] < 1e-6, velocity=(0.0, 0.1, 0.0),
+                   fracture=Fracture() if fracture == "default" else fracture)
     return scene
+
+
+def bench_fracture(elements: int = 16384, arch: str = "cpu", seconds: float = 1.0) -> dict:
+    """Fracture cost: the screen inside the step (breakable vs unbreakable wall, same run), a full
+    detection pass, and one split pass on a wall made weak enough that many nodes fail at once."""
+    import numpy as np
+    import taichi as ti
+
+    from .simulation import Simulation
+
+    breakable = bench_step(elements, "auto", arch, seconds)
+    sim = Simulation(_wall_scene(elements, fracture=None), arch=arch)
+    wall, steps = _time_steps(sim, seconds)
+    plain = 1e3 * wall / steps
+    sim = Simulation(_wall_scene(elements), arch=arch)
+    sim.stepper.step(sim.dt, 50)
+    sim.fracture.detect()
+    ti.sync()
+    start, n = time.perf_counter(), 0
+    while time.perf_counter() - start < seconds / 2 or n < 3:
+        sim.fracture.detect()
+        n += 1
+    ti.sync()
+    detect_ms = 1e3 * (time.perf_counter() - start) / n
+    # Weak wall: every node above 10% of the peak stress fails in the first pass.
+    sim.fracture.detect()
+    severity, _ = sim.fracture.severities()
+    sim.model.tet_strength[:] = np.quantile(severity[severity > 0], 0.9) * 2.9e6
+    sim.fracture._refresh()
+    start = time.perf_counter()
+    created = sim.fracture.process(sim.time)
+    split_ms = 1e3 * (time.perf_counter() - start)
+    return {"elements": breakable["elements"], "step_ms": breakable["ms_per_step"],
+            "step_unbreakable_ms": plain, "screen_overhead": breakable["ms_per_step"] / plain - 1.0,
+            "detect_ms": detect_ms, "detect_fraction_of_step": detect_ms / breakable["ms_per_step"],
+            "split_pass_ms": split_ms, "split_pass_new_vertices": created}
+
+
+def _time_steps(sim, seconds: float) -> tuple[float, int]:
+    """Wall seconds and substeps of stepping `sim` for about `seconds` (fracture passes included)."""
+    import taichi as ti
+
+    sim._step(sim.dt, 4)   # compile and warm up, the fracture detection kernel included
+    sim.fracture.detect()
+    sim.arrays.clear_flag()
+    ti.sync()
+    steps, start, batch = 0, time.perf_counter(), 8
+    while time.perf_counter() - start < seconds:
+        steps += sim._step(sim.dt, batch)
+        ti.sync()
+        batch = min(batch * 2, 4096)
+    return time.perf_counter() - start, steps
 
 
 def bench_step(elements: int, policy: str, arch: str, seconds: float = 1.0) -> dict:
@@ -31,16 +85,7 @@ def bench_step(elements: int, policy: str, arch: str, seconds: float = 1.0) -> d
     from .simulation import Simulation
 
     sim = Simulation(_wall_scene(elements), arch=arch, policy=policy)
-    sim.stepper.step(sim.dt, 4)   # compile and warm up
-    ti.sync()
-    steps, start = 0, time.perf_counter()
-    batch = 8
-    while time.perf_counter() - start < seconds:
-        sim.stepper.step(sim.dt, batch)
-        ti.sync()
-        steps += batch
-        batch = min(batch * 2, 4096)
-    wall = time.perf_counter() - start
+    wall, steps = _time_steps(sim, seconds)
     return {
         "elements": sim.model.tet_count,
         "vertices": sim.model.vertex_count,
@@ -91,7 +136,7 @@ def bench_render(elements: int = 16384, particles: int = 100_000, size=(1280, 72
 
 
 def run(elements=DEFAULT_ELEMENTS, arch: str = "cpu", json_path=None, seconds: float = 1.0, echo=print,
-        render: bool = True) -> dict:
+        render: bool = True, fracture: bool = True) -> dict:
     from . import runtime
 
     rt = runtime.ensure(arch)
@@ -114,6 +159,14 @@ def run(elements=DEFAULT_ELEMENTS, arch: str = "cpu", json_path=None, seconds: f
                     "python": platform.python_version()},
         "results": results,
     }
+    if fracture:
+        f = bench_fracture(arch=arch, seconds=seconds)
+        report["fracture"] = f
+        echo(f"fracture, {f['elements']} tets: step {f['step_ms']:.3f} ms (unbreakable "
+             f"{f['step_unbreakable_ms']:.3f} ms: screen overhead {100 * f['screen_overhead']:.1f}%); full "
+             f"detection {f['detect_ms']:.3f} ms = {100 * f['detect_fraction_of_step']:.0f}% of a step, run only "
+             f"when the screen fires; split pass {f['split_pass_ms']:.0f} ms for "
+             f"{f['split_pass_new_vertices']} new vertices")
     if render:
         r = bench_render(arch=arch)
         report["render"] = r

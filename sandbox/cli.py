@@ -88,6 +88,7 @@ def build_parser() -> argparse.ArgumentParser:
     bench.add_argument("--seconds", type=_positive(float), default=1.0, help="time per measurement")
     bench.add_argument("--arch", choices=("cpu", "cuda", "vulkan", "auto"), default="cpu")
     bench.add_argument("--no-render", action="store_true", help="skip the renderer benchmark")
+    bench.add_argument("--no-fracture", action="store_true", help="skip the fracture benchmark")
     return parser
 
 
@@ -101,7 +102,7 @@ def main(argv=None) -> int:
             from . import bench
 
             bench.run(elements=args.elements or bench.DEFAULT_ELEMENTS, arch=args.arch, json_path=args.json,
-                      seconds=args.seconds, render=not args.no_render)
+                      seconds=args.seconds, render=not args.no_render, fracture=not args.no_fracture)
             return 0
         if args.command == "render":
             from .run import render_command

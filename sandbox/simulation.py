@@ -45,7 +45,8 @@ class Simulation:
                                        policy=policy, is_gpu=self.runtime.is_gpu,
                                        check_every=self.model.check_every)
         self.fracture = Fracturing(self.model, self.arrays, scene)
-        self.fracture.serial = self.stepper.policy == "serial"
+        # Detection does ~10x a step's work per tet: parallel pays off on far smaller meshes.
+        self.fracture.serial = self.stepper.policy == "serial" and self.model.tet_count < 4000
         if self.fracture.gravity_mode_active:
             self.arrays.set_gravity_scale(self.fracture.gravity_scale)
         self.dt = self.model.stable_dt(cfl)

@@ -50,14 +50,15 @@ class ExplicitStepper:
                 k = kernels.step_serial(n, self.check_every, a.tet_count, a.vertex_count, dt, gravity, gh, gf, gr,
                                         has, a.x, a.v, a.tet, a.Dm_inv, a.rest_volume, a.lame, a.beta, a.rotation,
                                         STEP_ITERATIONS, a.mass, a.gravity_scale, a.pinned, a.adj_offset,
-                                        a.adj_corner, a.corner_force, a.screen, a.flag)
+                                        a.adj_corner, a.corner_force, a.tet_criterion, a.screen, a.flag)
                 done += abs(k)
                 if k < 0:
                     return done, True
             return done, False
         while done < substeps:
             kernels.compute_corner_forces(a.tet_count, a.x, a.v, a.tet, a.Dm_inv, a.rest_volume, a.lame,
-                                          a.beta, a.rotation, STEP_ITERATIONS, a.corner_force, a.screen, a.flag)
+                                          a.beta, a.rotation, STEP_ITERATIONS, a.corner_force, a.tet_criterion, a.screen,
+                                          a.flag)
             kernels.integrate_vertices(a.vertex_count, dt, gravity, gh, gf, gr, has, a.x, a.v, a.mass,
                                        a.gravity_scale, a.pinned, a.adj_offset, a.adj_corner, a.corner_force)
             done += 1
@@ -69,8 +70,8 @@ class ExplicitStepper:
         """Elastic + damping forces per tet corner [N], (E, 4, 3), at the current state."""
         a = self.a
         kernels.compute_corner_forces(a.tet_count, a.x, a.v, a.tet, a.Dm_inv, a.rest_volume, a.lame,
-                                      a.beta, a.rotation, EXACT_ITERATIONS, a.corner_force, a.no_screen,
-                                      a.scratch_flag)
+                                      a.beta, a.rotation, EXACT_ITERATIONS, a.corner_force, a.tet_criterion,
+                                      a.no_screen, a.scratch_flag)
         return a.corner_force.to_numpy().reshape(-1, 4, 3).astype(np.float64)
 
     def stress_energy(self) -> tuple[np.ndarray, np.ndarray]:

@@ -95,20 +95,45 @@ def local_stress(eps, lam, mu):
 
 
 @ti.func
-def fracture_bound(sigma):
-    """An upper bound of every criterion's equivalent stress from invariants, without eigenvalues:
-    s1 <= p + (2/3) q and s1 - s3 <= (2/sqrt 3) q with p the mean stress and q the von Mises stress."""
-    p = sigma.trace() / 3.0
-    dev = sigma - p * ti.Matrix.identity(float, 3)
-    q = ti.sqrt(1.5 * (dev * dev).sum())
-    return ti.abs(p) + 1.1547005383792517 * q
+def principal_extremes(A):
+    """Largest and smallest eigenvalue of a symmetric 3x3 matrix in closed form (Smith 1961)."""
+    q = A.trace() / 3.0
+    p1 = A[0, 1] ** 2 + A[0, 2] ** 2 + A[1, 2] ** 2
+    p2 = (A[0, 0] - q) ** 2 + (A[1, 1] - q) ** 2 + (A[2, 2] - q) ** 2 + 2.0 * p1
+    s1, s3 = q, q
+    if p2 > 1e-30 * (q * q + 1e-300):
+        p = ti.sqrt(p2 / 6.0)
+        B = (A - q * ti.Matrix.identity(float, 3)) / p
+        r = ti.math.clamp(0.5 * B.determinant(), -1.0, 1.0)
+        phi = ti.acos(r) / 3.0
+        s1 = q + 2.0 * p * ti.cos(phi)
+        s3 = q + 2.0 * p * ti.cos(phi + 2.0943951023931953)
+    return s1, s3
+
+
+@ti.func
+def tet_equivalent_stress(sigma, criterion):
+    """The element's own equivalent stress: Rankine s1, Tresca s1 - s3, von Mises sqrt(3 J2). The nodal
+    stress is a weighted mean of its tets', and each criterion is convex, so the node's equivalent
+    stress never exceeds the largest of its tets': a tet below its screen cannot make a node fail."""
+    eq = 0.0
+    if criterion == 2:
+        p = sigma.trace() / 3.0
+        dev = sigma - p * ti.Matrix.identity(float, 3)
+        eq = ti.sqrt(1.5 * (dev * dev).sum())
+    else:
+        s1, s3 = principal_extremes(sigma)
+        eq = s1
+        if criterion == 1:
+            eq = s1 - s3
+    return eq
 
 
 @ti.func
 def tet_corner_forces(e, x: ti.template(), v: ti.template(), tet: ti.template(), Dm_inv: ti.template(),
                       rest_volume: ti.template(), lame: ti.template(), beta: ti.template(),
                       rotation: ti.template(), iterations, corner_force: ti.template(),
-                      screen: ti.template(), flag: ti.template()):
+                      criterion: ti.template(), screen: ti.template(), flag: ti.template()):
     """Elastic + Rayleigh stiffness-damping forces of tet e into its four corner slots; raises `flag`
     when the stress may pass the fracture threshold `screen` of a node of the tet."""
     F = deformation(e, x, tet, Dm_inv)
@@ -119,8 +144,14 @@ def tet_corner_forces(e, x: ti.template(), v: ti.template(), tet: ti.template(),
     S = R.transpose() @ F
     eps = 0.5 * (S + S.transpose()) - ti.Matrix.identity(float, 3)
     sigma = local_stress(eps, lam, mu)
-    if fracture_bound(sigma) >= screen[e]:
-        flag[0] = 1
+    if screen[e] < 1e300:
+        # Cheap invariant bound first (s1 <= p + 2q/3, s1 - s3 <= 2q/sqrt 3), exact value only near it.
+        mean = sigma.trace() / 3.0
+        dev = sigma - mean * ti.Matrix.identity(float, 3)
+        mises = ti.sqrt(1.5 * (dev * dev).sum())
+        if ti.abs(mean) + 1.1547005383792517 * mises >= screen[e]:
+            if tet_equivalent_stress(sigma, criterion[e]) >= screen[e]:
+                flag[0] = 1
     # Stiffness-proportional damping: beta times the stress of the corotated strain rate.
     Fdot = deformation(e, v, tet, Dm_inv)
     rate = R.transpose() @ Fdot
@@ -169,10 +200,10 @@ def vertex_update(i, dt, gravity, ground_height, ground_friction, ground_restitu
 @ti.kernel
 def compute_corner_forces(tet_count: ti.i32, x: V3, v: V3, tet: I4, Dm_inv: M3, rest_volume: F1,
                           lame: L2, beta: F1, rotation: Q4, iterations: ti.i32, corner_force: V3,
-                          screen: F1, flag: I1):
+                          criterion: I1, screen: F1, flag: I1):
     for e in range(tet_count):
         tet_corner_forces(e, x, v, tet, Dm_inv, rest_volume, lame, beta, rotation, iterations, corner_force,
-                          screen, flag)
+                          criterion, screen, flag)
 
 
 @ti.kernel
@@ -190,7 +221,7 @@ def step_serial(substeps: ti.i32, check_every: ti.i32, tet_count: ti.i32, vertex
                 gravity: vec3, ground_height: float, ground_friction: float, ground_restitution: float,
                 has_ground: ti.i32, x: V3, v: V3, tet: I4, Dm_inv: M3, rest_volume: F1, lame: L2, beta: F1,
                 rotation: Q4, iterations: ti.i32, mass: F1, gravity_scale: F1, pinned: I1, adj_offset: I1,
-                adj_corner: I1, corner_force: V3, screen: F1, flag: I1) -> ti.i32:
+                adj_corner: I1, corner_force: V3, criterion: I1, screen: F1, flag: I1) -> ti.i32:
     """Up to `substeps` whole substeps in one serial launch (small meshes are dominated by launch
     cost). Clears `flag`, then stops early, after a multiple of `check_every` substeps, once it is
     raised again. Returns the number of substeps done, negated when the flag is up."""
@@ -199,7 +230,7 @@ def step_serial(substeps: ti.i32, check_every: ti.i32, tet_count: ti.i32, vertex
     while done < substeps:
         for e in range(tet_count):
             tet_corner_forces(e, x, v, tet, Dm_inv, rest_volume, lame, beta, rotation, iterations, corner_force,
-                              screen, flag)
+                              criterion, screen, flag)
         for i in range(vertex_count):
             vertex_update(i, dt, gravity, ground_height, ground_friction, ground_restitution, has_ground,
                           x, v, mass, gravity_scale, pinned, adj_offset, adj_corner, corner_force)

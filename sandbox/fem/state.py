@@ -69,6 +69,7 @@ class DeviceArrays:
         self.flag = _array(ti.i32, np.zeros(1, dtype=np.int32))
         self.scratch_flag = _array(ti.i32, np.zeros(1, dtype=np.int32))
         self.screening = False
+        self.tet_criterion = _array(ti.i32, model.vertex_criterion[model.tets[:, 0]].astype(np.int32))
         self.gravity_scale = _array(real, np.ones(cap, dtype=fp))
         self.stress = ti.ndarray(dtype=mat3, shape=model.tet_count)
         self.energy = ti.ndarray(dtype=ti.f64 if fp is np.float64 else ti.f32, shape=model.tet_count)

@@ -73,7 +73,7 @@ class Fracturing:
         tet_body = self.model.tet_body
         for index, body in enumerate(self.scene.bodies):
             if body.fracture is not None and body.fracture.criterion is Criterion.SEPARATION_TENSOR:
-                # No invariant bound for the separation tensor: check at every check interval.
+                # No per-tet bound of the separation tensor: check at every check interval.
                 screen[(tet_body == index) & np.isfinite(screen)] = -np.inf
         if self.screen is not None:
             # Keep the levels the detection kernel re-armed (see compute_tet_fracture_stress).
@@ -112,7 +112,8 @@ class Fracturing:
         a = self.arrays
         return stress.detect_fractures(
             self.serial, a.tet_count, self.vertex_count, int(self.separation), a.x, a.tet, a.Dm_inv, a.rest_volume,
-            a.lame, a.rotation, self.tet_sigma, self.tet_bound, a.screen, self.corner_plus, self.corner_minus,
+            a.lame, a.rotation, self.tet_sigma, self.tet_bound, a.tet_criterion, a.screen, self.corner_plus,
+            self.corner_minus,
             a.adj_offset, a.adj_corner, self.criterion, self.node_strength_arr, self.floor_arr, self.node_sigma,
             self.severity, self.normal, a.flag)
 

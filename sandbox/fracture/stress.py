@@ -9,7 +9,8 @@ equivalent / strength with the crack normal.
 """
 import taichi as ti
 
-from ..fem.kernels import F1, I1, I4, L2, M3, Q4, V3, deformation, fracture_bound, local_stress, quat_to_matrix
+from ..fem.kernels import (F1, I1, I4, L2, M3, Q4, V3, deformation, local_stress, quat_to_matrix,
+                           tet_equivalent_stress)
 
 vec3 = ti.math.vec3
 mat3 = ti.math.mat3
@@ -57,17 +58,17 @@ def principal_stresses(count: ti.i32, sigma: M3, values: V3, direction: V3):
 @ti.func
 def tet_fracture_stress(e, separation, x: ti.template(), tet: ti.template(), Dm_inv: ti.template(),
                         rest_volume: ti.template(), lame: ti.template(), rotation: ti.template(),
-                        tet_sigma: ti.template(), tet_bound: ti.template(), screen: ti.template(),
-                        corner_plus: ti.template(), corner_minus: ti.template()):
-    """Corotated stress and invariant bound per tet. Tets whose bound reached their screen get the screen
-    raised to 5% above it: they raise the flag again only once their stress has grown by that much."""
+                        tet_sigma: ti.template(), tet_bound: ti.template(), tet_criterion: ti.template(),
+                        screen: ti.template(), corner_plus: ti.template(), corner_minus: ti.template()):
+    """Corotated stress and the element's equivalent stress per tet. Tets that reached their screen get
+    it raised to 5% above: they raise the flag again only once their stress has grown by that much."""
     F = deformation(e, x, tet, Dm_inv)
     R = quat_to_matrix(rotation[e])
     S = R.transpose() @ F
     eps = 0.5 * (S + S.transpose()) - ti.Matrix.identity(float, 3)
     sigma = local_stress(eps, lame[e][0], lame[e][1])
     tet_sigma[e] = R @ sigma @ R.transpose()
-    bound = fracture_bound(sigma)
+    bound = tet_equivalent_stress(sigma, tet_criterion[e])
     tet_bound[e] = bound
     if bound >= screen[e] and screen[e] > -1e300:
         screen[e] = 1.05 * bound
@@ -96,7 +97,7 @@ def tet_fracture_stress(e, separation, x: ti.template(), tet: ti.template(), Dm_
 @ti.kernel
 def detect_fractures(serial: ti.template(), tet_count: ti.i32, vertex_count: ti.i32, separation: ti.i32,
                      x: V3, tet: I4, Dm_inv: M3, rest_volume: F1, lame: L2, rotation: Q4, tet_sigma: M3,
-                     tet_bound: F1, screen: F1, corner_plus: V3, corner_minus: V3, adj_offset: I1,
+                     tet_bound: F1, tet_criterion: I1, screen: F1, corner_plus: V3, corner_minus: V3, adj_offset: I1,
                      adj_corner: I1, criterion: I1, strength: F1, floor: F1, node_sigma: M3, severity: F1,
                      normal: V3, flag: I1) -> ti.i32:
     """Severity (equivalent stress / strength) and crack normal of every vertex; returns how many
@@ -105,7 +106,7 @@ def detect_fractures(serial: ti.template(), tet_count: ti.i32, vertex_count: ti.
     ti.loop_config(serialize=serial)
     for e in range(tet_count):
         tet_fracture_stress(e, separation, x, tet, Dm_inv, rest_volume, lame, rotation, tet_sigma, tet_bound,
-                            screen, corner_plus, corner_minus)
+                            tet_criterion, screen, corner_plus, corner_minus)
     failing = 0
     flag[0] = 0
     ti.loop_config(serialize=serial)

@@ -1,0 +1,22 @@
+"""A concrete beam dropped from 1.5 m onto the ground: it cracks where it lands."""
+import sandbox as sb
+
+DEFAULT_ELEMENTS = 2048
+
+
+def build(params: sb.SceneParams) -> sb.Scene:
+    scene = sb.Scene(name="beam_drop", duration=1.0, seed=params.seed)
+    scene.add_ground(friction=0.6, restitution=0.0)
+    # Tilted a little so one end lands first.
+    scene.add_body(sb.shapes.Box(size=(2.4, 0.3, 0.3), center=(0.0, 0.0, 1.65)), material=sb.materials.CONCRETE,
+                   elements=params.elements, velocity=(0.0, 0.0, -1.0), angular_velocity=(0.0, 0.6, 0.0),
+                   fracture=sb.Fracture(strength_spread=0.2, direction_jitter=10.0), name="beam")
+    scene.add_camera(eye=(3.2, -4.2, 2.0), target=(0.0, 0.0, 0.5), fov=40)
+    return scene
+
+
+def check(result) -> None:
+    m = result.metrics
+    assert m["status"] == "ok", m["status"]
+    assert m["broken_faces"] > 0, "the beam should crack on landing"
+    assert m["mass_error"] < 1e-9
