@@ -1,4 +1,4 @@
-"""A concrete beam dropped from 1.5 m onto the ground: it cracks where it lands."""
+"""A concrete beam dropped from 1.5 m onto rigid ground shatters where it lands (impact stress ~ rho c v >> strength)."""
 import sandbox as sb
 
 DEFAULT_ELEMENTS = 2048

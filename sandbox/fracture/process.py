@@ -139,6 +139,8 @@ class Fracturing:
         touched = set()
         unsplit = []
         for i in failing:
+            if int(i) in touched:
+                continue   # a split next to it changed its stress: judge it again at the next check
             n = self._jittered(normal[i], self.jitter[self.vertex_body[self.origin[i]]])
             j = topo.split_node(int(i), n, x)
             if j is None:
