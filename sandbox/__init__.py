@@ -12,6 +12,7 @@
 Importing sandbox starts nothing: the Taichi runtime starts with the first Simulation.
 """
 from . import materials, shapes
+from .debris import Debris
 from .fracture import Criterion, Fracture, StrengthScaling
 from .materials import Material
 from .mesh import MeshError, TetMesh
@@ -21,7 +22,7 @@ from .run import RunResult, run
 from .simulation import Simulation, SimulationUnstable
 
 __all__ = [
-    "Criterion", "Fracture", "StrengthScaling", "LADDER", "Body", "RunResult", "run", "Camera", "Ground", "Material", "MeshError", "Scene", "SceneParams", "Simulation",
+    "Criterion", "Debris", "Fracture", "StrengthScaling", "LADDER", "Body", "RunResult", "run", "Camera", "Ground", "Material", "MeshError", "Scene", "SceneParams", "Simulation",
     "SimulationUnstable", "TetMesh", "load_scene", "materials", "scene_names", "shapes",
 ]
 __version__ = "0.1.0"

@@ -57,12 +57,35 @@ def summary(sim: Simulation, *, status: str, wall_seconds: float, timeline: list
         "wall_seconds": wall_seconds, "status": status, "fragments": m["fragments"],
         "largest_fragment_fraction": m["largest_fragment_fraction"], "broken_faces": m["broken_faces"],
         "crack_area": m["crack_area"], "first_fracture_time": m["first_fracture_time"],
-        "debris_particles": 0, "debris_mass": 0.0, "dust_mass": 0.0,
+        "debris_particles": m["debris_particles"], "debris_mass": m["debris_mass"], "dust_mass": m["dust_mass"],
+        "debris_dropped": m["debris_dropped"], "converted_tets": m["converted_tets"],
         "total_mass": m["total_mass"], "mass_error": m["mass_error"], "energy": m["energy"],
         "linear_momentum": m["linear_momentum"], "angular_momentum": m["angular_momentum"],
         "fragment_masses": m["fragment_masses"], "min_tet_quality": m["min_tet_quality"],
+        **size_distribution(sim),
         "timeline": timeline,
     }
+
+
+def size_distribution(sim: Simulation) -> dict:
+    """Radius histogram of the debris and the Gaudin-Schuhmann fit to fragments plus debris by mass."""
+    from .debris.sizes import fit_gaudin_schuhmann
+
+    ps, fr, model = sim.particles, sim.fracture, sim.model
+    radii = ps.host_radius
+    hist = {"edges": [], "counts": []}
+    if len(radii):
+        edges = np.geomspace(radii.min(), radii.max() * (1 + 1e-9), 13)
+        counts, edges = np.histogram(radii, bins=edges)
+        hist = {"edges": edges.tolist(), "counts": counts.tolist()}
+    # Fragments as spheres of their volume (rest volume of their tets).
+    alive = fr.alive
+    volumes = np.bincount(fr.labels, weights=model.tet_rest_volume[alive]) if len(fr.labels) else np.zeros(0)
+    masses = np.bincount(fr.labels, weights=model.tet_mass[alive]) if len(fr.labels) else np.zeros(0)
+    frag_r = np.cbrt(3.0 * volumes / (4.0 * np.pi))
+    m, r_e = fit_gaudin_schuhmann(np.concatenate([frag_r, radii]), np.concatenate([masses, ps.host_mass]),
+                                  finer_mass=fr.dust_mass)
+    return {"particle_radius_histogram": hist, "gs_fit": {"m": m, "R_e": r_e}}
 
 
 def run(scene, *, video=None, metrics=None, size=(1280, 720), fps: int = 30, seconds: float | None = None,
@@ -102,7 +125,7 @@ def run(scene, *, video=None, metrics=None, size=(1280, 720), fps: int = 30, sec
         image = renderer.render(drawer.frame(snap), view)
         if hud:
             lines = [f"{scene.name}", f"t = {sim.time:6.3f} s", f"elements {sim.model.tet_count}",
-                     f"fragments {int(sim.fracture.labels.max()) + 1}   debris 0"]
+                     f"fragments {len(np.unique(sim.fracture.labels))}   debris {sim.particles.count}"]
             draw_hud(image, lines, stress_range=drawer.stress_range if color == "stress" else None)
         return image
 
@@ -158,7 +181,7 @@ def run(scene, *, video=None, metrics=None, size=(1280, 720), fps: int = 30, sec
                 timing["encode_s"] += t3 - t2
                 written += 1
                 m = sim.metrics()
-                timeline.append({"t": sim.time, "fragments": m["fragments"], "debris_particles": 0,
+                timeline.append({"t": sim.time, "fragments": m["fragments"], "debris_particles": m["debris_particles"],
                                  "kinetic": m["energy"]["kinetic"], "elastic": m["energy"]["elastic"],
                                  "broken_faces": m["broken_faces"]})
                 if bar is not None:

@@ -7,6 +7,7 @@ from typing import Callable
 
 import numpy as np
 
+from .debris import Debris
 from .fracture import Fracture
 from .materials import Material
 from .mesh.tetmesh import TetMesh
@@ -45,6 +46,7 @@ class Body:
     angular_velocity: tuple[float, float, float] = (0.0, 0.0, 0.0)   # [rad/s] about the centre of mass
     name: str | None = None
     fracture: Fracture | None = field(default_factory=Fracture)        # None: unbreakable
+    debris: Debris | None = field(default_factory=Debris)              # None: no debris particles
 
     def __post_init__(self):
         if not isinstance(self.shape, SHAPES):
@@ -58,6 +60,8 @@ class Body:
             raise ValueError(f"elements must be an integer in [5, 2000000], got {self.elements!r}")
         if self.fracture is not None and not isinstance(self.fracture, Fracture):
             raise ValueError(f"fracture must be a sandbox.Fracture or None, got {self.fracture!r}")
+        if self.debris is not None and not isinstance(self.debris, Debris):
+            raise ValueError(f"debris must be a sandbox.Debris or None, got {self.debris!r}")
         if self.pinned is not None and not callable(self.pinned):
             raise ValueError(f"pinned must be a function of rest positions (N, 3) -> bool (N,), got {self.pinned!r}")
         object.__setattr__(self, "velocity", _vec3("velocity", self.velocity))
@@ -137,6 +141,8 @@ class Scene:
     camera: Camera | None = None
     description: str = ""
     gravity_mode: str = "all"     # "all", or "detached": only fragments free of every pinned vertex fall
+    particle_budget: int = 200_000  # most debris particles alive at once; past it debris becomes dust
+    air_drag: bool = False          # quadratic air drag on debris particles
 
     def __post_init__(self):
         if not isinstance(self.name, str) or not self.name:
@@ -146,16 +152,19 @@ class Scene:
         self.gravity = _vec3("gravity", self.gravity)
         if not isinstance(self.seed, (int, np.integer)) or self.seed < 0:
             raise ValueError(f"seed must be an integer >= 0, got {self.seed!r}")
+        if not (isinstance(self.particle_budget, int) and 0 <= self.particle_budget <= 50_000_000):
+            raise ValueError(f"particle_budget must be an integer in [0, 50000000], got {self.particle_budget!r}")
         if self.gravity_mode not in ("all", "detached"):
             raise ValueError(f"gravity_mode must be 'all' or 'detached', got {self.gravity_mode!r}")
 
     def add_body(self, shape, *, material: Material, elements: int | None, pinned=None,
                  velocity=(0.0, 0.0, 0.0), angular_velocity=(0.0, 0.0, 0.0), name: str | None = None,
-                 fracture: Fracture | None = Fracture()) -> Body:
-        """Add a deformable body; returns its (frozen) description. `fracture=None`: unbreakable."""
+                 fracture: Fracture | None = Fracture(), debris: Debris | None = Debris()) -> Body:
+        """Add a deformable body; returns its (frozen) description. `fracture=None`: unbreakable;
+        `debris=None`: no element turns into particles."""
         body = Body(shape=shape, material=material, elements=elements, pinned=pinned, velocity=velocity,
                     angular_velocity=angular_velocity, name=name or f"body{len(self.bodies)}",
-                    fracture=fracture)
+                    fracture=fracture, debris=debris)
         self.bodies.append(body)
         return body
 

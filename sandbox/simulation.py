@@ -37,6 +37,7 @@ class Simulation:
         self.runtime = runtime.ensure(arch, precision)
         from .fem.explicit import ExplicitStepper
         from .fem.state import DeviceArrays
+        from .debris.system import PARTICLE_DT, ParticleSystem
         from .fracture.process import Fracturing
 
         self.model = Model.build(scene)
@@ -44,7 +45,11 @@ class Simulation:
         self.stepper = ExplicitStepper(self.arrays, gravity=scene.gravity, ground=scene.ground,
                                        policy=policy, is_gpu=self.runtime.is_gpu,
                                        check_every=self.model.check_every)
-        self.fracture = Fracturing(self.model, self.arrays, scene)
+        self.particles = ParticleSystem(scene.particle_budget, self.arrays.fp)
+        self._particle_dt = PARTICLE_DT
+        self._particle_lag = 0.0      # simulated time the particles are behind the bodies [s]
+        self.fracture = Fracturing(self.model, self.arrays, scene, self.particles,
+                                   energy=lambda: self.stepper.stress_energy()[1])
         # Detection does ~10x a step's work per tet: parallel pays off on far smaller meshes.
         self.fracture.serial = self.stepper.policy == "serial" and self.model.tet_count < 4000
         if self.fracture.gravity_mode_active:
@@ -67,10 +72,20 @@ class Simulation:
         start = self.time
         done = 0
         while done < substeps:
-            done += self._step(h, substeps - done)
+            k = self._step(h, substeps - done)
+            done += k
             self.time = start + done * h
+            self._particle_lag += k * h
+            if self._particle_lag >= self._particle_dt:
+                self._step_particles()
         self.time = start + seconds
+        self._step_particles()
         self._check_stable()
+
+    def _step_particles(self) -> None:
+        """Bring the debris particles up to the bodies' time."""
+        self.particles.step(self._particle_lag, self.scene.gravity, self.scene.ground, self.scene.air_drag)
+        self._particle_lag = 0.0
 
     def _step(self, h: float, substeps: int) -> int:
         """Up to `substeps` substeps; a fracture pass when the screen flag went up. Returns substeps done."""
@@ -121,32 +136,39 @@ class Simulation:
     def snapshot(self) -> dict[str, np.ndarray]:
         """Numpy copies of the state (see DESIGN.md section 5)."""
         stress, _ = self.stepper.stress_energy()
-        fr = self.fracture
+        fr, ps = self.fracture, self.particles
+        alive = fr.alive
         return {
             "time": self.time,
             "vertex_pos": self.arrays.positions(),
             "vertex_vel": self.arrays.velocities(),
             "vertex_mass": fr.mass.copy(),
             "vertex_origin": fr.origin.copy(),
-            "tets": fr.tets.copy(),
-            "tet_body": self.model.tet_body.copy(),
-            "tet_stress": stress,
+            "tets": fr.tets[alive].copy(),
+            "tet_body": self.model.tet_body[alive].copy(),
+            "tet_stress": stress[alive],
             "fragment_id": fr.labels.copy(),
-            "particle_pos": np.zeros((0, 3)),
-            "particle_vel": np.zeros((0, 3)),
-            "particle_radius": np.zeros(0),
+            "particle_pos": ps.positions(),
+            "particle_vel": ps.velocities(),
+            "particle_radius": ps.host_radius.copy(),
+            "particle_mass": ps.host_mass.copy(),
+            "particle_color": ps.host_color.copy(),
             "impactor_pos": np.zeros((0, 3)),
             "impactor_vel": np.zeros((0, 3)),
         }
 
     def metrics(self) -> dict:
         """Summary numbers of the current state: counts, energies [J], momenta, mass [kg]."""
-        fr = self.fracture
+        fr, ps = self.fracture, self.particles
         x, v, m = self.arrays.positions(), self.arrays.velocities(), fr.mass
         _, energy = self.stepper.stress_energy()
-        fragment_masses = np.bincount(fr.labels, weights=self.model.tet_mass)
+        energy = energy[fr.alive]
+        fragment_masses = np.bincount(fr.labels, weights=self.model.tet_mass[fr.alive]) if len(fr.labels) \
+            else np.zeros(0)
         g = np.array(self.scene.gravity)
-        total_mass = float(m.sum())
+        px, pv, pm = ps.positions(), ps.velocities(), ps.host_mass
+        # Total mass: what the bodies still hold, the particles, and the dust.
+        total_mass = float(m.sum() + pm.sum() + fr.dust_mass)
         expected = self.model.total_mass
         return {
             "scene": self.scene.name,
@@ -158,19 +180,28 @@ class Simulation:
             "dt": self.dt,
             "steps": self.steps,
             "fragments": len(fragment_masses),
-            "largest_fragment_fraction": float(fragment_masses.max() / fragment_masses.sum()),
+            "largest_fragment_fraction": float(fragment_masses.max() / self.model.total_mass)
+            if len(fragment_masses) else 0.0,
             "fragment_masses": sorted(fragment_masses.tolist(), reverse=True),
             "broken_faces": fr.broken_faces,
             "crack_area": fr.crack_area,
             "first_fracture_time": fr.first_fracture_time,
             "total_mass": total_mass,
             "mass_error": abs(total_mass - expected) / expected,
+            "debris_particles": ps.count,
+            "debris_mass": fr.debris_mass,
+            "dust_mass": fr.dust_mass,
+            "debris_dropped": ps.dropped,
+            "converted_tets": fr.converted,
             "energy": {
-                "kinetic": float(0.5 * np.sum(m * np.sum(v * v, axis=1))),
+                "kinetic": float(0.5 * np.sum(m * np.sum(v * v, axis=1)) + 0.5 * np.sum(pm * np.sum(pv * pv, axis=1))),
                 "elastic": float(energy.sum()),
-                "gravity": float(-np.sum(m * (x @ g))),
+                "gravity": float(-np.sum(m * (x @ g)) - np.sum(pm * (px @ g))),
             },
-            "linear_momentum": (m[:, None] * v).sum(axis=0).tolist(),
-            "angular_momentum": np.cross(x, m[:, None] * v).sum(axis=0).tolist(),
+            # Bodies, particles and dust (dust leaves the simulation with its momentum at conversion).
+            "linear_momentum": ((m[:, None] * v).sum(axis=0) + (pm[:, None] * pv).sum(axis=0)
+                                + fr.dust_momentum).tolist(),
+            "angular_momentum": (np.cross(x, m[:, None] * v).sum(axis=0)
+                                 + np.cross(px, pm[:, None] * pv).sum(axis=0)).tolist(),
             "min_tet_quality": float(min(b.min_quality for b in self.model.bodies)),
         }

@@ -140,8 +140,9 @@ def test_weak_cantilever_breaks_near_its_support(cpu, criterion):
     # The first crack opens at the root, where the bending moment is largest.
     assert np.median(x_crack) < 0.35
     assert m["first_fracture_time"] is not None and 0 < m["first_fracture_time"] < 0.08
-    # Mass is re-lumped, never created or lost (rounding only).
-    assert snap["vertex_mass"].sum() == pytest.approx(mass0, rel=1e-12)
+    # Mass is re-lumped, never created or lost (rounding only); lone tets went to debris and dust.
+    held = snap["vertex_mass"].sum() + snap["particle_mass"].sum() + m["dust_mass"]
+    assert held == pytest.approx(mass0, rel=1e-12)
     assert m["mass_error"] < 1e-12
     # Fragments do not share vertices.
     labels = snap["fragment_id"]

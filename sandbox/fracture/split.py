@@ -99,6 +99,11 @@ class Topology:
             groups.setdefault(find(a), []).append(t)
         return list(groups.values())
 
+    def remove_tet(self, t: int) -> None:
+        """Take tet t out of the mesh (it became debris): it no longer joins or splits anything."""
+        for v in self.tets[t].tolist():
+            self.incident[v] = [u for u in self.incident[v] if u != t]
+
     def neighbourhood(self, vertices) -> set[int]:
         """All vertices of the tets incident to `vertices`."""
         out: set[int] = set()

@@ -46,7 +46,12 @@ class SceneDrawer:
         n = len(snap["particle_pos"])
         sphere_center = np.concatenate([snap["particle_pos"], snap["impactor_pos"]])
         sphere_radius = np.concatenate([snap["particle_radius"], snap.get("impactor_radius", np.zeros(0))])
-        sphere_color = np.concatenate([np.tile(srgb_to_linear([0.6, 0.58, 0.55]), (n, 1)),
+        particle_color = snap.get("particle_color", np.tile(srgb_to_linear([0.6, 0.58, 0.55]), (n, 1)))
+        if self.color == "stress":
+            particle_color = np.tile(heat(np.zeros(1), 0.0, 1.0), (n, 1))
+        elif self.color == "fragments":
+            particle_color = np.tile(srgb_to_linear([0.55, 0.55, 0.55]), (n, 1))
+        sphere_color = np.concatenate([particle_color.reshape(-1, 3),
                                        np.tile(srgb_to_linear([0.55, 0.57, 0.6]), (len(snap["impactor_pos"]), 1))])
         ground = self.sim.scene.ground
         return Frame(corners=corners, corner_normals=s.corner_normals(corners), face_color=face_color,

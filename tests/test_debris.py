@@ -1,0 +1,227 @@
+"""Debris: Gaudin-Schuhmann sizes, exact conversion, the particle budget, particle dynamics."""
+import math
+import warnings
+
+import numpy as np
+import pytest
+
+import sandbox as sb
+from sandbox.debris.convert import debris_from_tet, particle_count
+from sandbox.debris.sizes import (fit_gaudin_schuhmann, gaudin_schuhmann_radii, inverse_cdf, mass_passing,
+                                  mean_particle_volume)
+
+M_VALUES = [0.5, 0.8, 1.5, 2.5, 3.0]
+
+
+@pytest.mark.parametrize("m", M_VALUES)
+def test_radii_endpoints_and_mass_passing_follow_the_law(m):
+    r_max, r_dust = 0.05, 0.005
+    assert inverse_cdf(0.0, r_max=r_max, r_dust=r_dust, m=m) == pytest.approx(r_dust, rel=1e-12)
+    assert inverse_cdf(1.0, r_max=r_max, r_dust=r_dust, m=m) == pytest.approx(r_max, rel=1e-12)
+    r = gaudin_schuhmann_radii(20000, r_max=r_max, r_dust=r_dust, m=m)
+    assert r.min() >= r_dust and r.max() <= r_max and np.all(np.diff(r) > 0)
+    # Mass finer than x among the particles, with the dust below r_dust added: (x / r_max)^m.
+    dust = mass_passing(r_dust, r_max=r_max, r_dust=r_dust, m=m)
+    mass = r**3
+    for x in np.geomspace(r_dust * 1.5, r_max * 0.9, 6):
+        finer = dust + (1 - dust) * mass[r <= x].sum() / mass.sum()
+        # 20000 stratified samples: the discrete curve is within 1% of the law.
+        assert finer == pytest.approx(mass_passing(x, r_max=r_max, r_dust=r_dust, m=m), rel=0.01)
+
+
+@pytest.mark.parametrize("m", [0.5, 0.8, 2.0])
+def test_talks_formula_is_the_inverse_of_the_number_cdf(m):
+    """N(x) = integral of D(x) = x^-(4-m) from r_dust; the formula must invert its normalised form."""
+    r_max, r_dust = 1.0, 0.1
+    x = np.geomspace(r_dust, r_max, 200001)
+    density = x ** -(4 - m)
+    cdf = np.concatenate([[0], np.cumsum(0.5 * (density[1:] + density[:-1]) * np.diff(x))])
+    cdf /= cdf[-1]
+    u = np.linspace(0.05, 0.95, 10)
+    numeric = np.interp(u, cdf, x)
+    # Trapezoidal CDF on 2e5 log-spaced points: 1e-6 relative.
+    assert np.allclose(inverse_cdf(u, r_max=r_max, r_dust=r_dust, m=m), numeric, rtol=1e-6)
+
+
+def test_m_equal_3_is_the_log_uniform_limit():
+    u = np.linspace(0, 1, 11)
+    limit = inverse_cdf(u, r_max=1.0, r_dust=0.01, m=3.0)
+    near = inverse_cdf(u, r_max=1.0, r_dust=0.01, m=3.0 - 1e-7)
+    assert np.allclose(limit, 0.01 * 100.0**u) and np.allclose(limit, near, rtol=1e-5)
+
+
+@pytest.mark.parametrize("kwargs, message", [
+    ({"m": 0.0}, "m must be in"), ({"m": 3.5}, "m must be in"), ({"r_dust": 1.0}, "r_dust must be < r_max"),
+])
+def test_bad_law_parameters(kwargs, message):
+    args = {"r_max": 1.0, "r_dust": 0.1, "m": 0.8} | kwargs
+    with pytest.raises(ValueError, match=message):
+        gaudin_schuhmann_radii(10, **args)
+
+
+def test_jittered_strata_are_seeded_and_stay_in_range():
+    a = gaudin_schuhmann_radii(100, r_max=1.0, r_dust=0.1, m=0.8, rng=np.random.default_rng(3))
+    b = gaudin_schuhmann_radii(100, r_max=1.0, r_dust=0.1, m=0.8, rng=np.random.default_rng(3))
+    assert np.array_equal(a, b) and a.min() >= 0.1 and a.max() <= 1.0
+
+
+def test_fit_recovers_the_exponent():
+    r = gaudin_schuhmann_radii(5000, r_max=0.2, r_dust=0.02, m=1.3)
+    mass = r**3
+    dust = mass.sum() * 0.1**1.3 / (1 - 0.1**1.3)
+    m, r_e = fit_gaudin_schuhmann(r, mass, finer_mass=dust)
+    assert m == pytest.approx(1.3, rel=1e-3) and r_e == pytest.approx(0.2, rel=1e-3)
+
+
+TET = np.array([[0, 0, 0], [0.1, 0, 0], [0, 0.1, 0], [0, 0, 0.1]])
+
+
+def test_conversion_is_exact_in_mass_and_momentum():
+    rng = np.random.default_rng(0)
+    v = rng.normal(size=(4, 3))
+    debris = sb.Debris(spread=0.5)
+    volume = 0.1**3 / 6
+    mass = 2400 * volume
+    p = debris_from_tet(debris, tet_mass=mass, rest_volume=volume, x=TET, v=v, rng=rng, strain_energy=3.0)
+    assert p.mass.sum() + p.dust_mass == pytest.approx(mass, rel=1e-14)
+    assert p.dust_mass == pytest.approx(mass * 0.1**0.8, rel=1e-12)   # the law's mass below R_dust
+    total = (p.mass[:, None] * p.vel).sum(axis=0) + p.dust_momentum
+    assert np.allclose(total, mass * v.mean(axis=0), rtol=1e-12, atol=1e-15)
+    # Inside the tet: all barycentric coordinates non-negative.
+    bary = np.linalg.solve((TET[1:] - TET[0]).T, (p.pos - TET[0]).T).T
+    assert np.all(bary >= -1e-12) and np.all(bary.sum(axis=1) <= 1 + 1e-12)
+    assert len(p.radius) == particle_count(debris, tet_mass=mass, rest_volume=volume)
+
+
+def test_spread_gives_the_released_energy_and_no_momentum():
+    debris = sb.Debris(spread=0.4)
+    volume = 0.1**3 / 6
+    p = debris_from_tet(debris, tet_mass=1.0, rest_volume=volume, x=TET, v=np.zeros((4, 3)),
+                        rng=np.random.default_rng(1), strain_energy=2.0)
+    assert 0.5 * np.sum(p.mass * np.sum(p.vel**2, axis=1)) == pytest.approx(0.4 * 2.0, rel=1e-9)
+    assert np.allclose((p.mass[:, None] * p.vel).sum(axis=0), 0.0, atol=1e-12)
+
+
+def test_particle_count_follows_the_mean_particle_mass():
+    volume = 1e-3
+    debris = sb.Debris(m=0.8, dust_ratio=0.1, max_per_element=4096)
+    r_max = (3 * volume / (4 * math.pi)) ** (1 / 3)
+    expected = (1 - 0.1**0.8) * volume / mean_particle_volume(r_max=r_max, r_dust=0.1 * r_max, m=0.8)
+    assert particle_count(debris, tet_mass=1.0, rest_volume=volume) == round(expected)
+    assert particle_count(sb.Debris(max_per_element=8), tet_mass=1.0, rest_volume=volume) == 8
+
+
+def crushing_scene(elements=256, budget=200_000, gravity=(0, 0, -9.81), ground=True):
+    scene = sb.Scene(name="crush", duration=1.0, gravity=gravity, particle_budget=budget)
+    if ground:
+        scene.add_ground(friction=0.6)
+    scene.add_body(sb.shapes.Box(size=(0.6, 0.3, 0.3), center=(0, 0, 0.4)), material=sb.materials.CONCRETE,
+                   elements=elements, velocity=(0, 0, -4.0), debris=sb.Debris(m=0.8))
+    return scene
+
+
+def test_crushing_impact_conserves_mass_and_fits_the_law(cpu):
+    sim = sb.Simulation(crushing_scene())
+    sim.advance(0.12)
+    m = sim.metrics()
+    snap = sim.snapshot()
+    assert m["debris_particles"] > 100 and m["converted_tets"] > 5
+    assert m["mass_error"] < 1e-12
+    assert np.all(snap["particle_pos"][:, 2] - snap["particle_radius"] >= -1e-9)   # nothing below ground
+    fit_m, _ = fit_gaudin_schuhmann(snap["particle_radius"], snap["particle_mass"], m["dust_mass"])
+    # Each tet's particles follow the law with its own R_max (tets differ by ~2x in volume): the
+    # mixture's exponent stays within 0.1 of the body's m (measured 0.80).
+    assert abs(fit_m - 0.8) < 0.1
+    # Drawn in the material's interior colour, with a seeded tint of at most 8%.
+    from sandbox.render.surface import srgb_to_linear
+
+    interior = srgb_to_linear(sb.materials.CONCRETE.interior_color)
+    assert np.all(np.abs(snap["particle_color"] / interior - 1) <= 0.08 + 1e-9)
+
+
+def test_conversion_conserves_momentum_in_zero_gravity(cpu):
+    """A spinning weak body tears itself apart; bodies + particles + dust keep the momentum."""
+    scene = sb.Scene(name="spin", duration=1.0, gravity=(0, 0, 0))
+    weak = sb.Material(E=1e6, nu=0.3, density=1000.0, tensile_strength=2e3, damping=1e-4)
+    scene.add_body(sb.shapes.Box(size=(0.6, 0.2, 0.2)), material=weak, elements=256,
+                   velocity=(0.3, -0.2, 0.1), angular_velocity=(0, 0, 25.0), debris=sb.Debris(threshold=1.5))
+    sim = sb.Simulation(scene)
+    p0 = np.array(sim.metrics()["linear_momentum"])
+    sim.advance(0.2)
+    m = sim.metrics()
+    assert m["debris_particles"] > 0
+    # Conversion is exact; particle collisions exchange momentum pairwise: rounding only.
+    assert np.allclose(m["linear_momentum"], p0, rtol=1e-9, atol=1e-9 * np.abs(p0).max())
+    assert m["mass_error"] < 1e-12
+
+
+def test_particle_budget_overflows_to_dust(cpu):
+    sim = sb.Simulation(crushing_scene(budget=300))
+    with warnings.catch_warnings(record=True) as caught:
+        warnings.simplefilter("always")
+        sim.advance(0.12)
+    m = sim.metrics()
+    assert m["debris_particles"] <= 300 and m["debris_dropped"] > 0
+    assert any("budget" in str(w.message) for w in caught)
+    assert m["mass_error"] < 1e-12
+
+
+def particle_system(cpu, n, z, vz, seed=0):
+    from sandbox.debris.system import ParticleSystem
+
+    rng = np.random.default_rng(seed)
+    ps = ParticleSystem(n, np.float64)
+    radius = rng.uniform(0.005, 0.02, n)
+    pos = np.column_stack([rng.uniform(-0.3, 0.3, n), rng.uniform(-0.3, 0.3, n), z + rng.uniform(0, 0.5, n)])
+    vel = np.column_stack([rng.normal(0, 0.5, n), rng.normal(0, 0.5, n), np.full(n, vz)])
+    ps.add(pos, vel, radius, 2500 * 4 / 3 * np.pi * radius**3, np.ones((n, 3)))
+    return ps
+
+
+def test_particles_come_to_rest_on_the_ground(cpu):
+    ps = particle_system(cpu, 400, 0.2, 0.0)
+    ground = sb.Ground(friction=0.8, restitution=0.2)
+    ps.step(2.0, (0, 0, -9.81), ground, drag=False)
+    x, v, r = ps.positions(), ps.velocities(), ps.host_radius
+    assert np.all(x[:, 2] - r >= -1e-9)
+    # Piled up, not sunk, and nearly still (speed below 5 cm/s: projection contacts jitter a little).
+    assert np.percentile(np.linalg.norm(v, axis=1), 95) < 0.05
+    assert x[:, 2].max() < 0.3
+
+
+def test_no_particle_tunnels_through_the_ground_at_50_m_per_s(cpu):
+    ps = particle_system(cpu, 200, 0.05, -50.0)
+    ps.step(0.05, (0, 0, -9.81), sb.Ground(), drag=False)
+    assert np.all(ps.positions()[:, 2] - ps.host_radius >= -1e-9)
+
+
+def test_particles_collide_with_each_other(cpu):
+    """Two particles flying at each other bounce back instead of passing through."""
+    from sandbox.debris.system import ParticleSystem
+
+    ps = ParticleSystem(2, np.float64)
+    ps.add(np.array([[-0.1, 0, 1], [0.1, 0, 1]]), np.array([[1.0, 0, 0], [-1.0, 0, 0]]), np.array([0.02, 0.02]),
+           np.array([1.0, 1.0]), np.ones((2, 3)))
+    ps.step(0.2, (0, 0, 0), None, drag=False)
+    x, v = ps.positions(), ps.velocities()
+    assert x[0, 0] < x[1, 0] and v[0, 0] < 0 < v[1, 0]
+    assert np.allclose(v.sum(axis=0), 0.0, atol=1e-12)     # momentum conserved
+
+
+def test_air_drag_slows_small_particles_more(cpu):
+    from sandbox.debris.system import ParticleSystem
+
+    ps = ParticleSystem(2, np.float64)
+    r = np.array([0.001, 0.02])
+    ps.add(np.array([[0, 0, 100.0], [1.0, 0, 100.0]]), np.array([[20.0, 0, 0], [20.0, 0, 0]]), r,
+           2500 * 4 / 3 * np.pi * r**3, np.ones((2, 3)))
+    ps.step(0.5, (0, 0, 0), None, drag=True)
+    v = ps.velocities()[:, 0]
+    assert v[0] < v[1] < 20.0
+
+
+def test_invalid_debris_settings():
+    for kwargs, message in [({"m": 0}, "m must be"), ({"dust_ratio": 1.0}, "dust_ratio"),
+                            ({"threshold": 0.5}, "threshold"), ({"max_per_element": 0}, "max_per_element")]:
+        with pytest.raises(ValueError, match=message):
+            sb.Debris(**kwargs)
