@@ -131,7 +131,7 @@ def test_stiff_concrete_wall_is_stable(cpu):
     scene = sb.Scene(name="wall", duration=1.0)
     scene.add_ground()
     scene.add_body(sb.shapes.Box(size=(2.0, 0.25, 1.5), center=(0, 0, 0.75)), material=sb.materials.CONCRETE,
-                   elements=16384, pinned=lambda p: p[:, 2] < 1e-6, velocity=(0, 1.0, 0))
+                   elements=16384, pinned=lambda p: p[:, 2] < 1e-6, velocity=(0, 1.0, 0), fracture=None)
     sim = sb.Simulation(scene)
     sim.advance(400 * sim.dt)   # a few wave transits through the thickness
     m = sim.metrics()
