@@ -25,6 +25,8 @@ class Material:
     fracture_energy: G_f [J/m^2], > 0, or None when unknown (crack-band scaling then refuses).
     damping: Rayleigh stiffness-proportional coefficient beta [s], >= 0; a mode of angular frequency
         omega gets the damping ratio zeta = beta omega / 2.
+    restitution, friction: contact coefficients in [0, 1] and [0, 10]; a contact between two materials
+        uses the geometric means.
     color, interior_color: sRGB in [0, 1] of the outer surface and of fresh crack faces.
 
     >>> Material(E=1e6, nu=0.3, density=1000.0).mu
@@ -38,6 +40,8 @@ class Material:
     compressive_strength: float = math.inf
     fracture_energy: float | None = None
     damping: float = 1e-6
+    restitution: float = 0.3
+    friction: float = 0.5
     color: Color = (0.7, 0.7, 0.7)
     interior_color: Color = (0.5, 0.5, 0.5)
     name: str = "custom"
@@ -61,6 +65,10 @@ class Material:
             positive("fracture_energy", self.fracture_energy)
         if not (isinstance(self.damping, (int, float)) and 0.0 <= self.damping < 1.0):
             raise ValueError(f"damping must be in [0, 1) s, got {self.damping!r}")
+        if not (isinstance(self.restitution, (int, float)) and 0.0 <= self.restitution <= 1.0):
+            raise ValueError(f"restitution must be in [0, 1], got {self.restitution!r}")
+        if not (isinstance(self.friction, (int, float)) and 0.0 <= self.friction <= 10.0):
+            raise ValueError(f"friction must be in [0, 10], got {self.friction!r}")
         _check_color("color", self.color)
         _check_color("interior_color", self.interior_color)
 
@@ -90,7 +98,7 @@ CONCRETE = Material(
     # Normal-strength concrete C30/37: E_cm 33 GPa, f_ctm 2.9 MPa, f_ck 30 MPa, G_F ~ 140 J/m^2
     # (fib Model Code 2010, 5.1.4-5.1.7); density 2400 kg/m^3 (EN 1991-1-1 table A.1).
     name="concrete", E=33e9, nu=0.2, density=2400.0, tensile_strength=2.9e6,
-    compressive_strength=30e6, fracture_energy=140.0, damping=2e-6,
+    compressive_strength=30e6, fracture_energy=140.0, damping=2e-6, restitution=0.2, friction=0.6,
     color=(0.62, 0.60, 0.56), interior_color=(0.80, 0.76, 0.66),
 )
 GLASS = Material(
@@ -123,14 +131,14 @@ ICE = Material(
 )
 STEEL = Material(
     # Structural steel: E 200 GPa, nu 0.3, 7850 kg/m^3 (EN 1993-1-1, 3.2.6). Unbreakable by default.
-    name="steel", E=200e9, nu=0.3, density=7850.0, damping=1e-6,
+    name="steel", E=200e9, nu=0.3, density=7850.0, damping=1e-6, restitution=0.5, friction=0.4,
     color=(0.56, 0.58, 0.62), interior_color=(0.75, 0.76, 0.78),
 )
 RUBBER = Material(
     # Natural rubber (soft): small-strain E ~2 MPa, nu 0.45 (kept below 0.5 for the explicit step),
     # 1100 kg/m^3, tensile ~20 MPa (Gent, Engineering with Rubber, 3rd ed., ch. 1).
     name="rubber", E=2e6, nu=0.45, density=1100.0, tensile_strength=20e6,
-    compressive_strength=math.inf, fracture_energy=1.0e4, damping=1e-4,
+    compressive_strength=math.inf, fracture_energy=1.0e4, damping=1e-4, restitution=0.8, friction=0.9,
     color=(0.15, 0.15, 0.16), interior_color=(0.25, 0.24, 0.22),
 )
 JELLY = Material(

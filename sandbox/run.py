@@ -61,6 +61,7 @@ def summary(sim: Simulation, *, status: str, wall_seconds: float, timeline: list
         "debris_dropped": m["debris_dropped"], "converted_tets": m["converted_tets"],
         "total_mass": m["total_mass"], "mass_error": m["mass_error"], "energy": m["energy"],
         "linear_momentum": m["linear_momentum"], "angular_momentum": m["angular_momentum"],
+        "impactor_momentum": m["impactor_momentum"],
         "fragment_masses": m["fragment_masses"], "min_tet_quality": m["min_tet_quality"],
         **size_distribution(sim),
         "timeline": timeline,

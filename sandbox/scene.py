@@ -86,6 +86,52 @@ class Body:
 
 
 @dataclass(frozen=True, kw_only=True)
+class Impactor:
+    """A rigid projectile: a Sphere, Box or Cylinder of a material.
+
+    Dynamic by default (mass and inertia from the shape and density, under gravity, exchanging
+    momentum through contact). `kinematic=True` moves it on `path(t) -> (x, y, z)` [m] whatever it hits.
+    `pivot` hangs a dynamic impactor on a rigid rod from that point (a wrecking ball).
+    """
+
+    shape: object
+    material: Material
+    position: tuple[float, float, float] | None = None      # [m]; default: the shape's center
+    velocity: tuple[float, float, float] = (0.0, 0.0, 0.0)   # [m/s]
+    angular_velocity: tuple[float, float, float] = (0.0, 0.0, 0.0)   # [rad/s]
+    kinematic: bool = False
+    path: Callable | None = None
+    pivot: tuple[float, float, float] | None = None
+    name: str | None = None
+
+    def __post_init__(self):
+        if not isinstance(self.shape, (Sphere, Box, Cylinder)):
+            raise ValueError(f"impactor shape must be a Sphere, Box or Cylinder, got {self.shape!r}")
+        if not isinstance(self.material, Material):
+            raise ValueError(f"impactor material must be a sandbox Material, got {self.material!r}")
+        if self.position is not None:
+            object.__setattr__(self, "position", _vec3("position", self.position))
+        object.__setattr__(self, "velocity", _vec3("velocity", self.velocity))
+        object.__setattr__(self, "angular_velocity", _vec3("angular_velocity", self.angular_velocity))
+        if self.kinematic and not callable(self.path):
+            raise ValueError("a kinematic impactor needs path=lambda t: (x, y, z)")
+        if self.path is not None and not self.kinematic:
+            raise ValueError("path is only for kinematic=True impactors")
+        if self.pivot is not None:
+            if self.kinematic:
+                raise ValueError("pivot is only for dynamic impactors")
+            object.__setattr__(self, "pivot", _vec3("pivot", self.pivot))
+            if np.allclose(self.pivot, self.start):
+                raise ValueError("pivot must differ from the impactor's position (the rod needs a length)")
+
+    @property
+    def start(self) -> tuple[float, float, float]:
+        if self.kinematic:
+            return _vec3("path(0)", self.path(0.0))
+        return self.position if self.position is not None else self.shape.center
+
+
+@dataclass(frozen=True, kw_only=True)
 class Ground:
     """The plane z = height: Coulomb friction coefficient and coefficient of restitution in [0, 1]."""
 
@@ -137,6 +183,7 @@ class Scene:
     gravity: tuple[float, float, float] = (0.0, 0.0, -9.81)
     seed: int = 0
     bodies: list[Body] = field(default_factory=list)
+    impactors: list[Impactor] = field(default_factory=list)
     ground: Ground | None = None
     camera: Camera | None = None
     description: str = ""
@@ -167,6 +214,16 @@ class Scene:
                     fracture=fracture, debris=debris)
         self.bodies.append(body)
         return body
+
+    def add_impactor(self, shape, *, material: Material, position=None, velocity=(0.0, 0.0, 0.0),
+                     angular_velocity=(0.0, 0.0, 0.0), kinematic: bool = False, path=None, pivot=None,
+                     name: str | None = None) -> Impactor:
+        """Add a rigid impactor (see `Impactor`); returns its description."""
+        impactor = Impactor(shape=shape, material=material, position=position, velocity=velocity,
+                            angular_velocity=angular_velocity, kinematic=kinematic, path=path, pivot=pivot,
+                            name=name or f"impactor{len(self.impactors)}")
+        self.impactors.append(impactor)
+        return impactor
 
     def add_ground(self, height: float = 0.0, friction: float = 0.5, restitution: float = 0.0) -> Ground:
         """Add the ground plane z = height."""

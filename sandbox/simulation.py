@@ -42,8 +42,11 @@ class Simulation:
 
         self.model = Model.build(scene)
         self.arrays = DeviceArrays(self.model)
+        from .impactors import ImpactorSet
+
+        self.impactors = ImpactorSet(scene.impactors, self.arrays.fp)
         self.stepper = ExplicitStepper(self.arrays, gravity=scene.gravity, ground=scene.ground,
-                                       policy=policy, is_gpu=self.runtime.is_gpu,
+                                       impactors=self.impactors, policy=policy, is_gpu=self.runtime.is_gpu,
                                        check_every=self.model.check_every)
         self.particles = ParticleSystem(scene.particle_budget, self.arrays.fp)
         self._particle_dt = PARTICLE_DT
@@ -84,7 +87,8 @@ class Simulation:
 
     def _step_particles(self) -> None:
         """Bring the debris particles up to the bodies' time."""
-        self.particles.step(self._particle_lag, self.scene.gravity, self.scene.ground, self.scene.air_drag)
+        self.particles.step(self._particle_lag, self.scene.gravity, self.scene.ground, self.scene.air_drag,
+                            self.impactors)
         self._particle_lag = 0.0
 
     def _step(self, h: float, substeps: int) -> int:
@@ -112,6 +116,7 @@ class Simulation:
                     break
                 kinetic = 0.0
             previous = kinetic
+        self.stepper.time = self.time   # pseudo-time does not move kinematic impactors
         self._check_stable()
         return spent
 
@@ -153,9 +158,15 @@ class Simulation:
             "particle_radius": ps.host_radius.copy(),
             "particle_mass": ps.host_mass.copy(),
             "particle_color": ps.host_color.copy(),
-            "impactor_pos": np.zeros((0, 3)),
-            "impactor_vel": np.zeros((0, 3)),
+            **self._impactor_snapshot(),
         }
+
+    def _impactor_snapshot(self) -> dict:
+        im = self.impactors
+        s = im.state() if im.count else {"pos": np.zeros((0, 3)), "vel": np.zeros((0, 3)),
+                                         "quat": np.zeros((0, 4)), "omega": np.zeros((0, 3))}
+        return {"impactor_pos": s["pos"], "impactor_vel": s["vel"], "impactor_quat": s["quat"],
+                "impactor_omega": s["omega"], "impactor_radius": im.sphere_radius()}
 
     def metrics(self) -> dict:
         """Summary numbers of the current state: counts, energies [J], momenta, mass [kg]."""
@@ -167,6 +178,7 @@ class Simulation:
             else np.zeros(0)
         g = np.array(self.scene.gravity)
         px, pv, pm = ps.positions(), ps.velocities(), ps.host_mass
+        ik, ig, ip, il = self.impactors.energy_momentum(g)
         # Total mass: what the bodies still hold, the particles, and the dust.
         total_mass = float(m.sum() + pm.sum() + fr.dust_mass)
         expected = self.model.total_mass
@@ -194,14 +206,16 @@ class Simulation:
             "debris_dropped": ps.dropped,
             "converted_tets": fr.converted,
             "energy": {
-                "kinetic": float(0.5 * np.sum(m * np.sum(v * v, axis=1)) + 0.5 * np.sum(pm * np.sum(pv * pv, axis=1))),
+                "kinetic": float(0.5 * np.sum(m * np.sum(v * v, axis=1)) + 0.5 * np.sum(pm * np.sum(pv * pv, axis=1))
+                                 + ik),
                 "elastic": float(energy.sum()),
-                "gravity": float(-np.sum(m * (x @ g)) - np.sum(pm * (px @ g))),
+                "gravity": float(-np.sum(m * (x @ g)) - np.sum(pm * (px @ g)) + ig),
             },
             # Bodies, particles and dust (dust leaves the simulation with its momentum at conversion).
             "linear_momentum": ((m[:, None] * v).sum(axis=0) + (pm[:, None] * pv).sum(axis=0)
-                                + fr.dust_momentum).tolist(),
+                                + fr.dust_momentum + ip).tolist(),
             "angular_momentum": (np.cross(x, m[:, None] * v).sum(axis=0)
-                                 + np.cross(px, pm[:, None] * pv).sum(axis=0)).tolist(),
+                                 + np.cross(px, pm[:, None] * pv).sum(axis=0) + il).tolist(),
+            "impactor_momentum": ip.tolist(),
             "min_tet_quality": float(min(b.min_quality for b in self.model.bodies)),
         }

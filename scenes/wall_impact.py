@@ -1,4 +1,4 @@
-"""A concrete wall anchored at its base, hit by a thrown rubber ball (the steel impactor comes with contact)."""
+"""A concrete wall anchored at its base, hit by a steel ball at 25 m/s."""
 import sandbox as sb
 
 DEFAULT_ELEMENTS = 4096
@@ -6,14 +6,13 @@ DEFAULT_ELEMENTS = 4096
 
 def build(params: sb.SceneParams) -> sb.Scene:
     scene = sb.Scene(name="wall_impact", duration=1.5, seed=params.seed)
-    scene.add_ground(friction=0.6, restitution=0.2)
+    scene.add_ground(friction=0.6)
     scene.add_body(sb.shapes.Box(size=(2.0, 0.25, 1.5), center=(0.0, 0.0, 0.75)),
                    material=sb.materials.CONCRETE, elements=params.elements,
-                   pinned=lambda p: p[:, 2] < 1e-6, name="wall")
-    # A rubber ball lobbed in front of the wall: it lands, squashes and bounces on the ground.
-    scene.add_body(sb.shapes.Sphere(radius=0.2, center=(-0.9, -1.6, 1.2)), material=sb.materials.RUBBER,
-                   elements=max(64, params.elements // 4), velocity=(1.2, 0.6, 1.5),
-                   angular_velocity=(0.0, 4.0, 0.0), name="ball")
+                   pinned=lambda p: p[:, 2] < 1e-6, name="wall",
+                   fracture=sb.Fracture(strength_spread=0.2, direction_jitter=10.0))
+    scene.add_impactor(sb.shapes.Sphere(radius=0.2), material=sb.materials.STEEL,
+                       position=(0.0, -2.0, 0.9), velocity=(0.0, 25.0, 0.0), name="ball")
     scene.add_camera(eye=(3.5, -4.5, 2.2), target=(0.0, 0.0, 0.7), fov=40)
     return scene
 
@@ -22,4 +21,6 @@ def check(result) -> None:
     m = result.metrics
     assert m["status"] == "ok", m["status"]
     assert m["mass_error"] < 1e-9, m["mass_error"]
-    assert m["energy"]["kinetic"] < 50.0, "the ball should have slowed down on the ground"
+    assert m["broken_faces"] > 0, "the ball should break the wall"
+    # The ball lost forward momentum to the wall.
+    assert m["impactor_momentum"][1] < 0.9 * 7850 * 4 / 3 * 3.14159 * 0.2**3 * 25.0

@@ -8,7 +8,8 @@ momentum is conserved. The ground projects particles onto z = height + r with Co
 """
 import taichi as ti
 
-from ..fem.kernels import F1, I1, V3
+from ..fem import contact
+from ..fem.kernels import F1, I1, T2, V3
 
 vec3 = ti.math.vec3
 AIR_DENSITY = 1.2     # kg/m^3, sea level
@@ -101,10 +102,14 @@ def collide_particles(n: ti.i32, table_size: ti.i32, cell_size: float, restituti
 
 @ti.kernel
 def apply_corrections(n: ti.i32, has_ground: ti.i32, ground_height: float, friction: float, restitution: float,
-                      pos: V3, vel: V3, radius: F1, dpos: V3, dvel: V3):
+                      pos: V3, vel: V3, radius: F1, mass: F1, dpos: V3, dvel: V3, imp_count: ti.i32, imp: T2,
+                      acc: T2):
+    """Apply the collision corrections, then impactor contacts (impulses exchanged) and the ground."""
     for i in range(n):
         x = pos[i] + dpos[i]
         v = vel[i] + dvel[i]
+        for k in range(imp_count):
+            x, v = contact.contact_impulse(imp, acc, k, x, v, 1.0 / mass[i], restitution, friction, radius[i])
         if has_ground != 0 and x[2] - radius[i] < ground_height:
             x[2] = ground_height + radius[i]
             vn = v[2]

@@ -67,7 +67,7 @@ class ParticleSystem:
         self.host_mass = np.concatenate([self.host_mass, mass])
         self.host_color = np.concatenate([self.host_color, color])
 
-    def step(self, seconds: float, gravity, ground, drag: bool) -> None:
+    def step(self, seconds: float, gravity, ground, drag: bool, impactors=None) -> None:
         """Advance the particles by `seconds` in equal steps of at most PARTICLE_DT."""
         if self.count == 0 or seconds <= 0:
             return
@@ -81,13 +81,22 @@ class ParticleSystem:
         has, gh, gf, gr = (0, 0.0, 0.0, 0.0) if ground is None else (1, ground.height, ground.friction,
                                                                      ground.restitution)
         g = vec3(*gravity)
+        imp = impactors if impactors is not None else self._no_impactors()
         for _ in range(steps):
             k.integrate_particles(n, dt, g, int(drag), self.pos, self.vel, self.radius, self.mass)
             k.build_hash(n, self.table_size, cell, self.pos, self.cell_count, self.cell_start, self.cell_fill,
                          self.sorted_index)
             k.collide_particles(n, self.table_size, cell, RESTITUTION, self.pos, self.vel, self.radius, self.mass,
                                 self.cell_count, self.cell_start, self.sorted_index, self.dpos, self.dvel)
-            k.apply_corrections(n, has, gh, gf, gr, self.pos, self.vel, self.radius, self.dpos, self.dvel)
+            k.apply_corrections(n, has, gh, gf, gr, self.pos, self.vel, self.radius, self.mass, self.dpos, self.dvel,
+                                imp.count, imp.table, imp.impulse)
+
+    def _no_impactors(self):
+        if getattr(self, "_empty", None) is None:
+            from ..impactors import ImpactorSet
+
+            self._empty = ImpactorSet([], self.fp)
+        return self._empty
 
     def positions(self) -> np.ndarray:
         return self.pos.to_numpy()[: self.count].astype(np.float64)

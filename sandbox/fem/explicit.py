@@ -19,8 +19,8 @@ POLICIES = ("auto", "serial", "parallel")
 
 
 class ExplicitStepper:
-    def __init__(self, arrays: DeviceArrays, *, gravity, ground, policy: str = "auto", is_gpu: bool = False,
-                 check_every: int = 1):
+    def __init__(self, arrays: DeviceArrays, *, gravity, ground, impactors, policy: str = "auto",
+                 is_gpu: bool = False, check_every: int = 1):
         if policy not in POLICIES:
             raise ValueError(f"policy must be one of {', '.join(POLICIES)}, got {policy!r}")
         if policy == "auto":
@@ -30,6 +30,8 @@ class ExplicitStepper:
         self.gravity = np.asarray(gravity, dtype=np.float64)
         self.ground = ground
         self.check_every = int(check_every)
+        self.impactors = impactors
+        self.time = 0.0      # simulated time of the state, for kinematic impactor paths
 
     def _ground_args(self):
         g = self.ground
@@ -44,24 +46,35 @@ class ExplicitStepper:
         gh, gf, gr, has = self._ground_args()
         gravity = kernels.vec3(*self.gravity)
         done = 0
+        im = self.impactors
         if self.policy == "serial":
             while done < substeps:
                 n = min(SERIAL_CHUNK, substeps - done)
+                im.prepare_path(self.time, dt, n)
                 k = kernels.step_serial(n, self.check_every, a.tet_count, a.vertex_count, dt, gravity, gh, gf, gr,
                                         has, a.x, a.v, a.tet, a.Dm_inv, a.rest_volume, a.lame, a.beta, a.rotation,
                                         STEP_ITERATIONS, a.mass, a.gravity_scale, a.pinned, a.adj_offset,
-                                        a.adj_corner, a.corner_force, a.tet_criterion, a.screen, a.flag)
+                                        a.adj_corner, a.corner_force, a.tet_criterion, a.screen, a.flag, im.count,
+                                        im.table, im.impulse, im.path, a.vertex_contact)
                 done += abs(k)
+                self.time += abs(k) * dt
                 if k < 0:
                     return done, True
             return done, False
         while done < substeps:
+            if done % SERIAL_CHUNK == 0:
+                im.prepare_path(self.time, dt, min(SERIAL_CHUNK, substeps - done))
             kernels.compute_corner_forces(a.tet_count, a.x, a.v, a.tet, a.Dm_inv, a.rest_volume, a.lame,
                                           a.beta, a.rotation, STEP_ITERATIONS, a.corner_force, a.tet_criterion, a.screen,
                                           a.flag)
             kernels.integrate_vertices(a.vertex_count, dt, gravity, gh, gf, gr, has, a.x, a.v, a.mass,
-                                       a.gravity_scale, a.pinned, a.adj_offset, a.adj_corner, a.corner_force)
+                                       a.gravity_scale, a.pinned, a.adj_offset, a.adj_corner, a.corner_force,
+                                       im.count, im.table, im.impulse, a.vertex_contact)
+            if im.count:
+                kernels.integrate_impactors(im.count, dt, gravity, has, gh, gf, gr, im.table, im.impulse, im.path,
+                                            done % SERIAL_CHUNK)
             done += 1
+            self.time += dt
             if a.screening and done % self.check_every == 0 and a.flag_raised():
                 return done, True
         return done, False

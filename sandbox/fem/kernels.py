@@ -10,6 +10,8 @@ P is the exact gradient of the corotated energy psi = mu |F - R|^2 + lambda/2 tr
 """
 import taichi as ti
 
+from . import contact
+
 vec3 = ti.math.vec3
 mat3 = ti.math.mat3
 ivec4 = ti.types.vector(4, ti.i32)
@@ -20,6 +22,8 @@ I4 = ti.types.ndarray(dtype=ivec4, ndim=1)
 F1 = ti.types.ndarray(ndim=1)
 I1 = ti.types.ndarray(dtype=ti.i32, ndim=1)
 Q4 = ti.types.ndarray(dtype=ti.math.vec4, ndim=1)
+T2 = ti.types.ndarray(ndim=2)                       # impactor table (K, contact.COLUMNS) and impulses (K, 6)
+P2 = ti.types.ndarray(dtype=ti.math.vec3, ndim=2)   # kinematic impactor positions per substep (S, K)
 L2 = ti.types.ndarray(dtype=ti.math.vec2, ndim=1)
 
 
@@ -169,8 +173,10 @@ def tet_corner_forces(e, x: ti.template(), v: ti.template(), tet: ti.template(),
 def vertex_update(i, dt, gravity, ground_height, ground_friction, ground_restitution, has_ground,
                   x: ti.template(), v: ti.template(), mass: ti.template(), gravity_scale: ti.template(),
                   pinned: ti.template(),
-                  adj_offset: ti.template(), adj_corner: ti.template(), corner_force: ti.template()):
-    """Symplectic Euler for vertex i: gather corner forces (CSR), kick, drift, then ground contact."""
+                  adj_offset: ti.template(), adj_corner: ti.template(), corner_force: ti.template(),
+                  imp_count, imp: ti.template(), acc: ti.template(), vertex_contact: ti.template()):
+    """Symplectic Euler for vertex i: gather corner forces (CSR), kick, drift, then ground and impactor
+    contact."""
     if mass[i] > 0.0:
         f = vec3(0.0)
         for k in range(adj_offset[i], adj_offset[i + 1]):
@@ -193,6 +199,11 @@ def vertex_update(i, dt, gravity, ground_height, ground_friction, ground_restitu
                     scale = ti.max(0.0, 1.0 - ground_friction * dvn / speed)
                     vi[0] *= scale
                     vi[1] *= scale
+        inv_m = 0.0 if pinned[i] != 0 else 1.0 / mass[i]
+        for k in range(imp_count):
+            xc, vc = contact.contact_impulse(imp, acc, k, xi, vi, inv_m, vertex_contact[i][0], vertex_contact[i][1], 0.0)
+            if pinned[i] == 0:
+                xi, vi = xc, vc
         v[i] = vi
         x[i] = xi
 
@@ -210,10 +221,20 @@ def compute_corner_forces(tet_count: ti.i32, x: V3, v: V3, tet: I4, Dm_inv: M3, 
 def integrate_vertices(vertex_count: ti.i32, dt: float, gravity: vec3, ground_height: float,
                        ground_friction: float, ground_restitution: float, has_ground: ti.i32,
                        x: V3, v: V3, mass: F1, gravity_scale: F1, pinned: I1, adj_offset: I1, adj_corner: I1,
-                       corner_force: V3):
+                       corner_force: V3, imp_count: ti.i32, imp: T2, acc: T2, vertex_contact: L2):
     for i in range(vertex_count):
         vertex_update(i, dt, gravity, ground_height, ground_friction, ground_restitution, has_ground,
-                      x, v, mass, gravity_scale, pinned, adj_offset, adj_corner, corner_force)
+                      x, v, mass, gravity_scale, pinned, adj_offset, adj_corner, corner_force, imp_count, imp, acc,
+                      vertex_contact)
+
+
+@ti.kernel
+def integrate_impactors(imp_count: ti.i32, dt: float, gravity: vec3, has_ground: ti.i32, ground_height: float,
+                        ground_friction: float, ground_restitution: float, imp: T2, acc: T2, path: P2, step: ti.i32):
+    ti.loop_config(serialize=True)
+    for k in range(imp_count):
+        contact.integrate_impactor(imp, acc, k, dt, gravity, has_ground, ground_height, ground_friction,
+                                   ground_restitution, path, step)
 
 
 @ti.kernel
@@ -221,7 +242,8 @@ def step_serial(substeps: ti.i32, check_every: ti.i32, tet_count: ti.i32, vertex
                 gravity: vec3, ground_height: float, ground_friction: float, ground_restitution: float,
                 has_ground: ti.i32, x: V3, v: V3, tet: I4, Dm_inv: M3, rest_volume: F1, lame: L2, beta: F1,
                 rotation: Q4, iterations: ti.i32, mass: F1, gravity_scale: F1, pinned: I1, adj_offset: I1,
-                adj_corner: I1, corner_force: V3, criterion: I1, screen: F1, flag: I1) -> ti.i32:
+                adj_corner: I1, corner_force: V3, criterion: I1, screen: F1, flag: I1, imp_count: ti.i32, imp: T2,
+                acc: T2, path: P2, vertex_contact: L2) -> ti.i32:
     """Up to `substeps` whole substeps in one serial launch (small meshes are dominated by launch
     cost). Clears `flag`, then stops early, after a multiple of `check_every` substeps, once it is
     raised again. Returns the number of substeps done, negated when the flag is up."""
@@ -233,7 +255,11 @@ def step_serial(substeps: ti.i32, check_every: ti.i32, tet_count: ti.i32, vertex
                               criterion, screen, flag)
         for i in range(vertex_count):
             vertex_update(i, dt, gravity, ground_height, ground_friction, ground_restitution, has_ground,
-                          x, v, mass, gravity_scale, pinned, adj_offset, adj_corner, corner_force)
+                          x, v, mass, gravity_scale, pinned, adj_offset, adj_corner, corner_force, imp_count, imp,
+                          acc, vertex_contact)
+        for k in range(imp_count):
+            contact.integrate_impactor(imp, acc, k, dt, gravity, has_ground, ground_height, ground_friction,
+                                       ground_restitution, path, done)
         done += 1
         if flag[0] != 0 and done % check_every == 0:
             break

@@ -54,6 +54,7 @@ class Model:
     tet_strength: np.ndarray    # (E,) critical equivalent stress [Pa], inf: unbreakable
     vertex_criterion: np.ndarray  # (V,) Criterion value of the vertex's body
     check_every: int            # substeps between fracture checks (smallest over bodies)
+    vertex_contact: np.ndarray  # (V, 2) restitution, friction of the vertex's material
 
     @property
     def tet_mass(self) -> np.ndarray:
@@ -121,6 +122,8 @@ class Model:
             vertex_pinned=np.concatenate(pinned), vertex_vel0=np.concatenate(vel), bodies=bodies,
             vertex_capacity=4 * len(tets), tet_strength=strength, vertex_criterion=criterion,
             check_every=min(checks, default=1),
+            vertex_contact=np.concatenate([np.tile([b.material.restitution, b.material.friction],
+                                                   (b.vertex_stop - b.vertex_start, 1)) for b in bodies]),
         )
 
     def stable_dt(self, cfl: float) -> float:

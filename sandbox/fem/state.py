@@ -71,6 +71,9 @@ class DeviceArrays:
         self.screening = False
         self.tet_criterion = _array(ti.i32, model.vertex_criterion[model.tets[:, 0]].astype(np.int32))
         self.gravity_scale = _array(real, np.ones(cap, dtype=fp))
+        # Contact coefficients (restitution, friction) of each vertex's material.
+        self.vertex_contact_host = model.vertex_contact
+        self.vertex_contact = _array(ti.math.vec2, model.vertex_contact.astype(fp), cap)
         self.stress = ti.ndarray(dtype=mat3, shape=model.tet_count)
         self.energy = ti.ndarray(dtype=ti.f64 if fp is np.float64 else ti.f32, shape=model.tet_count)
 
@@ -92,7 +95,7 @@ class DeviceArrays:
         return bool(self.flag.to_numpy()[0])
 
     def set_topology(self, tets: np.ndarray, vertex_count: int, mass: np.ndarray, pinned: np.ndarray,
-                     x: np.ndarray, v: np.ndarray, gravity_scale: np.ndarray) -> None:
+                     x: np.ndarray, v: np.ndarray, gravity_scale: np.ndarray, origin: np.ndarray) -> None:
         """Upload a rewritten topology (same tet count, vertices appended) and its vertex data."""
         cap = self.x.shape[0]
         self.vertex_count = vertex_count
@@ -111,6 +114,7 @@ class DeviceArrays:
         self.x.from_numpy(padded(x, self.fp))
         self.v.from_numpy(padded(v, self.fp))
         self.gravity_scale.from_numpy(padded(gravity_scale, self.fp))
+        self.vertex_contact.from_numpy(padded(self.vertex_contact_host[origin], self.fp))
 
     def set_gravity_scale(self, scale: np.ndarray) -> None:
         full = np.ones(self.x.shape[0], dtype=self.fp)

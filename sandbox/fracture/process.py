@@ -261,7 +261,7 @@ class Fracturing:
         a.rest_volume.from_numpy(volume.astype(a.fp))
         self._refresh()
         a.set_topology(self.tets, self.vertex_count, self.mass, pinned, x[: self.vertex_count],
-                       vel[: self.vertex_count], self.gravity_scale)
+                       vel[: self.vertex_count], self.gravity_scale, self.origin)
         self.splits += len(new)
         self.version += 1
         if self.first_fracture_time is None:

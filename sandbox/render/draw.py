@@ -44,17 +44,26 @@ class SceneDrawer:
         else:
             face_color = np.where(s.crack[:, None], self.body_interior[body], self.body_color[body])
         n = len(snap["particle_pos"])
-        sphere_center = np.concatenate([snap["particle_pos"], snap["impactor_pos"]])
-        sphere_radius = np.concatenate([snap["particle_radius"], snap.get("impactor_radius", np.zeros(0))])
+        imp_radius = snap.get("impactor_radius", np.zeros(0))
+        balls = imp_radius > 0
+        sphere_center = np.concatenate([snap["particle_pos"], snap["impactor_pos"][balls]])
+        sphere_radius = np.concatenate([snap["particle_radius"], imp_radius[balls]])
         particle_color = snap.get("particle_color", np.tile(srgb_to_linear([0.6, 0.58, 0.55]), (n, 1)))
         if self.color == "stress":
             particle_color = np.tile(heat(np.zeros(1), 0.0, 1.0), (n, 1))
         elif self.color == "fragments":
             particle_color = np.tile(srgb_to_linear([0.55, 0.55, 0.55]), (n, 1))
-        sphere_color = np.concatenate([particle_color.reshape(-1, 3),
-                                       np.tile(srgb_to_linear([0.55, 0.57, 0.6]), (len(snap["impactor_pos"]), 1))])
+        im = self.sim.impactors
+        ball_color = [srgb_to_linear(spec.material.color) for spec, b in zip(im.specs, balls) if b]
+        sphere_color = np.concatenate([particle_color.reshape(-1, 3), np.array(ball_color).reshape(-1, 3)])
+        normals = s.corner_normals(corners)
+        imp_corners, imp_normals, imp_colors = im.triangles()
+        if len(imp_corners):
+            corners = np.concatenate([corners, imp_corners])
+            normals = np.concatenate([normals, imp_normals])
+            face_color = np.concatenate([face_color, imp_colors])
         ground = self.sim.scene.ground
-        return Frame(corners=corners, corner_normals=s.corner_normals(corners), face_color=face_color,
+        return Frame(corners=corners, corner_normals=normals, face_color=face_color,
                      sphere_center=sphere_center.reshape(-1, 3), sphere_radius=sphere_radius,
                      sphere_color=sphere_color.reshape(-1, 3),
                      ground_height=None if ground is None else ground.height, grid=self._grid())

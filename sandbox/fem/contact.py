@@ -1,0 +1,215 @@
+"""Rigid impactors and their contacts with vertices, in Taichi functions shared by the stepper kernels.
+
+An impactor is one row of the float table `imp` (columns below) plus two accumulator rows of `acc`
+(the linear and angular impulse it received this substep). Contacts are impulse based: a vertex inside
+an impactor's signed distance field is projected onto its surface, and the relative normal velocity
+is removed (restitution e) with Coulomb friction mu, the impulse shared by the effective inverse
+masses of the vertex and the rigid body (Mirtich & Canny 1995). Sphere, box and capped cylinder
+(local z axis) have exact distance fields.
+"""
+import taichi as ti
+
+vec3 = ti.math.vec3
+mat3 = ti.math.mat3
+
+# Columns of the impactor table.
+POS, QUAT, VEL, OMEGA, INV_MASS, INV_INERTIA, SHAPE, SIZE = 0, 3, 7, 10, 13, 14, 17, 18
+RESTITUTION, FRICTION, KINEMATIC, HAS_PIVOT, PIVOT, ROD = 21, 22, 23, 24, 25, 28
+COLUMNS = 32
+SPHERE, BOX, CYLINDER = 0, 1, 2
+
+
+@ti.func
+def row3(imp: ti.template(), k, c):
+    return vec3(imp[k, c], imp[k, c + 1], imp[k, c + 2])
+
+
+@ti.func
+def set3(imp: ti.template(), k, c, v):
+    imp[k, c], imp[k, c + 1], imp[k, c + 2] = v[0], v[1], v[2]
+
+
+@ti.func
+def rotation(imp: ti.template(), k):
+    w, x, y, z = imp[k, QUAT], imp[k, QUAT + 1], imp[k, QUAT + 2], imp[k, QUAT + 3]
+    return mat3([[1 - 2 * (y * y + z * z), 2 * (x * y - w * z), 2 * (x * z + w * y)],
+                 [2 * (x * y + w * z), 1 - 2 * (x * x + z * z), 2 * (y * z - w * x)],
+                 [2 * (x * z - w * y), 2 * (y * z + w * x), 1 - 2 * (x * x + y * y)]])
+
+
+@ti.func
+def inverse_inertia_world(imp: ti.template(), k, R):
+    d = row3(imp, k, INV_INERTIA)
+    return R @ mat3([[d[0], 0, 0], [0, d[1], 0], [0, 0, d[2]]]) @ R.transpose()
+
+
+@ti.func
+def local_sdf(shape, size, p):
+    """Signed distance [m] and outward unit normal, in the impactor's frame."""
+    phi = 0.0
+    n = vec3(0.0, 0.0, 1.0)
+    if shape == SPHERE:
+        r = p.norm()
+        phi = r - size[0]
+        if r > 1e-12:
+            n = p / r
+    elif shape == BOX:
+        q = ti.abs(p) - size
+        outside = ti.max(q, 0.0)
+        if outside.norm() > 0.0:
+            phi = outside.norm()
+            n = outside * ti.math.sign(p) / phi
+        else:
+            phi = ti.max(q[0], q[1], q[2])
+            axis = 0
+            if q[1] > q[axis]:
+                axis = 1
+            if q[2] > q[axis]:
+                axis = 2
+            n = vec3(0.0)
+            n[axis] = 1.0 if p[axis] >= 0 else -1.0
+    else:
+        rho = ti.sqrt(p[0] * p[0] + p[1] * p[1])
+        dr = rho - size[0]
+        dz = ti.abs(p[2]) - size[1]
+        radial = vec3(0.0, 0.0, 0.0)
+        if rho > 1e-12:
+            radial = vec3(p[0] / rho, p[1] / rho, 0.0)
+        axial = vec3(0.0, 0.0, 1.0 if p[2] >= 0 else -1.0)
+        if dr > 0.0 and dz > 0.0:
+            phi = ti.sqrt(dr * dr + dz * dz)
+            n = (dr * radial + dz * axial) / phi
+        elif dr > dz:
+            phi = dr
+            n = radial
+        else:
+            phi = dz
+            n = axial
+    return phi, n
+
+
+@ti.func
+def impactor_sdf(imp: ti.template(), k, x):
+    R = rotation(imp, k)
+    c = row3(imp, k, POS)
+    phi, n = local_sdf(ti.cast(imp[k, SHAPE], ti.i32), row3(imp, k, SIZE), R.transpose() @ (x - c))
+    return phi, R @ n, R
+
+
+@ti.func
+def contact_impulse(imp: ti.template(), acc: ti.template(), k, x, v, inv_m, e_other, mu_other, radius):
+    """Push the point x (a sphere of `radius`, inverse mass inv_m, velocity v) out of impactor k and
+    exchange the contact impulse. Returns the corrected position and velocity."""
+    phi, n, R = impactor_sdf(imp, k, x)
+    phi -= radius
+    if phi < 0.0:
+        x = x - phi * n
+        c = row3(imp, k, POS)
+        r = x - c
+        v_imp = row3(imp, k, VEL) + row3(imp, k, OMEGA).cross(r)
+        rel = v - v_imp
+        vn = rel.dot(n)
+        if vn < 0.0:
+            dynamic = 1.0 - imp[k, KINEMATIC]
+            Iw = inverse_inertia_world(imp, k, R)
+            rn = r.cross(n)
+            w = inv_m + dynamic * (imp[k, INV_MASS] + rn.dot(Iw @ rn))
+            if w > 0.0:
+                e = ti.sqrt(imp[k, RESTITUTION] * e_other)
+                mu = ti.sqrt(imp[k, FRICTION] * mu_other)
+                jn = -(1.0 + e) * vn / w
+                P = jn * n
+                vt = rel - vn * n
+                speed = vt.norm()
+                if speed > 1e-12:
+                    # Tangential impulse to stop the sliding, at most mu jn (Coulomb).
+                    rt = r.cross(vt / speed)
+                    wt = inv_m + dynamic * (imp[k, INV_MASS] + rt.dot(Iw @ rt))
+                    jt = ti.min(speed / wt, mu * jn)
+                    P -= jt * vt / speed
+                v = v + inv_m * P
+                if dynamic > 0.0:
+                    for a in ti.static(range(3)):
+                        ti.atomic_add(acc[k, a], -P[a])
+                    L = r.cross(-P)
+                    for a in ti.static(range(3)):
+                        ti.atomic_add(acc[k, 3 + a], L[a])
+    return x, v
+
+
+@ti.func
+def support_point(imp: ti.template(), k, R, direction):
+    """The point of impactor k farthest along `direction` (world)."""
+    shape = ti.cast(imp[k, SHAPE], ti.i32)
+    size = row3(imp, k, SIZE)
+    d = R.transpose() @ direction
+    p = vec3(0.0)
+    if shape == SPHERE:
+        p = size[0] * d.normalized()
+    elif shape == BOX:
+        p = size * ti.math.sign(d)
+    else:
+        rho = ti.sqrt(d[0] * d[0] + d[1] * d[1])
+        if rho > 1e-12:
+            p[0], p[1] = size[0] * d[0] / rho, size[0] * d[1] / rho
+        p[2] = size[1] if d[2] >= 0 else -size[1]
+    return row3(imp, k, POS) + R @ p
+
+
+@ti.func
+def integrate_impactor(imp: ti.template(), acc: ti.template(), k, dt, gravity, has_ground, ground_height,
+                       ground_friction, ground_restitution, path: ti.template(), step):
+    """Apply the impulses of this substep, gravity, the pivot rod and the ground; then move."""
+    R = rotation(imp, k)
+    c = row3(imp, k, POS)
+    if imp[k, KINEMATIC] != 0.0:
+        target = path[step, k]
+        set3(imp, k, VEL, (target - c) / dt)
+        set3(imp, k, POS, target)
+    else:
+        Iw = inverse_inertia_world(imp, k, R)
+        v = row3(imp, k, VEL) + imp[k, INV_MASS] * vec3(acc[k, 0], acc[k, 1], acc[k, 2]) + dt * gravity
+        w = row3(imp, k, OMEGA) + Iw @ vec3(acc[k, 3], acc[k, 4], acc[k, 5])
+        if has_ground != 0:
+            low = support_point(imp, k, R, vec3(0.0, 0.0, -1.0))
+            if low[2] < ground_height:
+                c[2] += ground_height - low[2]
+                low[2] = ground_height
+                r = low - c
+                vc = v + w.cross(r)
+                if vc[2] < 0.0:
+                    n = vec3(0.0, 0.0, 1.0)
+                    rn = r.cross(n)
+                    jn = -(1.0 + ground_restitution) * vc[2] / (imp[k, INV_MASS] + rn.dot(Iw @ rn))
+                    P = jn * n
+                    vt = vc - vc[2] * n
+                    speed = vt.norm()
+                    if speed > 1e-12:
+                        rt = r.cross(vt / speed)
+                        jt = ti.min(speed / (imp[k, INV_MASS] + rt.dot(Iw @ rt)), ground_friction * jn)
+                        P -= jt * vt / speed
+                    v += imp[k, INV_MASS] * P
+                    w += Iw @ r.cross(P)
+        c = c + dt * v
+        if imp[k, HAS_PIVOT] != 0.0:
+            # Rigid rod: back onto the sphere around the pivot, radial velocity removed.
+            pivot = row3(imp, k, PIVOT)
+            d = c - pivot
+            u = d.normalized()
+            c = pivot + imp[k, ROD] * u
+            v -= v.dot(u) * u
+        set3(imp, k, VEL, v)
+        set3(imp, k, OMEGA, w)
+        set3(imp, k, POS, c)
+    # Orientation: dq/dt = 1/2 (0, omega) q.
+    w = row3(imp, k, OMEGA)
+    q = ti.math.vec4(imp[k, QUAT], imp[k, QUAT + 1], imp[k, QUAT + 2], imp[k, QUAT + 3])
+    dq = 0.5 * dt * ti.math.vec4(-w[0] * q[1] - w[1] * q[2] - w[2] * q[3],
+                                 w[0] * q[0] + w[1] * q[3] - w[2] * q[2],
+                                 -w[0] * q[3] + w[1] * q[0] + w[2] * q[1],
+                                 w[0] * q[2] - w[1] * q[1] + w[2] * q[0])
+    q = (q + dq).normalized()
+    for a in ti.static(range(4)):
+        imp[k, QUAT + a] = q[a]
+    for a in ti.static(range(6)):
+        acc[k, a] = 0.0

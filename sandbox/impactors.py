@@ -1,0 +1,192 @@
+"""Rigid impactors of a Simulation: their table on the device, kinematic paths, state and meshes."""
+from __future__ import annotations
+
+import math
+
+import numpy as np
+
+from .fem import contact as C
+from .shapes import Box, Cylinder, Sphere
+
+PATH_SLOTS = 256    # kinematic positions uploaded per launch (the serial chunk)
+
+
+def _quat_from_z(axis) -> np.ndarray:
+    """Quaternion (w, x, y, z) turning the local z axis onto `axis`."""
+    a = np.asarray(axis, dtype=float)
+    a /= np.linalg.norm(a)
+    z = np.array([0.0, 0.0, 1.0])
+    d = float(z @ a)
+    if d > 1 - 1e-12:
+        return np.array([1.0, 0, 0, 0])
+    if d < -1 + 1e-12:
+        return np.array([0.0, 1.0, 0, 0])
+    axis = np.cross(z, a)
+    q = np.array([1.0 + d, *axis])
+    return q / np.linalg.norm(q)
+
+
+def shape_properties(shape, density: float):
+    """(shape code, size row, mass [kg], principal inertia (3,) [kg m^2], base quaternion)."""
+    if isinstance(shape, Sphere):
+        m = density * 4.0 / 3.0 * math.pi * shape.radius**3
+        i = 0.4 * m * shape.radius**2
+        return C.SPHERE, (shape.radius, 0, 0), m, np.full(3, i), np.array([1.0, 0, 0, 0])
+    if isinstance(shape, Box):
+        h = np.array(shape.size) / 2
+        m = density * 8 * h.prod()
+        inertia = m / 3.0 * np.array([h[1]**2 + h[2]**2, h[0]**2 + h[2]**2, h[0]**2 + h[1]**2])
+        return C.BOX, tuple(h), m, inertia, np.array([1.0, 0, 0, 0])
+    r, hh = shape.radius, shape.height / 2
+    m = density * math.pi * r * r * 2 * hh
+    ix = m / 12.0 * (3 * r * r + (2 * hh) ** 2)
+    return C.CYLINDER, (r, hh, 0), m, np.array([ix, ix, 0.5 * m * r * r]), _quat_from_z(shape.axis)
+
+
+class ImpactorSet:
+    """All impactors of a scene in one table (see fem/contact.py for the columns)."""
+
+    def __init__(self, impactors, fp):
+        import taichi as ti
+
+        self.specs = list(impactors)
+        self.count = len(self.specs)
+        self.fp = fp
+        rows = max(self.count, 1)
+        table = np.zeros((rows, C.COLUMNS))
+        self.mass = np.zeros(self.count)
+        self.inertia = np.zeros((self.count, 3))
+        for k, spec in enumerate(self.specs):
+            code, size, mass, inertia, q = shape_properties(spec.shape, spec.material.density)
+            self.mass[k], self.inertia[k] = mass, inertia
+            table[k, C.POS:C.POS + 3] = spec.start
+            table[k, C.QUAT:C.QUAT + 4] = q
+            v0 = np.array(spec.velocity)
+            if spec.kinematic:
+                dt = 1e-4
+                v0 = (np.array(spec.path(dt)) - np.array(spec.path(0.0))) / dt
+            table[k, C.VEL:C.VEL + 3] = v0
+            table[k, C.OMEGA:C.OMEGA + 3] = spec.angular_velocity
+            table[k, C.INV_MASS] = 0.0 if spec.kinematic else 1.0 / mass
+            table[k, C.INV_INERTIA:C.INV_INERTIA + 3] = 0.0 if spec.kinematic else 1.0 / np.maximum(inertia, 1e-300)
+            table[k, C.SHAPE] = code
+            table[k, C.SIZE:C.SIZE + 3] = size
+            table[k, C.RESTITUTION] = spec.material.restitution
+            table[k, C.FRICTION] = spec.material.friction
+            table[k, C.KINEMATIC] = float(spec.kinematic)
+            if spec.pivot is not None:
+                table[k, C.HAS_PIVOT] = 1.0
+                table[k, C.PIVOT:C.PIVOT + 3] = spec.pivot
+                table[k, C.ROD] = float(np.linalg.norm(np.array(spec.start) - np.array(spec.pivot)))
+        real = ti.f64 if fp is np.float64 else ti.f32
+        self.table = ti.ndarray(real, (rows, C.COLUMNS))
+        self.table.from_numpy(table.astype(fp))
+        self.impulse = ti.ndarray(real, (rows, 6))
+        self.impulse.from_numpy(np.zeros((rows, 6), dtype=fp))
+        self.path = ti.ndarray(ti.math.vec3, (PATH_SLOTS, rows))
+        self.kinematic = [k for k, s in enumerate(self.specs) if s.kinematic]
+        self._path_host = np.zeros((PATH_SLOTS, rows, 3), dtype=fp)
+
+    def prepare_path(self, t0: float, dt: float, n: int) -> None:
+        """Positions of the kinematic impactors after each of the next n substeps."""
+        if not self.kinematic:
+            return
+        for k in self.kinematic:
+            path = self.specs[k].path
+            for s in range(min(n, PATH_SLOTS)):
+                self._path_host[s, k] = path(t0 + (s + 1) * dt)
+        self.path.from_numpy(self._path_host)
+
+    def state(self) -> dict[str, np.ndarray]:
+        t = self.table.to_numpy().astype(np.float64)[: self.count]
+        return {"pos": t[:, C.POS:C.POS + 3], "quat": t[:, C.QUAT:C.QUAT + 4], "vel": t[:, C.VEL:C.VEL + 3],
+                "omega": t[:, C.OMEGA:C.OMEGA + 3]}
+
+    def energy_momentum(self, gravity) -> tuple[float, float, np.ndarray, np.ndarray]:
+        """Kinetic and gravitational energy [J], linear and angular momentum of the impactors."""
+        if self.count == 0:
+            return 0.0, 0.0, np.zeros(3), np.zeros(3)
+        s = self.state()
+        kinetic, potential, p, L = 0.0, 0.0, np.zeros(3), np.zeros(3)
+        for k in range(self.count):
+            if self.specs[k].kinematic:
+                continue
+            R = _rotation(s["quat"][k])
+            I = R @ np.diag(self.inertia[k]) @ R.T
+            w, v, c = s["omega"][k], s["vel"][k], s["pos"][k]
+            kinetic += 0.5 * self.mass[k] * v @ v + 0.5 * w @ I @ w
+            potential += -self.mass[k] * c @ np.asarray(gravity)
+            p += self.mass[k] * v
+            L += np.cross(c, self.mass[k] * v) + I @ w
+        return kinetic, potential, p, L
+
+    def sphere_radius(self) -> np.ndarray:
+        return np.array([s.shape.radius if isinstance(s.shape, Sphere) else 0.0 for s in self.specs])
+
+    def triangles(self) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """World triangles (F, 3, 3), corner normals and colours of the non-sphere impactors."""
+        from .render.surface import srgb_to_linear
+
+        corners, normals, colors = [], [], []
+        s = self.state() if self.count else None
+        for k, spec in enumerate(self.specs):
+            if isinstance(spec.shape, Sphere):
+                continue
+            local, local_n = _box_mesh() if isinstance(spec.shape, Box) else _cylinder_mesh()
+            size = np.array(self.table.to_numpy()[k, C.SIZE:C.SIZE + 3], dtype=np.float64)
+            scale = size if isinstance(spec.shape, Box) else np.array([size[0], size[0], size[1]])
+            R = _rotation(s["quat"][k])
+            pts = (local * scale) @ R.T + s["pos"][k]
+            nrm = local_n / scale
+            nrm = nrm @ R.T
+            nrm /= np.linalg.norm(nrm, axis=-1, keepdims=True)
+            corners.append(pts)
+            normals.append(nrm)
+            colors.append(np.tile(srgb_to_linear(spec.material.color), (len(pts), 1)))
+        if not corners:
+            return np.zeros((0, 3, 3)), np.zeros((0, 3, 3)), np.zeros((0, 3))
+        return np.concatenate(corners), np.concatenate(normals), np.concatenate(colors)
+
+
+def _rotation(q) -> np.ndarray:
+    w, x, y, z = q
+    return np.array([[1 - 2 * (y * y + z * z), 2 * (x * y - w * z), 2 * (x * z + w * y)],
+                     [2 * (x * y + w * z), 1 - 2 * (x * x + z * z), 2 * (y * z - w * x)],
+                     [2 * (x * z - w * y), 2 * (y * z + w * x), 1 - 2 * (x * x + y * y)]])
+
+
+def _box_mesh():
+    """Unit box [-1, 1]^3: 12 triangles with flat normals."""
+    tris, normals = [], []
+    for axis in range(3):
+        for sign in (-1.0, 1.0):
+            u, v = [a for a in range(3) if a != axis]
+            quad = []
+            for a, b in ((-1, -1), (1, -1), (1, 1), (-1, 1)):
+                p = np.zeros(3)
+                p[axis], p[u], p[v] = sign, a, b
+                quad.append(p)
+            n = np.zeros(3)
+            n[axis] = sign
+            for tri in ((0, 1, 2), (0, 2, 3)):
+                tris.append([quad[i] for i in tri])
+                normals.append([n, n, n])
+    return np.array(tris), np.array(normals)
+
+
+def _cylinder_mesh(segments: int = 32):
+    """Unit cylinder (radius 1, z in [-1, 1]): sides with smooth normals, flat caps."""
+    t = np.linspace(0, 2 * np.pi, segments + 1)
+    ring = np.stack([np.cos(t), np.sin(t), np.zeros_like(t)], axis=1)
+    tris, normals = [], []
+    for i in range(segments):
+        a, b = ring[i], ring[i + 1]
+        lo_a, lo_b, hi_a, hi_b = a - [0, 0, 1], b - [0, 0, 1], a + [0, 0, 1], b + [0, 0, 1]
+        tris += [[lo_a, lo_b, hi_b], [lo_a, hi_b, hi_a]]
+        normals += [[a, b, b], [a, b, a]]
+        for z in (-1.0, 1.0):
+            c = np.array([0, 0, z])
+            tri = [c, a + c, b + c] if z > 0 else [c, b + c, a + c]
+            tris.append(tri)
+            normals.append([[0, 0, z]] * 3)
+    return np.array(tris, dtype=float), np.array(normals, dtype=float)
