@@ -47,11 +47,22 @@ def test_bench_writes_json(tmp_path, capsys):
 
 def test_render_still_writes_png_and_json(tmp_path, capsys):
     out = tmp_path / "wall.mp4"
-    code = main(["render", "--elements", "64", "--still", "0.05", "--size", "64x48", "--out", str(out), "--check"])
+    code = main(["render", "--elements", "64", "--still", "0.05", "--size", "64x48", "--out", str(out)])
     assert code == 0
     assert (tmp_path / "wall.png").stat().st_size > 0
     assert json.loads((tmp_path / "wall.json").read_text())["status"] == "ok"
     assert not out.exists()
+
+
+def test_render_check_runs_the_scene_check(tmp_path, capsys):
+    out = tmp_path / "wall.mp4"
+    args = ["render", "--elements", "64", "--seconds", "0.25", "--fps", "10", "--size", "64x48", "--out", str(out)]
+    assert main(args + ["--check"]) == 0
+    assert "check:   passed" in capsys.readouterr().out
+    # Before the ball arrives nothing is broken: the scene's check fails and says why.
+    short = ["render", "--elements", "64", "--seconds", "0.05", "--fps", "10", "--size", "64x48", "--out", str(out)]
+    assert main(short + ["--check"]) == 1
+    assert "check failed" in capsys.readouterr().err
 
 
 def test_sigint_leaves_a_playable_video_and_interrupted_json(tmp_path):
