@@ -32,20 +32,22 @@ class RunResult:
 
 
 @contextmanager
-def _sigterm_as_interrupt():
-    """SIGTERM ends the run like Ctrl-C does: video closed, metrics written."""
+def _deferred_interrupts(sim: Simulation):
+    """Ctrl-C and SIGTERM ask the simulation to stop at its next safe point (between substep chunks,
+    never inside a fracture pass), so the video is closed and the metrics are consistent."""
     def handler(signum, frame):
-        raise KeyboardInterrupt(f"signal {signum}")
+        sim.interrupt_requested = True
 
     try:
-        previous = signal.signal(signal.SIGTERM, handler)
+        previous = {s: signal.signal(s, handler) for s in (signal.SIGINT, signal.SIGTERM)}
     except ValueError:      # not the main thread: leave signals alone
         yield
         return
     try:
         yield
     finally:
-        signal.signal(signal.SIGTERM, previous)
+        for s, h in previous.items():
+            signal.signal(s, h)
 
 
 def summary(sim: Simulation, *, status: str, wall_seconds: float, timeline: list, duration: float) -> dict:
@@ -159,12 +161,14 @@ def run(scene, *, video=None, metrics=None, size=(1280, 720), fps: int = 30, sec
 
         bar = tqdm(total=frame_count, unit="frame", desc=scene.name, dynamic_ncols=True)
     try:
-        with _sigterm_as_interrupt():
+        with _deferred_interrupts(sim):
             if video is not None:
                 from .render.video import VideoWriter
 
                 writer = VideoWriter(video, fps, (width, height))
             for k in range(frame_count):
+                if sim.interrupt_requested:
+                    raise KeyboardInterrupt
                 t_frame = k / fps
                 t0 = time.perf_counter()
                 sim.advance(max(0.0, t_frame - sim.time))

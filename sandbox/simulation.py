@@ -60,6 +60,7 @@ class Simulation:
         self.dt = self.model.stable_dt(cfl)
         self.time = 0.0
         self.steps = 0
+        self.interrupt_requested = False   # set by run()'s signal handler; honoured between chunks
         self._speed_limit = max(1e3, 20.0 * float(self.model.tet_wave_speed.max()),
                                 20.0 * float(np.abs(self.model.vertex_vel0).max(initial=0.0)))
 
@@ -75,6 +76,9 @@ class Simulation:
         start = self.time
         done = 0
         while done < substeps:
+            if self.interrupt_requested:
+                self.time = start + done * h
+                raise KeyboardInterrupt("interrupted")
             k = self._step(h, substeps - done)
             done += k
             self.time = start + done * h
@@ -88,7 +92,7 @@ class Simulation:
     def _step_particles(self) -> None:
         """Bring the debris particles up to the bodies' time."""
         self.particles.step(self._particle_lag, self.scene.gravity, self.scene.ground, self.scene.air_drag,
-                            self.impactors)
+                            self.impactors, self.arrays)
         self._particle_lag = 0.0
 
     def _step(self, h: float, substeps: int) -> int:

@@ -225,3 +225,27 @@ def test_invalid_debris_settings():
                             ({"threshold": 0.5}, "threshold"), ({"max_per_element": 0}, "max_per_element")]:
         with pytest.raises(ValueError, match=message):
             sb.Debris(**kwargs)
+
+
+def test_debris_piles_on_a_body_instead_of_passing_through(cpu):
+    """Particles dropped on a pinned block land on its top face instead of passing through it."""
+    scene = sb.Scene(name="pile", duration=1.0)
+    scene.add_ground()
+    scene.add_body(sb.shapes.Box(size=(0.6, 0.6, 0.3), center=(0, 0, 0.15)), material=sb.materials.CONCRETE,
+                   elements=256, pinned=lambda p: p[:, 2] < 1e-9, fracture=None)
+    sim = sb.Simulation(scene)
+    rng = np.random.default_rng(2)
+    n = 300
+    r = rng.uniform(0.005, 0.012, n)
+    pos = np.column_stack([rng.uniform(-0.2, 0.2, n), rng.uniform(-0.2, 0.2, n), rng.uniform(0.4, 0.6, n)])
+    sim.particles.add(pos, np.zeros((n, 3)), r, 2400 * 4 / 3 * np.pi * r**3, np.ones((n, 3)))
+    sim.advance(0.6)
+    snap = sim.snapshot()
+    p, r = snap["particle_pos"], snap["particle_radius"]
+    over_block = np.all(np.abs(p[:, :2]) < 0.3 - r[:, None], axis=1)
+    # Over the block they rest on its top face (z = 0.3, concrete barely deforms), never inside it;
+    # some roll off the edges of the pile and fall beside the block (that is allowed).
+    assert over_block.sum() > n / 2
+    assert np.all(p[over_block, 2] - r[over_block] > 0.3 - 2e-3)
+    inside = over_block & (p[:, 2] < 0.3 - 2e-3)
+    assert not inside.any()

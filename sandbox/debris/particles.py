@@ -9,7 +9,7 @@ momentum is conserved. The ground projects particles onto z = height + r with Co
 import taichi as ti
 
 from ..fem import contact
-from ..fem.kernels import F1, I1, T2, V3
+from ..fem.kernels import F1, I1, I3, T2, V3
 
 vec3 = ti.math.vec3
 AIR_DENSITY = 1.2     # kg/m^3, sea level
@@ -101,16 +101,132 @@ def collide_particles(n: ti.i32, table_size: ti.i32, cell_size: float, restituti
 
 
 @ti.kernel
-def apply_corrections(n: ti.i32, has_ground: ti.i32, ground_height: float, friction: float, restitution: float,
-                      pos: V3, vel: V3, radius: F1, mass: F1, dpos: V3, dvel: V3, imp_count: ti.i32, imp: T2,
-                      acc: T2):
-    """Apply the collision corrections, then impactor contacts (impulses exchanged) and the ground."""
+def apply_corrections(n: ti.i32, pos: V3, vel: V3, radius: F1, mass: F1, restitution: float, friction: float,
+                      dpos: V3, dvel: V3, imp_count: ti.i32, imp: T2, acc: T2):
+    """Apply the collision corrections, then impactor contacts (impulses exchanged)."""
     for i in range(n):
         x = pos[i] + dpos[i]
         v = vel[i] + dvel[i]
         for k in range(imp_count):
             x, v = contact.contact_impulse(imp, acc, k, x, v, 1.0 / mass[i], restitution, friction, radius[i])
-        if has_ground != 0 and x[2] - radius[i] < ground_height:
+        pos[i] = x
+        vel[i] = v
+
+
+@ti.kernel
+def write_particles(start: ti.i32, count: ti.i32, new_pos: V3, new_vel: V3, new_radius: F1, new_mass: F1,
+                    pos: V3, vel: V3, radius: F1, mass: F1):
+    for k in range(count):
+        pos[start + k] = new_pos[k]
+        vel[start + k] = new_vel[k]
+        radius[start + k] = new_radius[k]
+        mass[start + k] = new_mass[k]
+
+
+@ti.func
+def valid_span(a, b):
+    """A triangle box covering at most 2 cells per axis (cells are sized so); a blown-up or non-finite
+    triangle is left out instead of looping over garbage ranges."""
+    d = b - a
+    return d[0] >= 0 and d[1] >= 0 and d[2] >= 0 and d[0] <= 1 and d[1] <= 1 and d[2] <= 1
+
+
+@ti.kernel
+def build_face_hash(face_count: ti.i32, table_size: ti.i32, cell: float, margin: float, x: V3, face: I3,
+                    cell_count: I1, cell_start: I1, cell_fill: I1, entries: I1):
+    """Insert each body boundary triangle into the hash cells its bounding box (+ margin) overlaps."""
+    for c in range(table_size):
+        cell_count[c] = 0
+    for f in range(face_count):
+        t = face[f]
+        a = cell_of(ti.min(x[t[0]], x[t[1]], x[t[2]]) - margin, cell)
+        b = cell_of(ti.max(x[t[0]], x[t[1]], x[t[2]]) + margin, cell)
+        if valid_span(a, b):
+            for i, j, k in ti.ndrange((a[0], b[0] + 1), (a[1], b[1] + 1), (a[2], b[2] + 1)):
+                ti.atomic_add(cell_count[cell_hash(ti.Vector([i, j, k]), table_size)], 1)
+    ti.loop_config(serialize=True)
+    for c in range(table_size):
+        if c == 0:
+            cell_start[0] = 0
+        else:
+            cell_start[c] = cell_start[c - 1] + cell_count[c - 1]
+    for c in range(table_size):
+        cell_fill[c] = cell_start[c]
+    for f in range(face_count):
+        t = face[f]
+        a = cell_of(ti.min(x[t[0]], x[t[1]], x[t[2]]) - margin, cell)
+        b = cell_of(ti.max(x[t[0]], x[t[1]], x[t[2]]) + margin, cell)
+        if valid_span(a, b):
+            for i, j, k in ti.ndrange((a[0], b[0] + 1), (a[1], b[1] + 1), (a[2], b[2] + 1)):
+                slot = ti.atomic_add(cell_fill[cell_hash(ti.Vector([i, j, k]), table_size)], 1)
+                if slot < entries.shape[0]:
+                    entries[slot] = f
+
+
+@ti.kernel
+def collide_with_surfaces(n: ti.i32, table_size: ti.i32, cell: float, thickness: float, restitution: float,
+                          friction: float, pos: V3, vel: V3, radius: F1, mass: F1, x: V3, v: V3, vertex_mass: F1, pinned: I1,
+                          face: I3, cell_count: I1, cell_start: I1, entries: I1):
+    """Particles against body surfaces: a particle closer than its radius to the front of a boundary
+    triangle (or up to `thickness` behind it) is moved out to touching, and the approaching normal
+    velocity is exchanged with the triangle's corners by their barycentric weights (momentum exact;
+    only the particle is moved, so the body gains no energy from the projection)."""
+    for i in range(n):
+        p = pos[i]
+        r = radius[i]
+        h = cell_hash(cell_of(p, cell), table_size)
+        best = -1
+        best_gap = 0.0
+        best_b = vec3(0.0)
+        best_n = vec3(0.0)
+        for s in range(cell_start[h], ti.min(cell_start[h] + cell_count[h], entries.shape[0])):
+            f = entries[s]
+            t = face[f]
+            a, b, c = x[t[0]], x[t[1]], x[t[2]]
+            nrm = (b - a).cross(c - a)
+            area2 = nrm.norm()
+            if area2 > 1e-20:
+                nrm = nrm / area2
+                d = (p - a).dot(nrm)
+                gap = d - r
+                if gap < 0.0 and d > -thickness and gap < best_gap:
+                    q = p - d * nrm
+                    w0 = (c - b).cross(q - b).dot(nrm) / area2
+                    w1 = (a - c).cross(q - c).dot(nrm) / area2
+                    w2 = 1.0 - w0 - w1
+                    if w0 >= -1e-6 and w1 >= -1e-6 and w2 >= -1e-6:   # edges belong to both sides
+                        best, best_gap, best_b, best_n = f, gap, vec3(w0, w1, w2), nrm
+        if best >= 0:
+            t = face[best]
+            pos[i] = p - best_gap * best_n
+            wp = 1.0 / mass[i]
+            wt = vec3(0.0)
+            for k in ti.static(range(3)):
+                if pinned[t[k]] == 0 and vertex_mass[t[k]] > 0.0:
+                    wt[k] = 1.0 / vertex_mass[t[k]]
+            surface_v = best_b[0] * v[t[0]] + best_b[1] * v[t[1]] + best_b[2] * v[t[2]]
+            rel = vel[i] - surface_v
+            vn = rel.dot(best_n)
+            if vn < 0.0:
+                w = wp + (best_b * best_b * wt).sum()
+                jn = -(1.0 + restitution) * vn / w
+                P = jn * best_n
+                tang = rel - vn * best_n
+                speed = tang.norm()
+                if speed > 1e-12:
+                    P -= ti.min(speed / w, friction * jn) * tang / speed   # Coulomb
+                vel[i] += wp * P
+                for k in ti.static(range(3)):
+                    ti.atomic_add(v[t[k]], -best_b[k] * wt[k] * P)
+
+
+@ti.kernel
+def ground_particles(n: ti.i32, ground_height: float, friction: float, restitution: float, pos: V3, vel: V3,
+                     radius: F1):
+    """The ground, last: projection onto z = height + r, restitution and Coulomb friction."""
+    for i in range(n):
+        x, v = pos[i], vel[i]
+        if x[2] - radius[i] < ground_height:
             x[2] = ground_height + radius[i]
             vn = v[2]
             if vn < 0.0:
@@ -124,13 +240,3 @@ def apply_corrections(n: ti.i32, has_ground: ti.i32, ground_height: float, frict
                     v[1] *= scale
         pos[i] = x
         vel[i] = v
-
-
-@ti.kernel
-def write_particles(start: ti.i32, count: ti.i32, new_pos: V3, new_vel: V3, new_radius: F1, new_mass: F1,
-                    pos: V3, vel: V3, radius: F1, mass: F1):
-    for k in range(count):
-        pos[start + k] = new_pos[k]
-        vel[start + k] = new_vel[k]
-        radius[start + k] = new_radius[k]
-        mass[start + k] = new_mass[k]

@@ -7,7 +7,8 @@ import warnings
 import numpy as np
 
 PARTICLE_DT = 1e-3      # s; particles have no stiffness limit, contacts are projected
-RESTITUTION = 0.3       # between particles
+RESTITUTION = 0.3       # between particles, and against bodies
+FRICTION = 0.5          # particles against bodies
 
 
 class ParticleSystem:
@@ -67,7 +68,8 @@ class ParticleSystem:
         self.host_mass = np.concatenate([self.host_mass, mass])
         self.host_color = np.concatenate([self.host_color, color])
 
-    def step(self, seconds: float, gravity, ground, drag: bool, impactors=None) -> None:
+    def step(self, seconds: float, gravity, ground, drag: bool, impactors=None, bodies=None) -> None:
+        """`bodies`: the Simulation's DeviceArrays, for collisions with body surfaces."""
         """Advance the particles by `seconds` in equal steps of at most PARTICLE_DT."""
         if self.count == 0 or seconds <= 0:
             return
@@ -88,8 +90,22 @@ class ParticleSystem:
                          self.sorted_index)
             k.collide_particles(n, self.table_size, cell, RESTITUTION, self.pos, self.vel, self.radius, self.mass,
                                 self.cell_count, self.cell_start, self.sorted_index, self.dpos, self.dvel)
-            k.apply_corrections(n, has, gh, gf, gr, self.pos, self.vel, self.radius, self.mass, self.dpos, self.dvel,
+            k.apply_corrections(n, self.pos, self.vel, self.radius, self.mass, RESTITUTION, FRICTION, self.dpos, self.dvel,
                                 imp.count, imp.table, imp.impulse)
+            if bodies is not None and bodies.face_count:
+                b = bodies
+                margin = float(self.host_radius.max()) + b.face_thickness
+                # Cells wider than any triangle's box plus both margins: each lands in at most 8 cells.
+                cell_b = max(b.face_cell + 2.0 * margin, cell)
+                k.build_face_hash(b.face_count, b.face_table, cell_b, margin, b.x, b.face, b.face_cell_count,
+                                  b.face_cell_start, b.face_cell_fill, b.face_entries)
+                k.collide_with_surfaces(n, b.face_table, cell_b, b.face_thickness, RESTITUTION, FRICTION, self.pos,
+                                        self.vel,
+                                        self.radius, self.mass, b.x, b.v, b.mass, b.pinned, b.face,
+                                        b.face_cell_count, b.face_cell_start, b.face_entries)
+            if has:
+                # Ground last: nothing ends below it, whatever pushed the particle.
+                k.ground_particles(n, gh, gf, gr, self.pos, self.vel, self.radius)
 
     def _no_impactors(self):
         if getattr(self, "_empty", None) is None:

@@ -25,6 +25,7 @@ Q4 = ti.types.ndarray(dtype=ti.math.vec4, ndim=1)
 T2 = ti.types.ndarray(ndim=2)                       # impactor table (K, contact.COLUMNS) and impulses (K, 6)
 P2 = ti.types.ndarray(dtype=ti.math.vec3, ndim=2)   # kinematic impactor positions per substep (S, K)
 L2 = ti.types.ndarray(dtype=ti.math.vec2, ndim=1)
+I3 = ti.types.ndarray(dtype=ti.types.vector(3, ti.i32), ndim=1)
 
 
 ROTATION_TOLERANCE = 1e-11   # rad; extraction stops when the correction is smaller

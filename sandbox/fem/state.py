@@ -75,6 +75,17 @@ class DeviceArrays:
         self.vertex_contact_host = model.vertex_contact
         self.vertex_contact = _array(ti.math.vec2, model.vertex_contact.astype(fp), cap)
         self.stress = ti.ndarray(dtype=mat3, shape=model.tet_count)
+        # Boundary triangles of the bodies, for debris against body surfaces (set by set_faces).
+        faces = 4 * model.tet_count
+        self.face = ti.ndarray(ti.types.vector(3, ti.i32), faces)
+        self.face_count = 0
+        self.face_cell = 1.0
+        self.face_thickness = 0.0
+        self.face_table = 1 << max(4, int(np.ceil(np.log2(2 * faces))))
+        self.face_cell_count = ti.ndarray(ti.i32, self.face_table)
+        self.face_cell_start = ti.ndarray(ti.i32, self.face_table)
+        self.face_cell_fill = ti.ndarray(ti.i32, self.face_table)
+        self.face_entries = ti.ndarray(ti.i32, 8 * faces)
         self.energy = ti.ndarray(dtype=ti.f64 if fp is np.float64 else ti.f32, shape=model.tet_count)
 
     def positions(self) -> np.ndarray:
@@ -115,6 +126,19 @@ class DeviceArrays:
         self.v.from_numpy(padded(v, self.fp))
         self.gravity_scale.from_numpy(padded(gravity_scale, self.fp))
         self.vertex_contact.from_numpy(padded(self.vertex_contact_host[origin], self.fp))
+
+    def set_faces(self, faces: np.ndarray, rest_corners: np.ndarray) -> None:
+        """Boundary triangles (F, 3) for particle contact; the hash cell is at least as big as any
+        triangle at rest (1.5x for deformation) and the contact thickness half the median size."""
+        self.face_count = len(faces)
+        if not len(faces):
+            return
+        full = np.zeros((self.face.shape[0], 3), dtype=np.int32)
+        full[: len(faces)] = faces
+        self.face.from_numpy(full)
+        extent = np.ptp(rest_corners, axis=1).max(axis=1)
+        self.face_cell = float(1.5 * extent.max())
+        self.face_thickness = float(0.5 * np.median(extent))
 
     def set_gravity_scale(self, scale: np.ndarray) -> None:
         full = np.ones(self.x.shape[0], dtype=self.fp)

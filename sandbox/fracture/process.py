@@ -74,6 +74,7 @@ class Fracturing:
         self.serial = False
         self.screen = None
         self._refresh()
+        self._update_faces()
 
     @property
     def alive_tets(self) -> np.ndarray:
@@ -230,6 +231,14 @@ class Fracturing:
         self.converted += len(tets)
         return len(tets)
 
+    def _update_faces(self) -> None:
+        """Boundary triangles of the alive tets, for debris against body surfaces."""
+        from ..render.surface import boundary_with_owner
+
+        alive_tets = self.alive_tets
+        faces = boundary_with_owner(alive_tets)[0] if len(alive_tets) else np.zeros((0, 3), np.int32)
+        self.arrays.set_faces(faces, self.model.rest_pos[self.origin][faces])
+
     def _jittered(self, n: np.ndarray, max_angle: float) -> np.ndarray:
         if max_angle <= 0.0:
             return n
@@ -262,6 +271,7 @@ class Fracturing:
         self._refresh()
         a.set_topology(self.tets, self.vertex_count, self.mass, pinned, x[: self.vertex_count],
                        vel[: self.vertex_count], self.gravity_scale, self.origin)
+        self._update_faces()
         self.splits += len(new)
         self.version += 1
         if self.first_fracture_time is None:
