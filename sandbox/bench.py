@@ -48,14 +48,18 @@ def bench_fracture(elements: int = 16384, arch: str = "cpu", seconds: float = 1.
         n += 1
     ti.sync()
     detect_ms = 1e3 * (time.perf_counter() - start) / n
-    # Weak wall: every node above 10% of the peak stress fails in the first pass.
-    sim.fracture.detect()
-    severity, _ = sim.fracture.severities()
-    sim.model.tet_strength[:] = np.quantile(severity[severity > 0], 0.9) * 2.9e6
-    sim.fracture._refresh()
-    start = time.perf_counter()
-    created = sim.fracture.process(sim.time)
-    split_ms = 1e3 * (time.perf_counter() - start)
+    # Weak wall: the top 10% of the nodes by stress fail in the first pass. The first wall compiles
+    # the kernels a pass needs (debris upload, energies); the second one is timed.
+    for attempt in range(2):
+        weak = Simulation(_wall_scene(elements), arch=arch)
+        weak.stepper.step(weak.dt, 50)
+        weak.fracture.detect()
+        severity, _ = weak.fracture.severities()
+        weak.model.tet_strength[:] = np.quantile(severity[severity > 0], 0.9) * 2.9e6
+        weak.fracture._refresh()
+        start = time.perf_counter()
+        created = weak.fracture.process(weak.time)
+        split_ms = 1e3 * (time.perf_counter() - start)
     return {"elements": breakable["elements"], "step_ms": breakable["ms_per_step"],
             "step_unbreakable_ms": plain, "screen_overhead": breakable["ms_per_step"] / plain - 1.0,
             "detect_ms": detect_ms, "detect_fraction_of_step": detect_ms / breakable["ms_per_step"],

@@ -207,27 +207,32 @@ class Fracturing:
         energy = self.energy() if any(self.debris[self.model.tet_body[t]].spread > 0 for t in tets) else None
         ps = self.particles
         topo = self.topology
+        batch = []      # one upload for the whole pass: a launch per tet would dominate
+        room = ps.room()
         for t in tets:
             body = self.model.tet_body[t]
             corners = self.tets[t]
-            count = None
             mass = float(self.model.tet_mass[t])
             volume = float(self.model.tet_rest_volume[t])
             pieces = debris_from_tet(self.debris[body], tet_mass=mass, rest_volume=volume, x=x[corners],
                                      v=vel[corners], rng=self.rng,
-                                     strain_energy=0.0 if energy is None else float(energy[t]), count=count)
-            if len(pieces.radius) > ps.room():
+                                     strain_energy=0.0 if energy is None else float(energy[t]))
+            if len(pieces.radius) > room:
                 ps.note_dropped()
                 pieces = debris_from_tet(self.debris[body], tet_mass=mass, rest_volume=volume, x=x[corners],
                                          v=vel[corners], rng=self.rng, count=0)
+            room -= len(pieces.radius)
             tint = 1.0 + 0.08 * self.rng.uniform(-1.0, 1.0, size=(len(pieces.radius), 1))
-            ps.add(pieces.pos, pieces.vel, pieces.radius, pieces.mass,
-                   np.clip(self.debris_color[body] * tint, 0.0, 1.0))
+            batch.append((pieces, np.clip(self.debris_color[body] * tint, 0.0, 1.0)))
             self.debris_mass += float(pieces.mass.sum())
             self.dust_mass += pieces.dust_mass
             self.dust_momentum += pieces.dust_momentum
             self.alive[t] = False
             topo.remove_tet(t)
+        if batch:
+            ps.add(np.concatenate([p.pos for p, _ in batch]), np.concatenate([p.vel for p, _ in batch]),
+                   np.concatenate([p.radius for p, _ in batch]), np.concatenate([p.mass for p, _ in batch]),
+                   np.concatenate([c for _, c in batch]))
         self.converted += len(tets)
         return len(tets)
 
