@@ -225,18 +225,6 @@ def ground_particles(n: ti.i32, ground_height: float, friction: float, restituti
                      radius: F1):
     """The ground, last: projection onto z = height + r, restitution and Coulomb friction."""
     for i in range(n):
-        x, v = pos[i], vel[i]
-        if x[2] - radius[i] < ground_height:
-            x[2] = ground_height + radius[i]
-            vn = v[2]
-            if vn < 0.0:
-                dvn = -(1.0 + restitution) * vn
-                v[2] = -restitution * vn
-                vt = ti.math.vec2(v[0], v[1])
-                speed = vt.norm()
-                if speed > 0.0:
-                    scale = ti.max(0.0, 1.0 - friction * dvn / speed)
-                    v[0] *= scale
-                    v[1] *= scale
+        x, v = contact.ground_response(pos[i], vel[i], radius[i], ground_height, friction, restitution)
         pos[i] = x
         vel[i] = v

@@ -20,6 +20,26 @@ SPHERE, BOX, CYLINDER = 0, 1, 2
 
 
 @ti.func
+def ground_response(x, v, radius, height, friction, restitution):
+    """Inelastic ground z = height: project a sphere of `radius` (0 for a vertex) onto it, reflect the
+    normal velocity with the restitution; Coulomb friction removes up to mu times the normal impulse
+    from the tangential velocity."""
+    if x[2] - radius < height:
+        x[2] = height + radius
+        vn = v[2]
+        if vn < 0.0:
+            dvn = -(1.0 + restitution) * vn
+            v[2] = -restitution * vn
+            vt = ti.math.vec2(v[0], v[1])
+            speed = vt.norm()
+            if speed > 0.0:
+                scale = ti.max(0.0, 1.0 - friction * dvn / speed)
+                v[0] *= scale
+                v[1] *= scale
+    return x, v
+
+
+@ti.func
 def row3(imp: ti.template(), k, c):
     return vec3(imp[k, c], imp[k, c + 1], imp[k, c + 2])
 

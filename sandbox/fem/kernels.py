@@ -186,20 +186,8 @@ def vertex_update(i, dt, gravity, ground_height, ground_friction, ground_restitu
         if pinned[i] != 0:
             vi = vec3(0.0)
         xi = x[i] + dt * vi
-        if has_ground != 0 and xi[2] < ground_height and pinned[i] == 0:
-            # Inelastic ground: project onto the plane, reflect the normal velocity with restitution,
-            # Coulomb friction removes up to mu times the normal impulse from the tangential velocity.
-            xi[2] = ground_height
-            vn = vi[2]
-            if vn < 0.0:
-                dvn = -(1.0 + ground_restitution) * vn
-                vi[2] = -ground_restitution * vn
-                vt = ti.math.vec2(vi[0], vi[1])
-                speed = vt.norm()
-                if speed > 0.0:
-                    scale = ti.max(0.0, 1.0 - ground_friction * dvn / speed)
-                    vi[0] *= scale
-                    vi[1] *= scale
+        if has_ground != 0 and pinned[i] == 0:
+            xi, vi = contact.ground_response(xi, vi, 0.0, ground_height, ground_friction, ground_restitution)
         inv_m = 0.0 if pinned[i] != 0 else 1.0 / mass[i]
         for k in range(imp_count):
             xc, vc = contact.contact_impulse(imp, acc, k, xi, vi, inv_m, vertex_contact[i][0], vertex_contact[i][1], 0.0)
