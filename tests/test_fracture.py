@@ -85,7 +85,8 @@ def two_tets(kind):
     ("vertex", None, 8, 2),      # a vertex-only join too
 ])
 def test_two_tet_splits(kind, split, vertices, fragments):
-    from sandbox.fracture.islands import boundary_faces_of, fragment_labels
+    from sandbox.fracture.islands import fragment_labels
+    from sandbox.mesh.tetmesh import boundary_faces
 
     x, tets = two_tets(kind)
     topo = Topology(tets, len(x), 4 * len(tets))
@@ -102,7 +103,7 @@ def test_two_tet_splits(kind, split, vertices, fragments):
     labels = fragment_labels(topo.tets)
     assert labels.max() + 1 == fragments
     # Two separate tets have 8 boundary faces; two joined through a face, 6.
-    assert len(boundary_faces_of(topo.tets)) == (6 if fragments == 1 else 8)
+    assert len(boundary_faces(topo.tets)) == (6 if fragments == 1 else 8)
 
 
 def test_split_with_all_tets_on_one_side_does_nothing():

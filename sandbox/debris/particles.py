@@ -27,6 +27,19 @@ def cell_hash(c, table_size):
     return (h % table_size + table_size) % table_size
 
 
+@ti.func
+def bucket_starts(table_size, cell_count: ti.template(), cell_start: ti.template(), cell_fill: ti.template()):
+    """Exclusive prefix sum of the bucket counts (serial), and the fill cursors at the starts."""
+    ti.loop_config(serialize=True)
+    for c in range(table_size):
+        if c == 0:
+            cell_start[0] = 0
+        else:
+            cell_start[c] = cell_start[c - 1] + cell_count[c - 1]
+    for c in range(table_size):
+        cell_fill[c] = cell_start[c]
+
+
 @ti.kernel
 def integrate_particles(n: ti.i32, dt: float, gravity: vec3, drag: ti.i32, pos: V3, vel: V3, radius: F1,
                         mass: F1):
@@ -49,14 +62,7 @@ def build_hash(n: ti.i32, table_size: ti.i32, cell_size: float, pos: V3, cell_co
         cell_count[c] = 0
     for i in range(n):
         ti.atomic_add(cell_count[cell_hash(cell_of(pos[i], cell_size), table_size)], 1)
-    ti.loop_config(serialize=True)
-    for c in range(table_size):
-        if c == 0:
-            cell_start[0] = 0
-        else:
-            cell_start[c] = cell_start[c - 1] + cell_count[c - 1]
-    for c in range(table_size):
-        cell_fill[c] = cell_start[c]
+    bucket_starts(table_size, cell_count, cell_start, cell_fill)
     for i in range(n):
         h = cell_hash(cell_of(pos[i], cell_size), table_size)
         slot = ti.atomic_add(cell_fill[h], 1)
@@ -124,6 +130,14 @@ def write_particles(start: ti.i32, count: ti.i32, new_pos: V3, new_vel: V3, new_
 
 
 @ti.func
+def face_cells(x: ti.template(), t, margin, cell):
+    """First and last hash cell of the triangle t's bounding box grown by `margin`."""
+    lo = ti.min(x[t[0]], x[t[1]], x[t[2]]) - margin
+    hi = ti.max(x[t[0]], x[t[1]], x[t[2]]) + margin
+    return cell_of(lo, cell), cell_of(hi, cell)
+
+
+@ti.func
 def valid_span(a, b):
     """A triangle box covering at most 2 cells per axis (cells are sized so); a blown-up or non-finite
     triangle is left out instead of looping over garbage ranges."""
@@ -138,24 +152,13 @@ def build_face_hash(face_count: ti.i32, table_size: ti.i32, cell: float, margin:
     for c in range(table_size):
         cell_count[c] = 0
     for f in range(face_count):
-        t = face[f]
-        a = cell_of(ti.min(x[t[0]], x[t[1]], x[t[2]]) - margin, cell)
-        b = cell_of(ti.max(x[t[0]], x[t[1]], x[t[2]]) + margin, cell)
+        a, b = face_cells(x, face[f], margin, cell)
         if valid_span(a, b):
             for i, j, k in ti.ndrange((a[0], b[0] + 1), (a[1], b[1] + 1), (a[2], b[2] + 1)):
                 ti.atomic_add(cell_count[cell_hash(ti.Vector([i, j, k]), table_size)], 1)
-    ti.loop_config(serialize=True)
-    for c in range(table_size):
-        if c == 0:
-            cell_start[0] = 0
-        else:
-            cell_start[c] = cell_start[c - 1] + cell_count[c - 1]
-    for c in range(table_size):
-        cell_fill[c] = cell_start[c]
+    bucket_starts(table_size, cell_count, cell_start, cell_fill)
     for f in range(face_count):
-        t = face[f]
-        a = cell_of(ti.min(x[t[0]], x[t[1]], x[t[2]]) - margin, cell)
-        b = cell_of(ti.max(x[t[0]], x[t[1]], x[t[2]]) + margin, cell)
+        a, b = face_cells(x, face[f], margin, cell)
         if valid_span(a, b):
             for i, j, k in ti.ndrange((a[0], b[0] + 1), (a[1], b[1] + 1), (a[2], b[2] + 1)):
                 slot = ti.atomic_add(cell_fill[cell_hash(ti.Vector([i, j, k]), table_size)], 1)

@@ -238,7 +238,7 @@ class Fracturing:
 
     def _update_faces(self) -> None:
         """Boundary triangles of the alive tets, for debris against body surfaces."""
-        from ..render.surface import boundary_with_owner
+        from ..mesh.tetmesh import boundary_with_owner
 
         alive_tets = self.alive_tets
         faces = boundary_with_owner(alive_tets)[0] if len(alive_tets) else np.zeros((0, 3), np.int32)

@@ -128,12 +128,23 @@ class TetMesh:
         return np.unique(self.boundary_faces())
 
 
+def face_keys(faces: np.ndarray) -> np.ndarray:
+    """An order-independent int64 key per triangle (vertex indices below 2^21)."""
+    f = np.sort(faces.astype(np.int64), axis=1)
+    return (f[:, 0] << 42) | (f[:, 1] << 21) | f[:, 2]
+
+
+def boundary_with_owner(tets: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Faces of `tets` shared by no other tet, wound outward, (F, 3) int32, and the tet owning each."""
+    faces = tets[:, TET_FACES].reshape(-1, 3)
+    _, inverse, counts = np.unique(face_keys(faces), return_inverse=True, return_counts=True)
+    single = counts[inverse.ravel()] == 1
+    return faces[single].astype(np.int32), (np.flatnonzero(single) // 4).astype(np.int32)
+
+
 def boundary_faces(tets: np.ndarray) -> np.ndarray:
     """Faces of `tets` shared by no other tet, wound outward, (F, 3) int32."""
-    faces = tets[:, TET_FACES].reshape(-1, 3)
-    key = np.sort(faces, axis=1)
-    _, inverse, counts = np.unique(key, axis=0, return_inverse=True, return_counts=True)
-    return faces[counts[inverse.ravel()] == 1].astype(np.int32)
+    return boundary_with_owner(tets)[0]
 
 
 def keep_largest_piece(vertices: np.ndarray, tets: np.ndarray) -> tuple[np.ndarray, np.ndarray]:

@@ -21,6 +21,25 @@ def edge(a, b, p):
 
 
 @ti.func
+def pixel_box(a, b, c, width, height):
+    """Pixels overlapped by the bounding box of the 2D triangle abc, clamped to the image."""
+    x0 = ti.max(0, ti.cast(ti.floor(ti.min(a[0], b[0], c[0])), ti.i32))
+    x1 = ti.min(width - 1, ti.cast(ti.floor(ti.max(a[0], b[0], c[0])), ti.i32))
+    y0 = ti.max(0, ti.cast(ti.floor(ti.min(a[1], b[1], c[1])), ti.i32))
+    y1 = ti.min(height - 1, ti.cast(ti.floor(ti.max(a[1], b[1], c[1])), ti.i32))
+    return x0, x1, y0, y1
+
+
+@ti.func
+def barycentric(a, b, c, area, px, py):
+    """Barycentric weights of the centre of pixel (px, py) in the 2D triangle abc (signed area `area`)."""
+    p = ti.math.vec2(px + 0.5, py + 0.5)
+    w0 = edge(b, c, p) / area
+    w1 = edge(c, a, p) / area
+    return w0, w1, 1.0 - w0 - w1
+
+
+@ti.func
 def to_screen(p, eye, right, up, forward, th, aspect, width, height):
     d = p - eye
     z = d.dot(forward)
@@ -69,16 +88,10 @@ def rasterize_triangles(mode: ti.i32, face_count: ti.i32, corners: V3, eye: vec3
         c, zc = to_screen(corners[3 * f + 2], eye, right, up, forward, th, aspect, width, height)
         area = edge(a, b, c)
         if ti.min(za, zb, zc) > near and ti.abs(area) > 1e-12:
-            x0 = ti.max(0, ti.cast(ti.floor(ti.min(a[0], b[0], c[0])), ti.i32))
-            x1 = ti.min(width - 1, ti.cast(ti.floor(ti.max(a[0], b[0], c[0])), ti.i32))
-            y0 = ti.max(0, ti.cast(ti.floor(ti.min(a[1], b[1], c[1])), ti.i32))
-            y1 = ti.min(height - 1, ti.cast(ti.floor(ti.max(a[1], b[1], c[1])), ti.i32))
+            x0, x1, y0, y1 = pixel_box(a, b, c, width, height)
             for py in range(y0, y1 + 1):
                 for px in range(x0, x1 + 1):
-                    p = ti.math.vec2(px + 0.5, py + 0.5)
-                    w0 = edge(b, c, p) / area
-                    w1 = edge(c, a, p) / area
-                    w2 = 1.0 - w0 - w1
+                    w0, w1, w2 = barycentric(a, b, c, area, px, py)
                     if w0 >= 0.0 and w1 >= 0.0 and w2 >= 0.0:
                         inv_z = w0 / za + w1 / zb + w2 / zc      # 1/z is linear in screen space
                         key = ti.cast(ti.min(near * inv_z, 1.0) * KEY_SCALE, ti.i32)
@@ -138,16 +151,10 @@ def rasterize_shadow(face_count: ti.i32, corners: V3, sphere_count: ti.i32, cent
         c, hc = to_light(corners[3 * f + 2], light_right, light_up, light_dir, origin, extent, height_lo, height_span, res)
         area = edge(a, b, c)
         if ti.abs(area) > 1e-12:
-            x0 = ti.max(0, ti.cast(ti.floor(ti.min(a[0], b[0], c[0])), ti.i32))
-            x1 = ti.min(res - 1, ti.cast(ti.floor(ti.max(a[0], b[0], c[0])), ti.i32))
-            y0 = ti.max(0, ti.cast(ti.floor(ti.min(a[1], b[1], c[1])), ti.i32))
-            y1 = ti.min(res - 1, ti.cast(ti.floor(ti.max(a[1], b[1], c[1])), ti.i32))
+            x0, x1, y0, y1 = pixel_box(a, b, c, res, res)
             for py in range(y0, y1 + 1):
                 for px in range(x0, x1 + 1):
-                    p = ti.math.vec2(px + 0.5, py + 0.5)
-                    w0 = edge(b, c, p) / area
-                    w1 = edge(c, a, p) / area
-                    w2 = 1.0 - w0 - w1
+                    w0, w1, w2 = barycentric(a, b, c, area, px, py)
                     if w0 >= 0.0 and w1 >= 0.0 and w2 >= 0.0:
                         h = ti.math.clamp(w0 * ha + w1 * hb + w2 * hc, 0.0, 1.0)
                         ti.atomic_max(shadow[py, px], ti.cast(h * KEY_SCALE, ti.i32))

@@ -10,24 +10,9 @@ import math
 
 import numpy as np
 
-from ..mesh.tetmesh import TET_FACES
+from ..mesh.tetmesh import boundary_with_owner, face_keys
 
 CREASE_DEGREES = 40.0
-
-
-def face_keys(faces: np.ndarray) -> np.ndarray:
-    """An order-independent int64 key per triangle (vertex indices below 2^21)."""
-    s = np.sort(faces.astype(np.int64), axis=1)
-    return (s[:, 0] << 42) | (s[:, 1] << 21) | s[:, 2]
-
-
-def boundary_with_owner(tets: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    """Outward faces used by one tet only, and the tet that owns each."""
-    faces = tets[:, TET_FACES].reshape(-1, 3)
-    keys = face_keys(faces)
-    _, inverse, counts = np.unique(keys, return_inverse=True, return_counts=True)
-    single = counts[inverse.ravel()] == 1
-    return faces[single].astype(np.int32), (np.flatnonzero(single) // 4).astype(np.int32)
 
 
 class Surface:
