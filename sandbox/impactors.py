@@ -102,6 +102,15 @@ class ImpactorSet:
         return {"pos": t[:, C.POS:C.POS + 3], "quat": t[:, C.QUAT:C.QUAT + 4], "vel": t[:, C.VEL:C.VEL + 3],
                 "omega": t[:, C.OMEGA:C.OMEGA + 3]}
 
+    def max_speed(self) -> float:
+        """Fastest speed of any point of any impactor [m/s] (|v| + |omega| x its bounding radius)."""
+        if self.count == 0:
+            return 0.0
+        t = self.table.to_numpy().astype(np.float64)[: self.count]
+        reach = np.linalg.norm(t[:, C.SIZE:C.SIZE + 3], axis=1)
+        return float((np.linalg.norm(t[:, C.VEL:C.VEL + 3], axis=1)
+                      + np.linalg.norm(t[:, C.OMEGA:C.OMEGA + 3], axis=1) * reach).max())
+
     def energy_momentum(self, gravity) -> tuple[float, float, np.ndarray, np.ndarray]:
         """Kinetic and gravitational energy [J], linear and angular momentum of the impactors."""
         if self.count == 0:

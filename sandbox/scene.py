@@ -190,6 +190,7 @@ class Scene:
     gravity_mode: str = "all"     # "all", or "detached": only fragments free of every pinned vertex fall
     particle_budget: int = 200_000  # most debris particles alive at once; past it debris becomes dust
     air_drag: bool = False          # quadratic air drag on debris particles
+    body_contact: bool = True       # contact between bodies and between fragments (off: they pass through)
 
     def __post_init__(self):
         if not isinstance(self.name, str) or not self.name:

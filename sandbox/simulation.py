@@ -47,12 +47,12 @@ class Simulation:
         self.impactors = ImpactorSet(scene.impactors, self.arrays.fp)
         self.stepper = ExplicitStepper(self.arrays, gravity=scene.gravity, ground=scene.ground,
                                        impactors=self.impactors, policy=policy, is_gpu=self.runtime.is_gpu,
-                                       check_every=self.model.check_every)
+                                       check_every=self.model.check_every, contact=scene.body_contact)
         self.particles = ParticleSystem(scene.particle_budget, self.arrays.fp)
         self._particle_dt = PARTICLE_DT
         self._particle_lag = 0.0      # simulated time the particles are behind the bodies [s]
         self.fracture = Fracturing(self.model, self.arrays, scene, self.particles,
-                                   energy=lambda: self.stepper.stress_energy()[1])
+                                   energy=lambda: self.stepper.stress_energy()[1], contact=self.stepper.contact)
         # Detection does ~10x a step's work per tet: parallel pays off on far smaller meshes.
         self.fracture.serial = self.stepper.policy == "serial" and self.model.tet_count < 4000
         if self.fracture.gravity_mode_active:
@@ -120,7 +120,7 @@ class Simulation:
                     break
                 kinetic = 0.0
             previous = kinetic
-        self.stepper.time = self.time   # pseudo-time does not move kinematic impactors
+        self.stepper.set_time(self.time)   # pseudo-time does not move kinematic impactors
         self._check_stable()
         return spent
 

@@ -8,7 +8,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from . import kernels
+from . import body_contact, kernels
 from .state import DeviceArrays
 
 SERIAL_BELOW = 40000       # tets; below this one fused serial launch beats two parallel ones (sandbox bench)
@@ -20,7 +20,7 @@ POLICIES = ("auto", "serial", "parallel")
 
 class ExplicitStepper:
     def __init__(self, arrays: DeviceArrays, *, gravity, ground, impactors, policy: str = "auto",
-                 is_gpu: bool = False, check_every: int = 1):
+                 is_gpu: bool = False, check_every: int = 1, contact: bool = True):
         if policy not in POLICIES:
             raise ValueError(f"policy must be one of {', '.join(POLICIES)}, got {policy!r}")
         if policy == "auto":
@@ -32,6 +32,29 @@ class ExplicitStepper:
         self.check_every = int(check_every)
         self.impactors = impactors
         self.time = 0.0      # simulated time of the state, for kinematic impactor paths
+        self.contact = body_contact.BodyContact(arrays, enabled=contact)
+        self._contact_until = -np.inf   # the contact pair lists hold until this time [s]
+
+    def set_time(self, t: float) -> None:
+        self.time = float(t)
+        self.contact.stale = True
+
+    def _window(self, dt: float, n: int) -> int:
+        """Substeps (at most n) the next launch may run: the contact pair lists must stay valid."""
+        c = self.contact
+        if not c.active:
+            return n
+        if c.stale or self._contact_until - self.time < dt:
+            # Rebuilt at least every chunk; within one, gravity and impactors can speed a point up.
+            bound = float(np.linalg.norm(self.gravity)) * SERIAL_CHUNK * dt + self.impactors.max_speed()
+            self._contact_until = self.time + min(c.refresh(self.a.positions(), self.a.velocities(), bound),
+                                                  SERIAL_CHUNK * dt)
+        return max(1, min(n, int((self._contact_until - self.time) / dt + 1e-9)))
+
+    def _contact_args(self):
+        c, a = self.contact, self.a
+        return (c.count, c.thickness, c.cv_vertex, c.cv_normal, c.cv_offset, c.cand_face, a.face, c.depth_state,
+                c.contact_force)
 
     def _ground_args(self):
         g = self.ground
@@ -49,30 +72,38 @@ class ExplicitStepper:
         im = self.impactors
         if self.policy == "serial":
             while done < substeps:
-                n = min(SERIAL_CHUNK, substeps - done)
+                n = self._window(dt, min(SERIAL_CHUNK, substeps - done))
                 im.prepare_path(self.time, dt, n)
                 k = kernels.step_serial(n, self.check_every, a.tet_count, a.vertex_count, dt, gravity, gh, gf, gr,
                                         has, a.x, a.v, a.tet, a.Dm_inv, a.rest_volume, a.lame, a.beta, a.rotation,
                                         STEP_ITERATIONS, a.mass, a.gravity_scale, a.pinned, a.adj_offset,
                                         a.adj_corner, a.corner_force, a.tet_criterion, a.screen, a.flag, im.count,
-                                        im.table, im.impulse, im.path, a.vertex_contact)
+                                        im.table, im.impulse, im.path, a.vertex_contact, *self._contact_args())
                 done += abs(k)
                 self.time += abs(k) * dt
                 if k < 0:
                     return done, True
             return done, False
+        c = self.contact
+        chunk_end = 0
         while done < substeps:
-            if done % SERIAL_CHUNK == 0:
-                im.prepare_path(self.time, dt, min(SERIAL_CHUNK, substeps - done))
+            if done == chunk_end:
+                n = self._window(dt, min(SERIAL_CHUNK, substeps - done))
+                im.prepare_path(self.time, dt, n)
+                chunk_start, chunk_end = done, done + n
+            if c.count:
+                body_contact.compute_contact_forces(c.count, dt, c.thickness, c.cv_vertex, c.cv_normal, c.cv_offset, c.cand_face,
+                                                    a.face, a.x, a.v, a.mass, a.pinned, a.vertex_contact,
+                                                    c.depth_state, c.contact_force)
             kernels.compute_corner_forces(a.tet_count, a.x, a.v, a.tet, a.Dm_inv, a.rest_volume, a.lame,
                                           a.beta, a.rotation, STEP_ITERATIONS, a.corner_force, a.tet_criterion, a.screen,
                                           a.flag)
             kernels.integrate_vertices(a.vertex_count, dt, gravity, gh, gf, gr, has, a.x, a.v, a.mass,
                                        a.gravity_scale, a.pinned, a.adj_offset, a.adj_corner, a.corner_force,
-                                       im.count, im.table, im.impulse, a.vertex_contact)
+                                       im.count, im.table, im.impulse, a.vertex_contact, c.contact_force)
             if im.count:
                 kernels.integrate_impactors(im.count, dt, gravity, has, gh, gf, gr, im.table, im.impulse, im.path,
-                                            done % SERIAL_CHUNK)
+                                            done - chunk_start)
             done += 1
             self.time += dt
             if a.screening and done % self.check_every == 0 and a.flag_raised():

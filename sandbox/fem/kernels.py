@@ -10,7 +10,7 @@ P is the exact gradient of the corotated energy psi = mu |F - R|^2 + lambda/2 tr
 """
 import taichi as ti
 
-from . import contact
+from . import body_contact, contact
 
 vec3 = ti.math.vec3
 mat3 = ti.math.mat3
@@ -175,11 +175,13 @@ def vertex_update(i, dt, gravity, ground_height, ground_friction, ground_restitu
                   x: ti.template(), v: ti.template(), mass: ti.template(), gravity_scale: ti.template(),
                   pinned: ti.template(),
                   adj_offset: ti.template(), adj_corner: ti.template(), corner_force: ti.template(),
-                  imp_count, imp: ti.template(), acc: ti.template(), vertex_contact: ti.template()):
-    """Symplectic Euler for vertex i: gather corner forces (CSR), kick, drift, then ground and impactor
-    contact."""
+                  imp_count, imp: ti.template(), acc: ti.template(), vertex_contact: ti.template(),
+                  contact_force: ti.template()):
+    """Symplectic Euler for vertex i: gather corner forces (CSR) and the body-contact force (then clear
+    it), kick, drift, then ground and impactor contact."""
     if mass[i] > 0.0:
-        f = vec3(0.0)
+        f = contact_force[i]
+        contact_force[i] = vec3(0.0)
         for k in range(adj_offset[i], adj_offset[i + 1]):
             f += corner_force[adj_corner[k]]
         vi = v[i] + dt * (f / mass[i] + gravity_scale[i] * gravity)
@@ -210,11 +212,12 @@ def compute_corner_forces(tet_count: ti.i32, x: V3, v: V3, tet: I4, Dm_inv: M3, 
 def integrate_vertices(vertex_count: ti.i32, dt: float, gravity: vec3, ground_height: float,
                        ground_friction: float, ground_restitution: float, has_ground: ti.i32,
                        x: V3, v: V3, mass: F1, gravity_scale: F1, pinned: I1, adj_offset: I1, adj_corner: I1,
-                       corner_force: V3, imp_count: ti.i32, imp: T2, acc: T2, vertex_contact: L2):
+                       corner_force: V3, imp_count: ti.i32, imp: T2, acc: T2, vertex_contact: L2,
+                       contact_force: V3):
     for i in range(vertex_count):
         vertex_update(i, dt, gravity, ground_height, ground_friction, ground_restitution, has_ground,
                       x, v, mass, gravity_scale, pinned, adj_offset, adj_corner, corner_force, imp_count, imp, acc,
-                      vertex_contact)
+                      vertex_contact, contact_force)
 
 
 @ti.kernel
@@ -232,7 +235,8 @@ def step_serial(substeps: ti.i32, check_every: ti.i32, tet_count: ti.i32, vertex
                 has_ground: ti.i32, x: V3, v: V3, tet: I4, Dm_inv: M3, rest_volume: F1, lame: L2, beta: F1,
                 rotation: Q4, iterations: ti.i32, mass: F1, gravity_scale: F1, pinned: I1, adj_offset: I1,
                 adj_corner: I1, corner_force: V3, criterion: I1, screen: F1, flag: I1, imp_count: ti.i32, imp: T2,
-                acc: T2, path: P2, vertex_contact: L2) -> ti.i32:
+                acc: T2, path: P2, vertex_contact: L2, contact_count: ti.i32, thickness: float, cv_vertex: I1,
+                cv_normal: V3, cv_offset: I1, cand_face: I1, face: I3, depth_state: L2, contact_force: V3) -> ti.i32:
     """Up to `substeps` whole substeps in one serial launch (small meshes are dominated by launch
     cost). Clears `flag`, then stops early, after a multiple of `check_every` substeps, once it is
     raised again. Returns the number of substeps done, negated when the flag is up."""
@@ -242,10 +246,13 @@ def step_serial(substeps: ti.i32, check_every: ti.i32, tet_count: ti.i32, vertex
         for e in range(tet_count):
             tet_corner_forces(e, x, v, tet, Dm_inv, rest_volume, lame, beta, rotation, iterations, corner_force,
                               criterion, screen, flag)
+        for c in range(contact_count):
+            body_contact.vertex_contact_force(c, dt, thickness, cv_vertex, cv_normal, cv_offset, cand_face, face, x, v, mass,
+                                              pinned, vertex_contact, depth_state, contact_force)
         for i in range(vertex_count):
             vertex_update(i, dt, gravity, ground_height, ground_friction, ground_restitution, has_ground,
                           x, v, mass, gravity_scale, pinned, adj_offset, adj_corner, corner_force, imp_count, imp,
-                          acc, vertex_contact)
+                          acc, vertex_contact, contact_force)
         for k in range(imp_count):
             contact.integrate_impactor(imp, acc, k, dt, gravity, has_ground, ground_height, ground_friction,
                                        ground_restitution, path, done)

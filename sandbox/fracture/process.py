@@ -20,12 +20,13 @@ from .split import Topology
 class Fracturing:
     """Fracture state of a Simulation: current topology on the host, thresholds, crack statistics."""
 
-    def __init__(self, model, arrays, scene, particles, energy):
+    def __init__(self, model, arrays, scene, particles, energy, contact=None):
         import taichi as ti
 
         self.model, self.arrays, self.scene = model, arrays, scene
         self.particles = particles            # ParticleSystem receiving debris
         self.energy = energy                  # () -> per-tet elastic energy [J], for the debris spread
+        self.contact = contact                # BodyContact: told of every new surface
         self.tets = model.tets.copy()
         self.alive = np.ones(model.tet_count, dtype=bool)
         self.vertex_count = model.vertex_count
@@ -237,12 +238,19 @@ class Fracturing:
         return len(tets)
 
     def _update_faces(self) -> None:
-        """Boundary triangles of the alive tets, for debris against body surfaces."""
+        """Boundary triangles of the alive tets, for debris against body surfaces and for contact between
+        pieces (each triangle and vertex labelled with its fragment)."""
         from ..mesh.tetmesh import boundary_with_owner
 
         alive_tets = self.alive_tets
-        faces = boundary_with_owner(alive_tets)[0] if len(alive_tets) else np.zeros((0, 3), np.int32)
-        self.arrays.set_faces(faces, self.model.rest_pos[self.origin][faces])
+        faces, owner = boundary_with_owner(alive_tets) if len(alive_tets) else (np.zeros((0, 3), np.int32),
+                                                                                 np.zeros(0, np.int32))
+        rest_corners = self.model.rest_pos[self.origin][faces]
+        self.arrays.set_faces(faces, rest_corners)
+        if self.contact is not None:
+            vertex_label = np.full(self.vertex_count, -1, dtype=np.int32)
+            vertex_label[alive_tets.ravel()] = np.repeat(self.labels, 4)
+            self.contact.set_surfaces(faces, self.labels[owner], vertex_label, rest_corners)
 
     def _jittered(self, n: np.ndarray, max_angle: float) -> np.ndarray:
         if max_angle <= 0.0:

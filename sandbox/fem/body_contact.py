@@ -1,0 +1,260 @@
+"""Contact between bodies, and between the fragments of a body: vertex against surface triangle.
+
+Broad phase (host, per chunk of substeps): every boundary vertex is paired with the boundary triangles
+of *other* pieces (bodies or fragments) whose centroid lies within the triangle's radius plus a margin,
+and the chunk is cut short so that no pair can close more than the margin before the next rebuild
+(a Verlet list; Verlet 1967). A pair is listed only if the vertex was in front of the triangle (or
+touching it) when the pair was first found, and it stays listed while it keeps being found: a vertex
+that a crack leaves behind the other side's surface, or that reaches it from behind, is no contact.
+
+Narrow phase (device, every substep): a vertex behind a listed triangle that faces it (the triangle's
+normal against the vertex's own outward normal, so that a vertex beside a corner does not catch the
+side of the other piece), by less than the contact thickness and with its projection inside the
+triangle, takes the shallowest such triangle and gets a penalty force along the triangle's normal; the reaction goes to the triangle's corners by barycentric
+weight, so momentum is exchanged exactly. The spring is tuned to the substep: with the pair's effective
+mass m, stiffness m (sqrt(ALPHA) / dt)^2 resolves the contact oscillation by ~20 substeps, and the
+dashpot's damping ratio gives the materials' restitution, zeta = -ln e / sqrt(pi^2 + ln^2 e)
+(spring-dashpot collision; Cundall & Strack 1979). Friction is Coulomb, regularised by a tangential
+dashpot. Both dashpots stay weak per substep (explicit damping b = c dt / m beside an elastic mode of
+a = (omega dt)^2 is stable only while a + 2 b <= 4, and two touching vertices make two pairs).
+"""
+
+import math
+
+import numpy as np
+import taichi as ti
+
+from ..mesh.tetmesh import face_keys
+
+vec3 = ti.math.vec3
+V3 = ti.types.ndarray(dtype=vec3, ndim=1)
+I1 = ti.types.ndarray(dtype=ti.i32, ndim=1)
+I3 = ti.types.ndarray(dtype=ti.types.vector(3, ti.i32), ndim=1)
+F1 = ti.types.ndarray(ndim=1)
+L2 = ti.types.ndarray(dtype=ti.math.vec2, ndim=1)
+
+ALPHA = 0.1               # (contact angular frequency x dt)^2: a spring ~0.4 E h, beside the tets' ~E h
+MAX_ZETA = 0.5            # the normal dashpot's damping ratio at most (e below ~0.16 acts as 0.16)
+STICK = 0.1               # the friction dashpot removes at most this fraction of the sliding per substep
+BARY_TOLERANCE = 0.02     # a projection this far outside a triangle (in barycentric units) still counts
+MARGIN = 0.5              # broad-phase margin, in median boundary-triangle sizes
+THICKNESS = 0.5           # deepest penetration handled, in median boundary-triangle sizes
+OPPOSING = 0.25           # a triangle faces a vertex when n_face . n_vertex < -OPPOSING
+TOUCHING = 0.05           # a new pair counts if the vertex is at most this x thickness behind the triangle
+RECOVERY = 0.1            # m/s: how fast an absorbed penetration is pushed out
+
+
+@ti.func
+def vertex_contact_force(c, dt, thickness, cv_vertex: ti.template(), cv_normal: ti.template(),
+                         cv_offset: ti.template(), cand_face: ti.template(), face: ti.template(), x: ti.template(),
+                         v: ti.template(), mass: ti.template(), pinned: ti.template(), vertex_contact: ti.template(),
+                         depth_state: ti.template(), contact_force: ti.template()):
+    """Penalty force between contact vertex c and the shallowest listed triangle it is behind.
+
+    depth_state[i] = (penetration last substep, absorbed depth): penetration that appears faster than
+    the relative velocity explains (the vertex slid past an edge onto a deeper triangle, or a crack
+    opened next to it) is absorbed and let go at RECOVERY m/s, so the spring never fires a stored
+    depth at once; an approach from in front meets the full spring."""
+    i = cv_vertex[c]
+    xi = x[i]
+    best = -1
+    best_d = -thickness
+    best_n = vec3(0.0)
+    best_w = vec3(0.0)
+    for k in range(cv_offset[c], cv_offset[c + 1]):
+        f = face[cand_face[k]]
+        a, b, cc = x[f[0]], x[f[1]], x[f[2]]
+        normal = (b - a).cross(cc - a)
+        area2 = normal.norm()
+        if area2 > 1e-30:
+            n = normal / area2
+            d = (xi - a).dot(n)
+            if d < 0.0 and d > best_d and n.dot(cv_normal[c]) < -OPPOSING:
+                p = xi - d * n
+                wb = (p - a).cross(cc - a).dot(n) / area2
+                wc = (b - a).cross(p - a).dot(n) / area2
+                w = vec3(1.0 - wb - wc, wb, wc)
+                if w.min() >= -BARY_TOLERANCE:
+                    best, best_d, best_n = cand_face[k], d, n
+                    w = ti.max(w, 0.0)
+                    best_w = w / w.sum()
+    state = ti.math.vec2(0.0)
+    if best >= 0:
+        f = face[best]
+        # Effective mass of the pair: the smaller of the constraint's own, 1 / (1/m_i + sum w_j^2 / m_j), which
+        # bounds how fast the dashpots change the relative velocity, and the vertex's in series with the
+        # triangle's interpolated mass sum w_j m_j, which keeps a corner of near-zero weight from taking
+        # the whole push. Pinned sides are infinitely heavy.
+        free_i = pinned[i] == 0 and mass[i] > 0.0
+        inv_i = 1.0 / mass[i] if free_i else 0.0
+        inv_w2, m_face = 0.0, 0.0
+        v_face = vec3(0.0)
+        for j in ti.static(range(3)):
+            if pinned[f[j]] == 0 and mass[f[j]] > 0.0:
+                inv_w2 += best_w[j] ** 2 / mass[f[j]]
+                m_face += best_w[j] * mass[f[j]]
+            v_face += best_w[j] * v[f[j]]
+        inv_f = 1.0 / m_face if m_face > 0.0 else 0.0
+        rel = v[i] - v_face
+        vn = rel.dot(best_n)
+        depth = -best_d
+        last, absorbed = depth_state[i][0], depth_state[i][1]
+        absorbed = ti.max(absorbed - RECOVERY * dt, depth - last - 2.0 * rel.norm() * dt, 0.0)
+        absorbed = ti.min(absorbed, depth)
+        state = ti.math.vec2(depth, absorbed)
+        if inv_i + inv_f > 0.0:
+            m_eff = ti.min(1.0 / (inv_i + inv_f), 1.0 / (inv_i + inv_w2))
+            omega = ti.sqrt(ALPHA) / dt
+            e = ti.max(ti.sqrt(vertex_contact[i][0] * vertex_contact[f[0]][0]), 1e-6)
+            mu = ti.sqrt(vertex_contact[i][1] * vertex_contact[f[0]][1])
+            log_e = ti.log(e)
+            zeta = ti.min(-log_e / ti.sqrt(math.pi ** 2 + log_e * log_e), MAX_ZETA)
+            fn = m_eff * (omega * omega * (depth - absorbed) - 2.0 * zeta * omega * vn)
+            if fn > 0.0:
+                force = fn * best_n
+                vt = rel - vn * best_n
+                speed = vt.norm()
+                if speed > 1e-12:
+                    force -= ti.min(mu * fn, STICK * m_eff * speed / dt) * vt / speed
+                contact_force[i] += force
+                for j in ti.static(range(3)):
+                    contact_force[f[j]] -= best_w[j] * force
+    depth_state[i] = state
+
+
+@ti.kernel
+def compute_contact_forces(count: ti.i32, dt: float, thickness: float, cv_vertex: I1, cv_normal: V3, cv_offset: I1,
+                           cand_face: I1, face: I3, x: V3, v: V3, mass: F1, pinned: I1, vertex_contact: L2,
+                           depth_state: L2, contact_force: V3):
+    for c in range(count):
+        vertex_contact_force(c, dt, thickness, cv_vertex, cv_normal, cv_offset, cand_face, face, x, v, mass, pinned,
+                             vertex_contact, depth_state, contact_force)
+
+
+def _rows_in(a: np.ndarray, b: np.ndarray) -> np.ndarray:
+    """For each row of the int64 (N, 2) array a: is it a row of b?"""
+    if not len(a) or not len(b):
+        return np.zeros(len(a), dtype=bool)
+    view = np.dtype([("v", np.int64), ("f", np.int64)])
+    return np.isin(np.ascontiguousarray(a).view(view).ravel(), np.ascontiguousarray(b).view(view).ravel())
+
+
+def _array(dtype, data: np.ndarray, minimum: int):
+    arr = ti.ndarray(dtype, max(minimum, len(data)))
+    full = np.zeros(arr.shape[0], dtype=np.int32)
+    full[: len(data)] = data
+    arr.from_numpy(full)
+    return arr
+
+
+class BodyContact:
+    """Pairs of boundary vertices and other pieces' boundary triangles, rebuilt between chunks."""
+
+    def __init__(self, arrays, enabled: bool = True):
+        self.a = arrays
+        self.enabled = enabled
+        self.contact_force = ti.ndarray(vec3, arrays.x.shape[0])   # zeroed by the vertex update
+        self.depth_state = ti.ndarray(ti.math.vec2, arrays.x.shape[0])   # see vertex_contact_force
+        self.depth_state.fill(0.0)
+        self.count = 0                   # contact vertices listed now
+        self.pairs = 0                   # vertex-triangle pairs listed now
+        self.active = False              # are there two pieces at all?
+        self.stale = True                # the lists must be rebuilt before the next substep
+        self.thickness = 0.0
+        self.margin = 0.0
+        self.rebuilds = 0
+        self.listed = np.zeros((0, 2), dtype=np.int64)   # (vertex, face key) of the pairs listed now
+        self.cv_vertex = _array(ti.i32, np.zeros(0, np.int32), 1)
+        self.cv_normal = ti.ndarray(vec3, 1)
+        self.cv_offset = _array(ti.i32, np.zeros(1, np.int32), 2)
+        self.cand_face = _array(ti.i32, np.zeros(0, np.int32), 1)
+
+    def set_surfaces(self, faces: np.ndarray, face_label: np.ndarray, vertex_label: np.ndarray,
+                     rest_corners: np.ndarray) -> None:
+        """The boundary triangles (F, 3), the piece of each, the piece of every vertex (-1: none) and the
+        triangles' rest corners (F, 3, 3) for the length scales."""
+        self.faces = faces
+        self.face_label = face_label
+        self.vertex_label = vertex_label
+        self.boundary = np.unique(faces) if len(faces) else np.zeros(0, np.int64)
+        self.active = self.enabled and len(faces) > 0 and len(np.unique(face_label)) > 1
+        if len(faces):
+            size = float(np.median(np.ptp(rest_corners, axis=1).max(axis=1)))
+            self.thickness = THICKNESS * size
+            self.margin = MARGIN * size
+        self.stale = True
+        if not self.active:
+            self.count = self.pairs = 0
+
+    def refresh(self, x: np.ndarray, v: np.ndarray, speed_bound: float = 0.0) -> float:
+        """Rebuild the pair lists at positions x; returns how long [s] they stay valid: until two points
+        moving at the fastest boundary speed (or `speed_bound`, e.g. an impactor's) close the margin."""
+        from scipy.spatial import cKDTree
+
+        self.stale = False
+        if not self.active:
+            self.count = self.pairs = 0
+            self.listed = self.listed[:0]
+            return math.inf
+        self.rebuilds += 1
+        corners = x[self.faces]
+        centroid = corners.mean(axis=1)
+        radius = np.linalg.norm(corners - centroid[:, None, :], axis=2).max(axis=1)
+        reach = radius + self.margin
+        verts = self.boundary
+        tree_v, tree_f = cKDTree(x[verts]), cKDTree(centroid)
+        near = tree_v.sparse_distance_matrix(tree_f, float(reach.max()), output_type="ndarray")
+        iv, jf, dist = near["i"], near["j"], near["v"]
+        keep = (dist <= reach[jf]) & (self.vertex_label[verts[iv]] != self.face_label[jf])
+        iv, jf = iv[keep], jf[keep]
+        # Outward vertex normals: area-weighted sums of the adjacent boundary triangles' normals.
+        face_normal = np.cross(corners[:, 1] - corners[:, 0], corners[:, 2] - corners[:, 0])
+        vertex_normal = np.zeros((len(x), 3))
+        for k in range(3):
+            np.add.at(vertex_normal, self.faces[:, k], face_normal)
+        vertex_normal /= np.maximum(np.linalg.norm(vertex_normal, axis=1, keepdims=True), 1e-300)
+        unit = face_normal / np.maximum(np.linalg.norm(face_normal, axis=1, keepdims=True), 1e-300)
+        facing = np.einsum("ij,ij->i", unit[jf], vertex_normal[verts[iv]]) < 0.0   # slack for a chunk's turning
+        iv, jf = iv[facing], jf[facing]
+        # Persistence: new pairs only from in front; known pairs whatever their depth.
+        depth = np.einsum("ij,ij->i", x[verts[iv]] - corners[jf, 0], unit[jf])
+        key = np.stack([verts[iv].astype(np.int64), face_keys(self.faces[jf])], axis=1)
+        known = _rows_in(key, self.listed)
+        keep = known | (depth >= -TOUCHING * self.thickness)
+        iv, jf = iv[keep], jf[keep]
+        self.listed = key[keep]
+        order = np.lexsort((jf, iv))
+        iv, jf = iv[order], jf[order]
+        listed, counts = np.unique(iv, return_counts=True)
+        offset = np.zeros(len(listed) + 1, dtype=np.int32)
+        np.cumsum(counts, out=offset[1:])
+        self._upload(verts[listed].astype(np.int32), vertex_normal[verts[listed]], offset, jf.astype(np.int32))
+        # A vertex no longer listed forgets its penetration history.
+        state = self.depth_state.to_numpy()
+        keep_state = np.zeros(len(state), dtype=bool)
+        keep_state[verts[listed]] = True
+        state[~keep_state] = 0.0
+        self.depth_state.from_numpy(state)
+        speed = max(np.sqrt((v[verts] ** 2).sum(axis=1)).max(initial=0.0), speed_bound)
+        return self.margin / max(2.0 * speed, 1e-12)
+
+    def _upload(self, vertex: np.ndarray, normal: np.ndarray, offset: np.ndarray, face: np.ndarray) -> None:
+        self.count, self.pairs = len(vertex), len(face)
+        if len(vertex) > self.cv_vertex.shape[0]:
+            self.cv_vertex = _array(ti.i32, vertex, 2 * len(vertex))
+            self.cv_offset = _array(ti.i32, offset, 2 * len(vertex) + 1)
+            self.cv_normal = ti.ndarray(vec3, 2 * len(vertex))
+        else:
+            for arr, data in ((self.cv_vertex, vertex), (self.cv_offset, offset)):
+                full = np.zeros(arr.shape[0], dtype=np.int32)
+                full[: len(data)] = data
+                arr.from_numpy(full)
+        full = np.zeros((self.cv_normal.shape[0], 3), dtype=self.a.fp)
+        full[: len(normal)] = normal
+        self.cv_normal.from_numpy(full)
+        if len(face) > self.cand_face.shape[0]:
+            self.cand_face = _array(ti.i32, face, 2 * len(face))
+        else:
+            full = np.zeros(self.cand_face.shape[0], dtype=np.int32)
+            full[: len(face)] = face
+            self.cand_face.from_numpy(full)
