@@ -102,6 +102,48 @@ def bench_step(elements: int, policy: str, arch: str, seconds: float = 1.0) -> d
     }
 
 
+def _stack_scene(elements: int, contact: bool):
+    """Two concrete blocks of elements / 2 tets each, the upper resting on the lower (on the ground)."""
+    from . import materials, shapes
+    from .scene import Scene
+
+    scene = Scene(name="bench_contact", duration=1.0, body_contact=contact)
+    scene.add_ground()
+    for k in range(2):
+        scene.add_body(shapes.Box(size=(1.0, 1.0, 0.5), center=(0.0, 0.0, 0.25 + 0.5 * k)),
+                       material=materials.CONCRETE, elements=elements // 2, fracture=None, name=f"block{k}")
+    return scene
+
+
+def bench_contact(elements: int = 16384, arch: str = "cpu", seconds: float = 1.0) -> dict:
+    """Cost of body-body contact: two stacked blocks stepped with contact on and off (same run), and
+    the broad-phase rebuild of the pair lists on its own."""
+    import taichi as ti
+
+    from .simulation import Simulation
+
+    timing = {}
+    for contact in (False, True):
+        sim = Simulation(_stack_scene(elements, contact), arch=arch)
+        sim.advance(20 * sim.dt)        # settle into contact, list the pairs
+        c = sim.stepper.contact
+        rebuilds = c.rebuilds
+        wall, steps = _time_steps(sim, seconds)
+        timing[contact] = 1e3 * wall / steps
+    steps_per_rebuild = steps / max(c.rebuilds - rebuilds, 1)
+    x, v = sim.arrays.positions(), sim.arrays.velocities()
+    ti.sync()
+    start, n = time.perf_counter(), 0
+    while time.perf_counter() - start < seconds / 4 or n < 3:
+        c.refresh(x, v)
+        n += 1
+    rebuild_ms = 1e3 * (time.perf_counter() - start) / n
+    return {"elements": sim.model.tet_count, "contact_vertices": c.count, "pairs": c.pairs,
+            "step_ms": timing[True], "step_no_contact_ms": timing[False],
+            "contact_ms_per_step": timing[True] - timing[False], "rebuild_ms": rebuild_ms,
+            "steps_per_rebuild": steps_per_rebuild}
+
+
 def bench_render(elements: int = 16384, particles: int = 100_000, size=(1280, 720), frames: int = 3,
                  arch: str = "cpu", seed: int = 0) -> dict:
     """Milliseconds per frame for a body of `elements` tets plus `particles` spheres, by stage."""
@@ -140,7 +182,7 @@ def bench_render(elements: int = 16384, particles: int = 100_000, size=(1280, 72
 
 
 def run(elements=DEFAULT_ELEMENTS, arch: str = "cpu", json_path=None, seconds: float = 1.0, echo=print,
-        render: bool = True, fracture: bool = True) -> dict:
+        render: bool = True, fracture: bool = True, contact: bool = True) -> dict:
     from . import runtime
 
     rt = runtime.ensure(arch)
@@ -171,6 +213,13 @@ def run(elements=DEFAULT_ELEMENTS, arch: str = "cpu", json_path=None, seconds: f
              f"detection {f['detect_ms']:.3f} ms = {100 * f['detect_fraction_of_step']:.0f}% of a step, run only "
              f"when the screen fires; split pass {f['split_pass_ms']:.0f} ms for "
              f"{f['split_pass_new_vertices']} new vertices")
+    if contact:
+        c = bench_contact(arch=arch, seconds=seconds)
+        report["contact"] = c
+        echo(f"contact, two stacked blocks, {c['elements']} tets: step {c['step_ms']:.3f} ms (contact off "
+             f"{c['step_no_contact_ms']:.3f} ms: contact {c['contact_ms_per_step']:.3f} ms/step for "
+             f"{c['contact_vertices']} vertices, {c['pairs']} pairs); pair-list rebuild {c['rebuild_ms']:.1f} ms, "
+             f"every {c['steps_per_rebuild']:.0f} steps at rest")
     if render:
         r = bench_render(arch=arch)
         report["render"] = r

@@ -89,6 +89,7 @@ def build_parser() -> argparse.ArgumentParser:
     bench.add_argument("--arch", choices=("cpu", "cuda", "vulkan", "auto"), default="cpu")
     bench.add_argument("--no-render", action="store_true", help="skip the renderer benchmark")
     bench.add_argument("--no-fracture", action="store_true", help="skip the fracture benchmark")
+    bench.add_argument("--no-contact", action="store_true", help="skip the body-contact benchmark")
     return parser
 
 
@@ -102,7 +103,8 @@ def main(argv=None) -> int:
             from . import bench
 
             bench.run(elements=args.elements or bench.DEFAULT_ELEMENTS, arch=args.arch, json_path=args.json,
-                      seconds=args.seconds, render=not args.no_render, fracture=not args.no_fracture)
+                      seconds=args.seconds, render=not args.no_render, fracture=not args.no_fracture,
+                  contact=not args.no_contact)
             return 0
         if args.command == "render":
             from .run import render_command

@@ -8,14 +8,14 @@ touching it) when the pair was first found, and it stays listed while it keeps b
 that a crack leaves behind the other side's surface, or that reaches it from behind, is no contact.
 
 Narrow phase (device, every substep): a vertex behind a listed triangle that faces it (the triangle's
-normal against the vertex's own outward normal, so that a vertex beside a corner does not catch the
-side of the other piece), by less than the contact thickness and with its projection inside the
+normal not along the vertex's own outward normal, so that the far side of a thin piece does not catch
+a vertex touching its near side), by less than the contact thickness and with its projection inside the
 triangle, takes the shallowest such triangle and gets a penalty force along the triangle's normal; the reaction goes to the triangle's corners by barycentric
 weight, so momentum is exchanged exactly. The spring is tuned to the substep: with the pair's effective
 mass m, stiffness m (sqrt(ALPHA) / dt)^2 resolves the contact oscillation by ~20 substeps, and the
 dashpot's damping ratio gives the materials' restitution, zeta = -ln e / sqrt(pi^2 + ln^2 e)
-(spring-dashpot collision; Cundall & Strack 1979). Friction is Coulomb, regularised by a tangential
-dashpot. Both dashpots stay weak per substep (explicit damping b = c dt / m beside an elastic mode of
+(spring-dashpot collision; Cundall & Strack 1979). Friction is Coulomb, with a tangential spring for
+sticking and a tangential dashpot. Both dashpots stay weak per substep (explicit damping b = c dt / m beside an elastic mode of
 a = (omega dt)^2 is stable only while a + 2 b <= 4, and two touching vertices make two pairs).
 """
 
@@ -39,22 +39,26 @@ STICK = 0.1               # the friction dashpot removes at most this fraction o
 BARY_TOLERANCE = 0.02     # a projection this far outside a triangle (in barycentric units) still counts
 MARGIN = 0.5              # broad-phase margin, in median boundary-triangle sizes
 THICKNESS = 0.5           # deepest penetration handled, in median boundary-triangle sizes
-OPPOSING = 0.25           # a triangle faces a vertex when n_face . n_vertex < -OPPOSING
+FACING = 0.3              # a triangle faces a vertex when n_face . n_vertex < FACING (not from behind it)
 TOUCHING = 0.05           # a new pair counts if the vertex is at most this x thickness behind the triangle
 RECOVERY = 0.1            # m/s: how fast an absorbed penetration is pushed out
+TANGENTIAL = 0.5          # tangential spring stiffness / normal spring stiffness
 
 
 @ti.func
 def vertex_contact_force(c, dt, thickness, cv_vertex: ti.template(), cv_normal: ti.template(),
                          cv_offset: ti.template(), cand_face: ti.template(), face: ti.template(), x: ti.template(),
                          v: ti.template(), mass: ti.template(), pinned: ti.template(), vertex_contact: ti.template(),
-                         depth_state: ti.template(), contact_force: ti.template()):
+                         depth_state: ti.template(), slip: ti.template(), contact_force: ti.template()):
     """Penalty force between contact vertex c and the shallowest listed triangle it is behind.
 
     depth_state[i] = (penetration last substep, absorbed depth): penetration that appears faster than
     the relative velocity explains (the vertex slid past an edge onto a deeper triangle, or a crack
     opened next to it) is absorbed and let go at RECOVERY m/s, so the spring never fires a stored
-    depth at once; an approach from in front meets the full spring."""
+    depth at once; an approach from in front meets the full spring.
+    slip[i]: the tangential spring's stretch since the contact began (Cundall & Strack's tangential
+    spring), so static friction holds a piece on a slope instead of letting it creep; past mu f_n the
+    contact slides and the stretch stays at the Coulomb limit."""
     i = cv_vertex[c]
     xi = x[i]
     best = -1
@@ -69,7 +73,7 @@ def vertex_contact_force(c, dt, thickness, cv_vertex: ti.template(), cv_normal: 
         if area2 > 1e-30:
             n = normal / area2
             d = (xi - a).dot(n)
-            if d < 0.0 and d > best_d and n.dot(cv_normal[c]) < -OPPOSING:
+            if d < 0.0 and d > best_d and n.dot(cv_normal[c]) < FACING:
                 p = xi - d * n
                 wb = (p - a).cross(cc - a).dot(n) / area2
                 wc = (b - a).cross(p - a).dot(n) / area2
@@ -79,6 +83,7 @@ def vertex_contact_force(c, dt, thickness, cv_vertex: ti.template(), cv_normal: 
                     w = ti.max(w, 0.0)
                     best_w = w / w.sum()
     state = ti.math.vec2(0.0)
+    stretch = vec3(0.0)
     if best >= 0:
         f = face[best]
         # Effective mass of the pair: the smaller of the constraint's own, 1 / (1/m_i + sum w_j^2 / m_j), which
@@ -111,24 +116,30 @@ def vertex_contact_force(c, dt, thickness, cv_vertex: ti.template(), cv_normal: 
             zeta = ti.min(-log_e / ti.sqrt(math.pi ** 2 + log_e * log_e), MAX_ZETA)
             fn = m_eff * (omega * omega * (depth - absorbed) - 2.0 * zeta * omega * vn)
             if fn > 0.0:
-                force = fn * best_n
                 vt = rel - vn * best_n
-                speed = vt.norm()
-                if speed > 1e-12:
-                    force -= ti.min(mu * fn, STICK * m_eff * speed / dt) * vt / speed
+                stretch = slip[i]
+                stretch = stretch - stretch.dot(best_n) * best_n + vt * dt
+                k_t = TANGENTIAL * m_eff * omega * omega
+                tangential = -k_t * stretch - STICK * m_eff / dt * vt
+                size = tangential.norm()
+                if size > mu * fn:
+                    tangential *= mu * fn / size
+                    stretch = -tangential / k_t
+                force = fn * best_n + tangential
                 contact_force[i] += force
                 for j in ti.static(range(3)):
                     contact_force[f[j]] -= best_w[j] * force
     depth_state[i] = state
+    slip[i] = stretch
 
 
 @ti.kernel
 def compute_contact_forces(count: ti.i32, dt: float, thickness: float, cv_vertex: I1, cv_normal: V3, cv_offset: I1,
                            cand_face: I1, face: I3, x: V3, v: V3, mass: F1, pinned: I1, vertex_contact: L2,
-                           depth_state: L2, contact_force: V3):
+                           depth_state: L2, slip: V3, contact_force: V3):
     for c in range(count):
         vertex_contact_force(c, dt, thickness, cv_vertex, cv_normal, cv_offset, cand_face, face, x, v, mass, pinned,
-                             vertex_contact, depth_state, contact_force)
+                             vertex_contact, depth_state, slip, contact_force)
 
 
 def _rows_in(a: np.ndarray, b: np.ndarray) -> np.ndarray:
@@ -156,6 +167,8 @@ class BodyContact:
         self.contact_force = ti.ndarray(vec3, arrays.x.shape[0])   # zeroed by the vertex update
         self.depth_state = ti.ndarray(ti.math.vec2, arrays.x.shape[0])   # see vertex_contact_force
         self.depth_state.fill(0.0)
+        self.slip = ti.ndarray(vec3, arrays.x.shape[0])                  # see vertex_contact_force
+        self.slip.fill(0.0)
         self.count = 0                   # contact vertices listed now
         self.pairs = 0                   # vertex-triangle pairs listed now
         self.active = False              # are there two pieces at all?
@@ -214,7 +227,7 @@ class BodyContact:
             np.add.at(vertex_normal, self.faces[:, k], face_normal)
         vertex_normal /= np.maximum(np.linalg.norm(vertex_normal, axis=1, keepdims=True), 1e-300)
         unit = face_normal / np.maximum(np.linalg.norm(face_normal, axis=1, keepdims=True), 1e-300)
-        facing = np.einsum("ij,ij->i", unit[jf], vertex_normal[verts[iv]]) < 0.0   # slack for a chunk's turning
+        facing = np.einsum("ij,ij->i", unit[jf], vertex_normal[verts[iv]]) < FACING + 0.2   # slack: a chunk's turning
         iv, jf = iv[facing], jf[facing]
         # Persistence: new pairs only from in front; known pairs whatever their depth.
         depth = np.einsum("ij,ij->i", x[verts[iv]] - corners[jf, 0], unit[jf])
@@ -235,6 +248,9 @@ class BodyContact:
         keep_state[verts[listed]] = True
         state[~keep_state] = 0.0
         self.depth_state.from_numpy(state)
+        slip = self.slip.to_numpy()
+        slip[~keep_state] = 0.0
+        self.slip.from_numpy(slip)
         speed = max(np.sqrt((v[verts] ** 2).sum(axis=1)).max(initial=0.0), speed_bound)
         return self.margin / max(2.0 * speed, 1e-12)
 
