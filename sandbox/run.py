@@ -256,7 +256,7 @@ def render_command(args) -> int:
     """`sandbox render`: load the scene, run it, print where the outputs went."""
     from .cli import BadInput
     from .scene import SceneParams
-    from .scenes import load_scene
+    from .scenes import build_scene, load_scene
 
     try:
         module = load_scene(args.scene)
@@ -265,9 +265,12 @@ def render_command(args) -> int:
     elements = args.elements or getattr(module, "DEFAULT_ELEMENTS", 4096)
     try:
         params = SceneParams(elements=elements, seed=args.seed)
-        scene = module.build(params)
     except ValueError as exc:
         raise BadInput(f"scene {args.scene}: {exc}") from None
+    try:
+        scene = build_scene(module, params)
+    except ValueError as exc:
+        raise BadInput(str(exc)) from None
     out = Path(args.out) if args.out else Path("recordings") / f"{scene.name}.mp4"
     if out.suffix.lower() != ".mp4" and args.still is None:
         raise BadInput(f"--out must end in .mp4, got {str(out)!r}")

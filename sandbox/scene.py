@@ -47,6 +47,7 @@ class Body:
     name: str | None = None
     fracture: Fracture | None = field(default_factory=Fracture)        # None: unbreakable
     debris: Debris | None = field(default_factory=Debris)              # None: no debris particles
+    support_motion: Callable[[float], tuple] | None = None   # t [s] -> (dx, dy, dz) [m] of the pinned vertices
 
     def __post_init__(self):
         if not isinstance(self.shape, SHAPES):
@@ -66,6 +67,15 @@ class Body:
             raise ValueError(f"pinned must be a function of rest positions (N, 3) -> bool (N,), got {self.pinned!r}")
         object.__setattr__(self, "velocity", _vec3("velocity", self.velocity))
         object.__setattr__(self, "angular_velocity", _vec3("angular_velocity", self.angular_velocity))
+        if self.support_motion is not None:
+            if not callable(self.support_motion):
+                raise ValueError(f"support_motion must be a function t -> (dx, dy, dz), got {self.support_motion!r}")
+            if self.pinned is None:
+                raise ValueError("support_motion moves the pinned vertices: give the body a pinned predicate too")
+            try:
+                _vec3("support_motion(0)", self.support_motion(0.0))
+            except Exception as exc:
+                raise ValueError(f"support_motion(0.0) must return three finite numbers [m]: {exc}") from None
 
     def pinned_mask(self, rest_pos: np.ndarray) -> np.ndarray:
         """Evaluate the `pinned` predicate on the rest positions: a boolean (N,) mask."""
@@ -207,12 +217,14 @@ class Scene:
 
     def add_body(self, shape, *, material: Material, elements: int | None, pinned=None,
                  velocity=(0.0, 0.0, 0.0), angular_velocity=(0.0, 0.0, 0.0), name: str | None = None,
-                 fracture: Fracture | None = Fracture(), debris: Debris | None = Debris()) -> Body:
+                 fracture: Fracture | None = Fracture(), debris: Debris | None = Debris(),
+                 support_motion=None) -> Body:
         """Add a deformable body; returns its (frozen) description. `fracture=None`: unbreakable;
-        `debris=None`: no element turns into particles."""
+        `debris=None`: no element turns into particles; `support_motion=lambda t: (dx, dy, dz)` moves the
+        pinned vertices by that displacement [m] from rest (a shaking ground, a press plate)."""
         body = Body(shape=shape, material=material, elements=elements, pinned=pinned, velocity=velocity,
                     angular_velocity=angular_velocity, name=name or f"body{len(self.bodies)}",
-                    fracture=fracture, debris=debris)
+                    fracture=fracture, debris=debris, support_motion=support_motion)
         self.bodies.append(body)
         return body
 

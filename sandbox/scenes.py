@@ -46,6 +46,20 @@ def load_scene(path_or_name) -> ModuleType:
     return module
 
 
+def build_scene(module: ModuleType, params):
+    """Call the scene's build(params); any error it raises becomes a ValueError naming the file."""
+    from .scene import Scene
+
+    path = getattr(module, "__file__", module.__name__)
+    try:
+        scene = module.build(params)
+    except Exception as exc:
+        raise ValueError(f"scene {path}: build failed: {type(exc).__name__}: {exc}") from exc
+    if not isinstance(scene, Scene):
+        raise ValueError(f"scene {path}: build returned {type(scene).__name__}, not a Scene")
+    return scene
+
+
 def describe(module: ModuleType) -> str:
     """The scene's one-line description: the first line of its docstring."""
     doc = (module.__doc__ or "").strip()

@@ -160,3 +160,32 @@ def test_unstable_run_stops_with_a_diagnosis(cpu):
     sim.dt *= 30.0          # far past the CFL limit
     with pytest.raises(sb.SimulationUnstable, match="unstable at t=.*body 'body0'.*smaller cfl"):
         sim.advance(2000 * sim.dt)
+
+
+def test_support_motion_moves_the_pinned_vertices_exactly(cpu):
+    import math
+
+    amplitude, frequency = 0.01, 5.0
+    motion = lambda t: (amplitude * math.sin(2 * math.pi * frequency * t), 0.0, 0.0)  # noqa: E731
+    scene = sb.Scene(name="shake", duration=1.0)
+    scene.add_body(sb.shapes.Box(size=(0.2, 0.2, 1.0), center=(0, 0, 0.5)), material=sb.materials.RUBBER,
+                   elements=256, pinned=lambda p: p[:, 2] < 1e-6, support_motion=motion, fracture=None)
+    sim = sb.Simulation(scene)
+    x0 = sim.snapshot()["vertex_pos"]
+    base = x0[:, 2] < 1e-6
+    for _ in range(4):
+        sim.advance(0.037)
+        x = sim.snapshot()["vertex_pos"]
+        # Prescribed at every substep: exact to rounding.
+        assert np.allclose(x[base] - x0[base], motion(sim.time), atol=1e-12)
+    assert np.abs(x[~base, 0] - x0[~base, 0]).max() > 1e-3     # the column is dragged along
+
+
+def test_support_motion_errors_name_the_problem():
+    box = sb.shapes.Box(size=(0.2, 0.2, 0.2))
+    with pytest.raises(ValueError, match="pinned"):
+        sb.Scene(name="s", duration=1.0).add_body(box, material=sb.materials.RUBBER, elements=64,
+                                                  support_motion=lambda t: (0, 0, 0))
+    with pytest.raises(ValueError, match="support_motion"):
+        sb.Scene(name="s", duration=1.0).add_body(box, material=sb.materials.RUBBER, elements=64,
+                                                  pinned=lambda p: p[:, 2] < 0, support_motion=lambda t: (0, 0))

@@ -74,11 +74,13 @@ class ExplicitStepper:
             while done < substeps:
                 n = self._window(dt, min(SERIAL_CHUNK, substeps - done))
                 im.prepare_path(self.time, dt, n)
+                a.supports.prepare(self.time, dt, n)
                 k = kernels.step_serial(n, self.check_every, a.tet_count, a.vertex_count, dt, gravity, gh, gf, gr,
                                         has, a.x, a.v, a.tet, a.Dm_inv, a.rest_volume, a.lame, a.beta, a.rotation,
                                         STEP_ITERATIONS, a.mass, a.gravity_scale, a.pinned, a.adj_offset,
                                         a.adj_corner, a.corner_force, a.tet_criterion, a.screen, a.flag, im.count,
-                                        im.table, im.impulse, im.path, a.vertex_contact, *self._contact_args())
+                                        im.table, im.impulse, im.path, a.vertex_contact, *self._contact_args(),
+                                        a.support, a.rest, a.supports.path)
                 done += abs(k)
                 self.time += abs(k) * dt
                 if k < 0:
@@ -90,6 +92,7 @@ class ExplicitStepper:
             if done == chunk_end:
                 n = self._window(dt, min(SERIAL_CHUNK, substeps - done))
                 im.prepare_path(self.time, dt, n)
+                a.supports.prepare(self.time, dt, n)
                 chunk_start, chunk_end = done, done + n
             if c.count:
                 body_contact.compute_contact_forces(c.count, dt, c.thickness, c.cv_vertex, c.cv_normal, c.cv_offset, c.cand_face,
@@ -100,7 +103,8 @@ class ExplicitStepper:
                                           a.flag)
             kernels.integrate_vertices(a.vertex_count, dt, gravity, gh, gf, gr, has, a.x, a.v, a.mass,
                                        a.gravity_scale, a.pinned, a.adj_offset, a.adj_corner, a.corner_force,
-                                       im.count, im.table, im.impulse, a.vertex_contact, c.contact_force)
+                                       im.count, im.table, im.impulse, a.vertex_contact, c.contact_force,
+                                       a.support, a.rest, a.supports.path, done - chunk_start)
             if im.count:
                 kernels.integrate_impactors(im.count, dt, gravity, has, gh, gf, gr, im.table, im.impulse, im.path,
                                             done - chunk_start)

@@ -176,9 +176,11 @@ def vertex_update(i, dt, gravity, ground_height, ground_friction, ground_restitu
                   pinned: ti.template(),
                   adj_offset: ti.template(), adj_corner: ti.template(), corner_force: ti.template(),
                   imp_count, imp: ti.template(), acc: ti.template(), vertex_contact: ti.template(),
-                  contact_force: ti.template()):
+                  contact_force: ti.template(), support: ti.template(), rest: ti.template(),
+                  motion: ti.template(), step):
     """Symplectic Euler for vertex i: gather corner forces (CSR) and the body-contact force (then clear
-    it), kick, drift, then ground and impactor contact."""
+    it), kick, drift, then ground and impactor contact. A pinned vertex stays put, or follows its
+    body's prescribed support motion (rest + motion[step])."""
     if mass[i] > 0.0:
         f = contact_force[i]
         contact_force[i] = vec3(0.0)
@@ -187,6 +189,8 @@ def vertex_update(i, dt, gravity, ground_height, ground_friction, ground_restitu
         vi = v[i] + dt * (f / mass[i] + gravity_scale[i] * gravity)
         if pinned[i] != 0:
             vi = vec3(0.0)
+            if support[i] >= 0:
+                vi = (rest[i] + motion[step, support[i]] - x[i]) / dt
         xi = x[i] + dt * vi
         if has_ground != 0 and pinned[i] == 0:
             xi, vi = contact.ground_response(xi, vi, 0.0, ground_height, ground_friction, ground_restitution)
@@ -213,11 +217,11 @@ def integrate_vertices(vertex_count: ti.i32, dt: float, gravity: vec3, ground_he
                        ground_friction: float, ground_restitution: float, has_ground: ti.i32,
                        x: V3, v: V3, mass: F1, gravity_scale: F1, pinned: I1, adj_offset: I1, adj_corner: I1,
                        corner_force: V3, imp_count: ti.i32, imp: T2, acc: T2, vertex_contact: L2,
-                       contact_force: V3):
+                       contact_force: V3, support: I1, rest: V3, motion: P2, step: ti.i32):
     for i in range(vertex_count):
         vertex_update(i, dt, gravity, ground_height, ground_friction, ground_restitution, has_ground,
                       x, v, mass, gravity_scale, pinned, adj_offset, adj_corner, corner_force, imp_count, imp, acc,
-                      vertex_contact, contact_force)
+                      vertex_contact, contact_force, support, rest, motion, step)
 
 
 @ti.kernel
@@ -236,7 +240,8 @@ def step_serial(substeps: ti.i32, check_every: ti.i32, tet_count: ti.i32, vertex
                 rotation: Q4, iterations: ti.i32, mass: F1, gravity_scale: F1, pinned: I1, adj_offset: I1,
                 adj_corner: I1, corner_force: V3, criterion: I1, screen: F1, flag: I1, imp_count: ti.i32, imp: T2,
                 acc: T2, path: P2, vertex_contact: L2, contact_count: ti.i32, thickness: float, cv_vertex: I1,
-                cv_normal: V3, cv_offset: I1, cand_face: I1, face: I3, depth_state: L2, slip: V3, contact_force: V3) -> ti.i32:
+                cv_normal: V3, cv_offset: I1, cand_face: I1, face: I3, depth_state: L2, slip: V3, contact_force: V3,
+                support: I1, rest: V3, motion: P2) -> ti.i32:
     """Up to `substeps` whole substeps in one serial launch (small meshes are dominated by launch
     cost). Clears `flag`, then stops early, after a multiple of `check_every` substeps, once it is
     raised again. Returns the number of substeps done, negated when the flag is up."""
@@ -252,7 +257,7 @@ def step_serial(substeps: ti.i32, check_every: ti.i32, tet_count: ti.i32, vertex
         for i in range(vertex_count):
             vertex_update(i, dt, gravity, ground_height, ground_friction, ground_restitution, has_ground,
                           x, v, mass, gravity_scale, pinned, adj_offset, adj_corner, corner_force, imp_count, imp,
-                          acc, vertex_contact, contact_force)
+                          acc, vertex_contact, contact_force, support, rest, motion, done)
         for k in range(imp_count):
             contact.integrate_impactor(imp, acc, k, dt, gravity, has_ground, ground_height, ground_friction,
                                        ground_restitution, path, done)

@@ -55,6 +55,8 @@ class Model:
     vertex_criterion: np.ndarray  # (V,) Criterion value of the vertex's body
     check_every: int            # substeps between fracture checks (smallest over bodies)
     vertex_contact: np.ndarray  # (V, 2) restitution, friction of the vertex's material
+    vertex_support: np.ndarray  # (V,) index into support_motions of a pinned vertex's body, -1: fixed
+    support_motions: list       # callables t -> (dx, dy, dz) [m] of the bodies with support_motion
 
     @property
     def tet_mass(self) -> np.ndarray:
@@ -114,6 +116,13 @@ class Model:
             np.full(b.vertex_stop - b.vertex_start, (body.fracture or Fracture()).criterion.value, np.int32)
             for body, b in zip(scene.bodies, bodies)])
         checks = [body.fracture.check_every for body in scene.bodies if body.fracture is not None]
+        motions, support = [], []
+        for body, b, mask in zip(scene.bodies, bodies, pinned):
+            index = -1
+            if body.support_motion is not None:
+                index = len(motions)
+                motions.append(body.support_motion)
+            support.append(np.where(mask, index, -1).astype(np.int32))
         return cls(
             rest_pos=rest_pos, tets=tets, tet_body=tet_body, tet_rest_volume=volume,
             tet_Dm_inv=np.linalg.inv(Dm), tet_lame=np.stack([lam, mu], axis=1), tet_density=rho,
@@ -124,6 +133,7 @@ class Model:
             check_every=min(checks, default=1),
             vertex_contact=np.concatenate([np.tile([b.material.restitution, b.material.friction],
                                                    (b.vertex_stop - b.vertex_start, 1)) for b in bodies]),
+            vertex_support=np.concatenate(support), support_motions=motions,
         )
 
     def stable_dt(self, cfl: float) -> float:

@@ -87,6 +87,14 @@ class DeviceArrays:
         self.face_cell_fill = ti.ndarray(ti.i32, self.face_table)
         self.face_entries = ti.ndarray(ti.i32, 8 * faces)
         self.energy = ti.ndarray(dtype=ti.f64 if fp is np.float64 else ti.f32, shape=model.tet_count)
+        # Prescribed support motion: per vertex, which motion moves it (-1: none) and its rest position.
+        from .supports import SupportMotion
+
+        self.supports = SupportMotion(model.support_motions, fp)
+        self.support_host = model.vertex_support
+        self.support = _array(ti.i32, model.vertex_support.astype(np.int32), cap)
+        self.rest_host = model.rest_pos
+        self.rest = _array(vec3, model.rest_pos.astype(fp), cap)
 
     def positions(self) -> np.ndarray:
         return self.x.to_numpy()[: self.vertex_count].astype(np.float64)
@@ -126,6 +134,8 @@ class DeviceArrays:
         self.v.from_numpy(padded(v, self.fp))
         self.gravity_scale.from_numpy(padded(gravity_scale, self.fp))
         self.vertex_contact.from_numpy(padded(self.vertex_contact_host[origin], self.fp))
+        self.support.from_numpy(padded(np.where(pinned, self.support_host[origin], -1).astype(np.int32), np.int32))
+        self.rest.from_numpy(padded(self.rest_host[origin], self.fp))
 
     def set_faces(self, faces: np.ndarray, rest_corners: np.ndarray) -> None:
         """Boundary triangles (F, 3) for particle contact; the hash cell is at least as big as any
