@@ -1,29 +1,38 @@
-"""A 1.5 t vehicle-sized crash block at 72 km/h hits a concrete road barrier at 20 degrees and breaks it."""
+"""A 1.5 t vehicle-sized crash block at 72 km/h hits a concrete road barrier at 15 degrees and breaks it."""
 import math
 
-import sandbox as sb
+import numpy as np
 
-DEFAULT_ELEMENTS = 2048
-# A deformable stand-in for a car: 1.5 t in a 4.0 x 1.7 x 1.0 m box (221 kg/m^3), soft and heavily damped
-# like a crumple zone (E 100 MPa: the contact lasts tens of ms instead of a rigid body's instant).
-VEHICLE = sb.Material(name="vehicle", E=1e8, nu=0.3, density=1500.0 / (4.0 * 1.7 * 1.0), damping=2e-3,
+import sandbox as sb
+from sandbox.mesh.generate import tetrahedralize
+
+DEFAULT_ELEMENTS = 1024
+# A deformable stand-in for a car: 1.5 t in a 4.0 x 1.7 x 1.0 m box (221 kg/m^3), soft and damped like a
+# crumple zone (E 30 MPa: its impedance rho c v, ~0.5 MPa at 5 m/s, is what a crushing car body transmits).
+VEHICLE = sb.Material(name="vehicle", E=3e7, nu=0.3, density=1500.0 / (4.0 * 1.7 * 1.0), damping=2e-3,
                       restitution=0.1, friction=0.5, color=(0.62, 0.12, 0.10), interior_color=(0.3, 0.3, 0.3))
 
 
 def build(params: sb.SceneParams) -> sb.Scene:
     scene = sb.Scene(name="guardrail_crash", duration=0.6, seed=params.seed)
     scene.add_ground(friction=0.7)
-    # A barrier segment anchored to the road along its base (3 m long, 0.35 m wide, 0.8 m high).
-    scene.add_body(sb.shapes.Box(size=(3.0, 0.35, 0.8), center=(0.0, 0.0, 0.4)), material=sb.materials.CONCRETE,
+    # A barrier segment anchored to the road along its base (3 m long, 0.6 m wide, 0.8 m high).
+    scene.add_body(sb.shapes.Box(size=(3.0, 0.6, 0.8), center=(0.0, 0.0, 0.4)), material=sb.materials.CONCRETE,
                    elements=params.elements, pinned=lambda p: p[:, 2] < 1e-6, name="barrier",
-                   fracture=sb.Fracture(strength_spread=0.2, direction_jitter=10.0))
-    angle = math.radians(20.0)
+                   fracture=sb.Fracture(strength_spread=0.2, direction_jitter=10.0),
+                   debris=sb.Debris(threshold=8.0, spread=0.05))
+    angle = math.radians(15.0)
     speed = 20.0
-    # Heading along the barrier (x), closing on it at 20 degrees; its side is 0.1 m from the barrier.
-    scene.add_body(sb.shapes.Box(size=(4.0, 1.7, 1.0), center=(-2.0, -1.125, 0.65)), material=VEHICLE,
-                   elements=max(64, params.elements // 4), fracture=None, name="vehicle",
-                   velocity=(speed * math.cos(angle), speed * math.sin(angle), 0.0))
-    scene.add_camera(eye=(4.5, -6.0, 3.2), target=(0.0, 0.0, 0.4), fov=40)
+    # Heading 15 degrees into the barrier (the box turned to its heading), its front corner 5 cm short of it.
+    box = tetrahedralize(sb.shapes.Box(size=(4.0, 1.7, 1.0)), max(64, params.elements // 4))
+    c, s = math.cos(angle), math.sin(angle)
+    turned = box.vertices @ np.array([[c, s, 0.0], [-s, c, 0.0], [0.0, 0.0, 1.0]])
+    corner = turned[np.argmax(turned[:, 0] + 10.0 * turned[:, 1])]       # the front corner nearest the barrier
+    offset = np.array([-1.0, -0.3 - 0.05, 0.65]) - np.array([corner[0], corner[1], 0.0])
+    vehicle = sb.TetMesh(turned + offset, box.tets)
+    scene.add_body(vehicle, material=VEHICLE, elements=None, fracture=None, name="vehicle",
+                   velocity=(speed * c, speed * s, 0.0))
+    scene.add_camera(eye=(3.0, 6.0, 2.6), target=(0.3, 0.0, 0.4), fov=40)   # from the far side of the barrier
     return scene
 
 

@@ -1,4 +1,4 @@
-"""A porcelain vase loaded from an OBJ surface (shipped in scenes/assets) dropped from 1 m shatters on the floor."""
+"""A terracotta vase loaded from an OBJ surface (shipped in scenes/assets) dropped from 1 m shatters on the floor."""
 from pathlib import Path
 
 import numpy as np
@@ -7,11 +7,11 @@ import sandbox as sb
 
 DEFAULT_ELEMENTS = 1024
 ASSET = Path(__file__).resolve().parent / "assets" / "vase.obj"
-# Porcelain: E 70 GPa, nu 0.22, 2400 kg/m^3, flexural strength ~40 MPa, K_Ic ~1 MPa m^0.5 -> G_c ~ 14 J/m^2
-# (Carty & Senapati, J. Am. Ceram. Soc. 81, 1998).
-PORCELAIN = sb.Material(name="porcelain", E=70e9, nu=0.22, density=2400.0, tensile_strength=40e6,
-                        compressive_strength=500e6, fracture_energy=14.0, damping=5e-7, restitution=0.3,
-                        friction=0.5, color=(0.86, 0.87, 0.90), interior_color=(0.95, 0.94, 0.90))
+# Terracotta (fired clay): E ~20 GPa, nu 0.2, 1900 kg/m^3, flexural strength ~10 MPa, compressive ~60 MPa,
+# K_Ic ~0.8 MPa m^0.5 -> G_c ~ 30 J/m^2 (Kingery, Introduction to Ceramics, 2nd ed., 1976, ch. 15).
+TERRACOTTA = sb.Material(name="terracotta", E=20e9, nu=0.2, density=1900.0, tensile_strength=10e6,
+                         compressive_strength=60e6, fracture_energy=30.0, damping=2e-6, restitution=0.1,
+                         friction=0.6, color=(0.72, 0.38, 0.24), interior_color=(0.80, 0.52, 0.38))
 
 
 def vase_profile() -> np.ndarray:
@@ -37,11 +37,11 @@ def make_vase(path: Path = ASSET) -> Path:
 def build(params: sb.SceneParams) -> sb.Scene:
     if not ASSET.is_file():
         make_vase()
-    scene = sb.Scene(name="statue_shatter", duration=0.4, seed=params.seed)
+    scene = sb.Scene(name="statue_shatter", duration=0.3, seed=params.seed)
     scene.add_ground(friction=0.6)
     # Dropped from 1 m (it arrives at sqrt(2 g 1) = 4.4 m/s; started just above the floor at that
     # speed), tumbling so that its rim lands first.
-    scene.add_body(sb.shapes.MeshFile(ASSET, center=(0.0, 0.0, 0.42)), material=PORCELAIN,
+    scene.add_body(sb.shapes.MeshFile(ASSET, center=(0.0, 0.0, 0.42)), material=TERRACOTTA,
                    elements=params.elements, velocity=(0.0, 0.0, -4.4), angular_velocity=(0.0, 4.0, 0.0),
                    name="vase", fracture=sb.Fracture(strength_spread=0.3, direction_jitter=15.0),
                    debris=sb.Debris(m=1.0, min_fragment_tets=2))

@@ -24,7 +24,7 @@ def build(params: sb.SceneParams) -> sb.Scene:
     velocity = (0.0, speed * math.cos(start), -speed * math.sin(start))
     scene.add_impactor(sb.shapes.Sphere(radius=0.33), material=sb.materials.STEEL, position=position,
                        velocity=velocity, pivot=pivot, name="ball")
-    scene.add_camera(eye=(6.5, -5.0, 3.5), target=(0.0, -1.0, 2.2), fov=45)
+    scene.add_camera(eye=(5.0, -3.8, 3.0), target=(0.0, -0.6, 1.8), fov=45)
     return scene
 
 

@@ -12,7 +12,7 @@ normal not along the vertex's own outward normal, so that the far side of a thin
 a vertex touching its near side), by less than the contact thickness and with its projection inside the
 triangle, takes the shallowest such triangle and gets a penalty force along the triangle's normal; the reaction goes to the triangle's corners by barycentric
 weight, so momentum is exchanged exactly. The spring is tuned to the substep: with the pair's effective
-mass m, stiffness m (sqrt(ALPHA) / dt)^2 resolves the contact oscillation by ~20 substeps, and the
+mass m, stiffness m (sqrt(ALPHA) / dt)^2 (or the softer side's own m (2 c / h)^2, if less) resolves the contact oscillation by ~20 substeps, and the
 dashpot's damping ratio gives the materials' restitution, zeta = -ln e / sqrt(pi^2 + ln^2 e)
 (spring-dashpot collision; Cundall & Strack 1979). Friction is Coulomb, with a tangential spring for
 sticking and a tangential dashpot. Both dashpots stay weak per substep (explicit damping b = c dt / m beside an elastic mode of
@@ -49,7 +49,8 @@ TANGENTIAL = 0.5          # tangential spring stiffness / normal spring stiffnes
 def vertex_contact_force(c, dt, thickness, cv_vertex: ti.template(), cv_normal: ti.template(),
                          cv_offset: ti.template(), cand_face: ti.template(), face: ti.template(), x: ti.template(),
                          v: ti.template(), mass: ti.template(), pinned: ti.template(), vertex_contact: ti.template(),
-                         depth_state: ti.template(), slip: ti.template(), contact_force: ti.template()):
+                         vertex_omega: ti.template(), depth_state: ti.template(), slip: ti.template(),
+                         contact_force: ti.template()):
     """Penalty force between contact vertex c and the shallowest listed triangle it is behind.
 
     depth_state[i] = (penetration last substep, absorbed depth): penetration that appears faster than
@@ -109,7 +110,9 @@ def vertex_contact_force(c, dt, thickness, cv_vertex: ti.template(), cv_normal: 
         state = ti.math.vec2(depth, absorbed)
         if inv_i + inv_f > 0.0:
             m_eff = ti.min(1.0 / (inv_i + inv_f), 1.0 / (inv_i + inv_w2))
-            omega = ti.sqrt(ALPHA) / dt
+            # Never stiffer than the softer side's own elements (omega_mat = 2 c / h): a vertex of a
+            # soft body is stopped over its material's time, not over a few substeps of a stiff one's.
+            omega = ti.min(ti.sqrt(ALPHA) / dt, vertex_omega[i], vertex_omega[f[0]])
             e = ti.max(ti.sqrt(vertex_contact[i][0] * vertex_contact[f[0]][0]), 1e-6)
             mu = ti.sqrt(vertex_contact[i][1] * vertex_contact[f[0]][1])
             log_e = ti.log(e)
@@ -136,10 +139,10 @@ def vertex_contact_force(c, dt, thickness, cv_vertex: ti.template(), cv_normal: 
 @ti.kernel
 def compute_contact_forces(count: ti.i32, dt: float, thickness: float, cv_vertex: I1, cv_normal: V3, cv_offset: I1,
                            cand_face: I1, face: I3, x: V3, v: V3, mass: F1, pinned: I1, vertex_contact: L2,
-                           depth_state: L2, slip: V3, contact_force: V3):
+                           vertex_omega: F1, depth_state: L2, slip: V3, contact_force: V3):
     for c in range(count):
         vertex_contact_force(c, dt, thickness, cv_vertex, cv_normal, cv_offset, cand_face, face, x, v, mass, pinned,
-                             vertex_contact, depth_state, slip, contact_force)
+                             vertex_contact, vertex_omega, depth_state, slip, contact_force)
 
 
 def _rows_in(a: np.ndarray, b: np.ndarray) -> np.ndarray:

@@ -53,8 +53,8 @@ class ExplicitStepper:
 
     def _contact_args(self):
         c, a = self.contact, self.a
-        return (c.count, c.thickness, c.cv_vertex, c.cv_normal, c.cv_offset, c.cand_face, a.face, c.depth_state,
-                c.slip, c.contact_force)
+        return (c.count, c.thickness, c.cv_vertex, c.cv_normal, c.cv_offset, c.cand_face, a.face, a.vertex_omega,
+                c.depth_state, c.slip, c.contact_force)
 
     def _ground_args(self):
         g = self.ground
@@ -97,7 +97,7 @@ class ExplicitStepper:
             if c.count:
                 body_contact.compute_contact_forces(c.count, dt, c.thickness, c.cv_vertex, c.cv_normal, c.cv_offset, c.cand_face,
                                                     a.face, a.x, a.v, a.mass, a.pinned, a.vertex_contact,
-                                                    c.depth_state, c.slip, c.contact_force)
+                                                    a.vertex_omega, c.depth_state, c.slip, c.contact_force)
             kernels.compute_corner_forces(a.tet_count, a.x, a.v, a.tet, a.Dm_inv, a.rest_volume, a.lame,
                                           a.beta, a.rotation, STEP_ITERATIONS, a.corner_force, a.tet_criterion, a.screen,
                                           a.flag)

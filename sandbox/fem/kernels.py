@@ -240,7 +240,8 @@ def step_serial(substeps: ti.i32, check_every: ti.i32, tet_count: ti.i32, vertex
                 rotation: Q4, iterations: ti.i32, mass: F1, gravity_scale: F1, pinned: I1, adj_offset: I1,
                 adj_corner: I1, corner_force: V3, criterion: I1, screen: F1, flag: I1, imp_count: ti.i32, imp: T2,
                 acc: T2, path: P2, vertex_contact: L2, contact_count: ti.i32, thickness: float, cv_vertex: I1,
-                cv_normal: V3, cv_offset: I1, cand_face: I1, face: I3, depth_state: L2, slip: V3, contact_force: V3,
+                cv_normal: V3, cv_offset: I1, cand_face: I1, face: I3, vertex_omega: F1, depth_state: L2, slip: V3,
+                contact_force: V3,
                 support: I1, rest: V3, motion: P2) -> ti.i32:
     """Up to `substeps` whole substeps in one serial launch (small meshes are dominated by launch
     cost). Clears `flag`, then stops early, after a multiple of `check_every` substeps, once it is
@@ -253,7 +254,7 @@ def step_serial(substeps: ti.i32, check_every: ti.i32, tet_count: ti.i32, vertex
                               criterion, screen, flag)
         for c in range(contact_count):
             body_contact.vertex_contact_force(c, dt, thickness, cv_vertex, cv_normal, cv_offset, cand_face, face, x, v, mass,
-                                              pinned, vertex_contact, depth_state, slip, contact_force)
+                                              pinned, vertex_contact, vertex_omega, depth_state, slip, contact_force)
         for i in range(vertex_count):
             vertex_update(i, dt, gravity, ground_height, ground_friction, ground_restitution, has_ground,
                           x, v, mass, gravity_scale, pinned, adj_offset, adj_corner, corner_force, imp_count, imp,

@@ -57,6 +57,7 @@ class Model:
     vertex_contact: np.ndarray  # (V, 2) restitution, friction of the vertex's material
     vertex_support: np.ndarray  # (V,) index into support_motions of a pinned vertex's body, -1: fixed
     support_motions: list       # callables t -> (dx, dy, dz) [m] of the bodies with support_motion
+    vertex_omega: np.ndarray    # (V,) mean 2 c / h of the vertex's tets [rad/s]: its material's own frequency
 
     @property
     def tet_mass(self) -> np.ndarray:
@@ -116,6 +117,11 @@ class Model:
             np.full(b.vertex_stop - b.vertex_start, (body.fracture or Fracture()).criterion.value, np.int32)
             for body, b in zip(scene.bodies, bodies)])
         checks = [body.fracture.check_every for body in scene.bodies if body.fracture is not None]
+        altitude = 3.0 * volume / area.max(axis=1)
+        omega = 2.0 * np.sqrt((lam + 2.0 * mu) / rho) / altitude
+        count = np.bincount(tets.ravel(), minlength=len(rest_pos))
+        vertex_omega = np.bincount(tets.ravel(), weights=np.repeat(omega, 4), minlength=len(rest_pos)) \
+            / np.maximum(count, 1)
         motions, support = [], []
         for body, b, mask in zip(scene.bodies, bodies, pinned):
             index = -1
@@ -134,6 +140,7 @@ class Model:
             vertex_contact=np.concatenate([np.tile([b.material.restitution, b.material.friction],
                                                    (b.vertex_stop - b.vertex_start, 1)) for b in bodies]),
             vertex_support=np.concatenate(support), support_motions=motions,
+            vertex_omega=vertex_omega,
         )
 
     def stable_dt(self, cfl: float) -> float:

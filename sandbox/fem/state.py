@@ -74,6 +74,8 @@ class DeviceArrays:
         # Contact coefficients (restitution, friction) of each vertex's material.
         self.vertex_contact_host = model.vertex_contact
         self.vertex_contact = _array(ti.math.vec2, model.vertex_contact.astype(fp), cap)
+        self.vertex_omega_host = model.vertex_omega
+        self.vertex_omega = _array(real, model.vertex_omega.astype(fp), cap)
         self.stress = ti.ndarray(dtype=mat3, shape=model.tet_count)
         # Boundary triangles of the bodies, for debris against body surfaces (set by set_faces).
         faces = 4 * model.tet_count
@@ -134,6 +136,7 @@ class DeviceArrays:
         self.v.from_numpy(padded(v, self.fp))
         self.gravity_scale.from_numpy(padded(gravity_scale, self.fp))
         self.vertex_contact.from_numpy(padded(self.vertex_contact_host[origin], self.fp))
+        self.vertex_omega.from_numpy(padded(self.vertex_omega_host[origin], self.fp))
         self.support.from_numpy(padded(np.where(pinned, self.support_host[origin], -1).astype(np.int32), np.int32))
         self.rest.from_numpy(padded(self.rest_host[origin], self.fp))
 
