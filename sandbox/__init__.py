@@ -17,12 +17,12 @@ from .fracture import Criterion, Fracture, StrengthScaling
 from .materials import Material
 from .mesh import MeshError, TetMesh
 from .scene import LADDER, Body, Camera, Ground, Scene, SceneParams
-from .scenes import load_scene, scene_names
+from .scenes import check_broken, load_scene, scene_names
 from .run import RunResult, run
 from .simulation import Simulation, SimulationUnstable
 
 __all__ = [
     "Criterion", "Debris", "Fracture", "StrengthScaling", "LADDER", "Body", "RunResult", "run", "Camera", "Ground", "Material", "MeshError", "Scene", "SceneParams", "Simulation",
-    "SimulationUnstable", "TetMesh", "load_scene", "materials", "scene_names", "shapes",
+    "SimulationUnstable", "TetMesh", "check_broken", "load_scene", "materials", "scene_names", "shapes",
 ]
 __version__ = "0.1.0"

@@ -60,6 +60,16 @@ def build_scene(module: ModuleType, params):
     return scene
 
 
+def check_broken(result, message: str) -> dict:
+    """What every scene's check asserts first: the run finished ("ok"), the mass is conserved (to
+    1e-9, rounding), and something broke (`message` if nothing did). Returns the metrics."""
+    m = result.metrics
+    assert m["status"] == "ok", f"the run ended {m['status']}"
+    assert m["mass_error"] < 1e-9, f"mass error {m['mass_error']:.3g}"
+    assert m["broken_faces"] > 0, message
+    return m
+
+
 def describe(module: ModuleType) -> str:
     """The scene's one-line description: the first line of its docstring."""
     doc = (module.__doc__ or "").strip()

@@ -16,7 +16,4 @@ def build(params: sb.SceneParams) -> sb.Scene:
 
 
 def check(result) -> None:
-    m = result.metrics
-    assert m["status"] == "ok", m["status"]
-    assert m["broken_faces"] > 0, "the beam should crack on landing"
-    assert m["mass_error"] < 1e-9
+    sb.check_broken(result, "the beam should crack on landing")

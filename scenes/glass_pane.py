@@ -25,10 +25,7 @@ def build(params: sb.SceneParams) -> sb.Scene:
 
 
 def check(result) -> None:
-    m = result.metrics
-    assert m["status"] == "ok", m["status"]
-    assert m["mass_error"] < 1e-9, m["mass_error"]
-    assert m["broken_faces"] > 0, "the ball should crack the pane"
+    m = sb.check_broken(result, "the ball should crack the pane")
     # Shattered: a hole of glass debris and at least one shard loose of the frame.
     assert m["fragments"] >= 2, f"the pane should shatter into shards, got {m['fragments']} fragments"
     assert m["debris_particles"] > 100, "the hole should turn to glass debris"

@@ -37,8 +37,5 @@ def build(params: sb.SceneParams) -> sb.Scene:
 
 
 def check(result) -> None:
-    m = result.metrics
-    assert m["status"] == "ok", m["status"]
-    assert m["mass_error"] < 1e-9, m["mass_error"]
-    assert m["broken_faces"] > 0, "the impact should crack the barrier"
+    m = sb.check_broken(result, "the impact should crack the barrier")
     assert m["fragments"] >= 3, "pieces should break off the barrier (the vehicle is one more fragment)"

@@ -22,8 +22,5 @@ def build(params: sb.SceneParams) -> sb.Scene:
 
 
 def check(result) -> None:
-    m = result.metrics
-    assert m["status"] == "ok", m["status"]
-    assert m["mass_error"] < 1e-9, m["mass_error"]
-    assert m["broken_faces"] > 0, "the block should crack the slab"
+    m = sb.check_broken(result, "the block should crack the slab")
     assert m["fragments"] >= 4, "the slab should break into pieces (plus the two supports)"

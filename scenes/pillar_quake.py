@@ -1,4 +1,4 @@
-"""Three slender concrete columns carrying heavy caps on a base slab shaken at 3 Hz and 2 g crack at their feet."""
+"""Three slender concrete columns carrying heavy caps on a base slab shaken at 3 Hz and 2 g crack and lean."""
 import math
 
 import sandbox as sb
@@ -36,7 +36,4 @@ def build(params: sb.SceneParams) -> sb.Scene:
 
 
 def check(result) -> None:
-    m = result.metrics
-    assert m["status"] == "ok", m["status"]
-    assert m["mass_error"] < 1e-9, m["mass_error"]
-    assert m["broken_faces"] > 0, "the shaking should crack the columns"
+    sb.check_broken(result, "the shaking should crack the columns")

@@ -50,7 +50,4 @@ def build(params: sb.SceneParams) -> sb.Scene:
 
 
 def check(result) -> None:
-    m = result.metrics
-    assert m["status"] == "ok", m["status"]
-    assert m["mass_error"] < 1e-9, m["mass_error"]
-    assert m["broken_faces"] > 0, "the vase should break when it lands"
+    sb.check_broken(result, "the vase should break when it lands")

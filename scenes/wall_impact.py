@@ -18,9 +18,6 @@ def build(params: sb.SceneParams) -> sb.Scene:
 
 
 def check(result) -> None:
-    m = result.metrics
-    assert m["status"] == "ok", m["status"]
-    assert m["mass_error"] < 1e-9, m["mass_error"]
-    assert m["broken_faces"] > 0, "the ball should break the wall"
+    m = sb.check_broken(result, "the ball should break the wall")
     # The ball lost forward momentum to the wall.
     assert m["impactor_momentum"][1] < 0.9 * 7850 * 4 / 3 * 3.14159 * 0.2**3 * 25.0

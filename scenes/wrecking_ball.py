@@ -29,7 +29,4 @@ def build(params: sb.SceneParams) -> sb.Scene:
 
 
 def check(result) -> None:
-    m = result.metrics
-    assert m["status"] == "ok", m["status"]
-    assert m["mass_error"] < 1e-9, m["mass_error"]
-    assert m["broken_faces"] > 0, "the ball should break the column"
+    sb.check_broken(result, "the ball should break the column")

@@ -63,9 +63,11 @@ def test_block_dropped_on_a_fixed_block_rests_on_it_with_no_vertex_inside(cpu):
         sim.advance(0.1)
         snap, top, inside = top_block_state(sim)
         deepest = max(deepest, inside)
-    # The base's top is at z = 0.2: the block sits on it. Tolerance: the penalty spring's static
-    # compression under the block's weight, far below 0.1% of a tet's size.
-    assert deepest < 1e-3
+    # At rest the penalty spring's static compression under the block's weight is far below 0.1% of a
+    # tet's size. Landing at 1.7 m/s it goes deeper, by about v / omega with omega = 2 c / h = 2e3 rad/s
+    # (the block's own element frequency caps the spring): 1% of a tet at most.
+    assert inside < 1e-3
+    assert deepest < 1e-2
     assert snap["vertex_pos"][top, 2].min() == pytest.approx(0.2, abs=1e-4)
     assert np.abs(snap["vertex_vel"][top]).max() < 1e-3          # at rest, not jittering
 
