@@ -27,6 +27,23 @@ def _int_list(text: str) -> list[int]:
     return values
 
 
+def _name_list(text: str) -> list[str]:
+    values = [v.strip() for v in text.split(",") if v.strip()]
+    if not values:
+        raise argparse.ArgumentTypeError(f"expected comma-separated names, got {text!r}")
+    return values
+
+
+def _seed_list(text: str) -> list[int]:
+    try:
+        values = [int(v) for v in text.split(",") if v.strip()]
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"expected comma-separated integers, got {text!r}") from None
+    if not values or any(v < 0 for v in values):
+        raise argparse.ArgumentTypeError(f"seeds must be integers >= 0, got {text!r}")
+    return values
+
+
 def _size(text: str) -> tuple[int, int]:
     try:
         w, h = (int(v) for v in text.lower().split("x"))
@@ -90,6 +107,19 @@ def build_parser() -> argparse.ArgumentParser:
     bench.add_argument("--no-render", action="store_true", help="skip the renderer benchmark")
     bench.add_argument("--no-fracture", action="store_true", help="skip the fracture benchmark")
     bench.add_argument("--no-contact", action="store_true", help="skip the body-contact benchmark")
+
+    compare = sub.add_parser("compare", help="the same scene at several resolutions and strength scalings")
+    compare.add_argument("scene", nargs="?", default=DEFAULT_SCENE, help=f"name under scenes/ or a path (default {DEFAULT_SCENE})")
+    compare.add_argument("--elements", type=_int_list, default=(64, 256, 1024, 4096, 16384),
+                         help="comma-separated element counts (default 64,256,1024,4096,16384)")
+    compare.add_argument("--scaling", type=_name_list, default=("none", "crack_band"),
+                         help="comma-separated strength scalings: none, crack_band (default both)")
+    compare.add_argument("--seeds", type=_seed_list, default=(0,), help="comma-separated seeds (default 0)")
+    compare.add_argument("--seconds", type=_positive(float), help="simulated seconds (default: the scene's duration)")
+    compare.add_argument("--size", type=_size, default=(320, 180), help="tile WIDTHxHEIGHT (default 320x180)")
+    compare.add_argument("--fps", type=_positive(int), default=30)
+    compare.add_argument("--out", help="output folder (default recordings/<scene>_compare/)")
+    compare.add_argument("--jobs", type=_positive(int), help="worker processes (default: the number of cores)")
     return parser
 
 
@@ -104,12 +134,21 @@ def main(argv=None) -> int:
 
             bench.run(elements=args.elements or bench.DEFAULT_ELEMENTS, arch=args.arch, json_path=args.json,
                       seconds=args.seconds, render=not args.no_render, fracture=not args.no_fracture,
-                  contact=not args.no_contact)
+                      contact=not args.no_contact)
             return 0
         if args.command == "render":
             from .run import render_command
 
             return render_command(args)
+        if args.command == "compare":
+            from .compare import compare
+
+            try:
+                compare(args.scene, elements=args.elements, scalings=args.scaling, seeds=args.seeds,
+                        seconds=args.seconds, size=args.size, fps=args.fps, out=args.out, jobs=args.jobs)
+            except ValueError as exc:
+                raise BadInput(str(exc)) from None
+            return 0
     except BadInput as exc:
         print(f"sandbox: error: {exc}", file=sys.stderr)
         return 2

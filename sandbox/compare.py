@@ -1,0 +1,307 @@
+"""Resolution-comparison experiments: one scene at several element counts, strength scalings and seeds.
+
+Every combination runs in its own worker process (its own Taichi runtime); a failed run is reported and
+the others finish. The outputs: each run's video and metrics, a tiled video of all runs at the same
+simulated times, compare.json / compare.csv, plots, and a verdict on how much the results vary across
+resolutions per scaling mode (SEED.md section 7).
+"""
+from __future__ import annotations
+
+import csv
+import json
+import math
+import os
+import time
+import traceback
+from concurrent.futures import ProcessPoolExecutor, as_completed
+from dataclasses import dataclass, replace
+from pathlib import Path
+
+import numpy as np
+
+SCALINGS = ("none", "crack_band")
+LABEL = {"none": "fixed strength", "crack_band": "crack band"}
+
+
+@dataclass(frozen=True)
+class RunSpec:
+    scene: str
+    elements: int
+    scaling: str
+    seed: int
+    seconds: float | None
+    size: tuple[int, int]
+    fps: int
+    out: str
+
+    @property
+    def key(self) -> str:
+        return f"{self.elements}_{self.scaling}_s{self.seed}"
+
+
+def with_scaling(scene, scaling: str):
+    """The scene with every breakable body's strength scaling set to `scaling`."""
+    from .fracture.criteria import StrengthScaling
+
+    mode = StrengthScaling(scaling)
+    scene.bodies = [replace(b, fracture=replace(b.fracture, scaling=mode)) if b.fracture is not None else b
+                    for b in scene.bodies]
+    return scene
+
+
+def run_one(spec: RunSpec) -> dict:
+    """One run, in a worker process: the summary metrics, or the error that stopped it."""
+    start = time.perf_counter()
+    record = {"key": spec.key, "elements_requested": spec.elements, "scaling": spec.scaling, "seed": spec.seed}
+    try:
+        from .run import run
+        from .scene import SceneParams
+        from .scenes import build_scene, load_scene
+
+        scene = with_scaling(build_scene(load_scene(spec.scene), SceneParams(elements=spec.elements,
+                                                                             seed=spec.seed)), spec.scaling)
+        out = Path(spec.out)
+        result = run(scene, video=out / f"{spec.key}.mp4", metrics=out / f"{spec.key}.json", size=spec.size,
+                     fps=spec.fps, seconds=spec.seconds, progress=False, hud=False)
+        m = result.metrics
+        record.update(status=m["status"], metrics=m)
+    except Exception as exc:   # reported, never fatal to the other runs
+        record.update(status="failed", error=f"{type(exc).__name__}: {exc}",
+                      traceback=traceback.format_exc(limit=3))
+    record["wall_s"] = time.perf_counter() - start
+    return record
+
+
+def _row(record: dict) -> dict:
+    m = record.get("metrics") or {}
+    gs = m.get("gs_fit") or {}
+    return {
+        "run": record["key"], "elements_requested": record["elements_requested"], "elements": m.get("elements"),
+        "scaling": record["scaling"], "seed": record["seed"], "status": record["status"],
+        "fragments": m.get("fragments"), "largest_fragment_fraction": m.get("largest_fragment_fraction"),
+        "gs_m": gs.get("m"), "crack_area": m.get("crack_area"), "broken_faces": m.get("broken_faces"),
+        "first_fracture_time": m.get("first_fracture_time"), "debris_particles": m.get("debris_particles"),
+        "mass_error": m.get("mass_error"), "wall_s": round(record["wall_s"], 2), "error": record.get("error", ""),
+    }
+
+
+def verdict(rows: list[dict], scaling: str) -> dict:
+    """How much fragments and fitted m vary across the (up to) three finest resolutions: max / min of the
+    seed means."""
+    ok = [r for r in rows if r["scaling"] == scaling and r["status"] == "ok"]
+    counts = sorted({r["elements_requested"] for r in ok})[-3:]
+    out = {"scaling": scaling, "resolutions": counts}
+    for key in ("fragments", "gs_m"):
+        means = [np.mean([r[key] for r in ok if r["elements_requested"] == n and r[key] is not None] or [np.nan])
+                 for n in counts]
+        means = [x for x in means if np.isfinite(x)]
+        out[f"{key}_ratio"] = (max(means) / min(means)) if len(means) >= 2 and min(means) > 0 else None
+    return out
+
+
+def tile_videos(records: list[dict], out_path: Path, size: tuple[int, int], fps: int, frames: int) -> int:
+    """All runs side by side (a grid of at most 4 columns), each tile labelled; frame k of every tile is
+    the same simulated time k / fps. A failed run is a dark tile saying so. Returns frames written."""
+    import cv2
+
+    from .render.video import VideoWriter
+
+    w, h = size
+    cols = min(4, len(records))
+    rows = math.ceil(len(records) / cols)
+    caps = [cv2.VideoCapture(str(Path(r["video"]))) if r.get("video") else None for r in records]
+    last = [np.zeros((h, w, 3), np.uint8) for _ in records]
+    written = 0
+    with VideoWriter(out_path, fps, (cols * w, rows * h)) as writer:
+        for _ in range(frames):
+            canvas = np.zeros((rows * h, cols * w, 3), np.uint8)
+            for i, (record, cap) in enumerate(zip(records, caps)):
+                if cap is not None:
+                    ok, frame = cap.read()
+                    if ok:
+                        last[i] = cv2.cvtColor(frame, cv2.COLOR_BGR2RGB)   # a finished run holds its last frame
+                tile = last[i].copy()
+                label = f"{record['elements_requested']} tets / {LABEL.get(record['scaling'], record['scaling'])}"
+                if record["status"] == "failed":
+                    label += " / FAILED"
+                cv2.rectangle(tile, (0, 0), (w, 18), (0, 0, 0), -1)
+                cv2.putText(tile, label, (4, 13), cv2.FONT_HERSHEY_SIMPLEX, 0.4, (255, 255, 255), 1, cv2.LINE_AA)
+                r, c = divmod(i, cols)
+                canvas[r * h:(r + 1) * h, c * w:(c + 1) * w] = tile
+            writer.write(canvas)
+            written += 1
+    for cap in caps:
+        if cap is not None:
+            cap.release()
+    return written
+
+
+def plot(records: list[dict], rows: list[dict], out: Path, law_m: float = 0.8) -> list[Path]:
+    """The comparison plots as PNG; returns their paths. `law_m`: the Gaudin-Schuhmann exponent drawn
+    beside the fragment-mass distributions (the scene's debris m)."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    from .debris.sizes import mass_passing
+
+    paths = []
+    scalings = sorted({r["scaling"] for r in rows})
+
+    def versus(key: str, ylabel: str, name: str, logy: bool = False):
+        fig, ax = plt.subplots(figsize=(6, 4))
+        for s in scalings:
+            ok = [r for r in rows if r["scaling"] == s and r["status"] == "ok" and r[key] is not None]
+            counts = sorted({r["elements_requested"] for r in ok})
+            if not counts:
+                continue
+            vals = [[r[key] for r in ok if r["elements_requested"] == n] for n in counts]
+            ax.errorbar(counts, [np.mean(v) for v in vals], yerr=[np.std(v) for v in vals], marker="o",
+                        capsize=3, label=LABEL.get(s, s))
+        ax.set_xscale("log", base=2)
+        if logy:
+            ax.set_yscale("log")
+        ax.set_xlabel("elements (requested)")
+        ax.set_ylabel(ylabel)
+        ax.grid(alpha=0.3)
+        ax.legend()
+        fig.tight_layout()
+        path = out / f"{name}.png"
+        fig.savefig(path, dpi=100)
+        plt.close(fig)
+        paths.append(path)
+
+    versus("fragments", "fragments", "fragments_vs_elements")
+    versus("largest_fragment_fraction", "largest fragment / total mass", "largest_fragment_vs_elements")
+    versus("gs_m", "fitted Gaudin-Schuhmann m", "gs_m_vs_elements")
+    versus("crack_area", "crack area [m^2]", "crack_area_vs_elements")
+    versus("first_fracture_time", "time of first fracture [s]", "first_fracture_vs_elements")
+
+    # Fragment-mass cumulative distributions per run, against the law's mass-passing curve.
+    fig, ax = plt.subplots(figsize=(6, 4))
+    for rec in records:
+        m = rec.get("metrics")
+        if not m or not m.get("fragment_masses"):
+            continue
+        masses = np.sort(np.array(m["fragment_masses"]))
+        total = float(m["total_mass"])
+        passing = np.cumsum(masses) / total
+        ax.step(masses, passing, where="post", label=f"{rec['elements_requested']} / {LABEL.get(rec['scaling'])}")
+    largest = max((max(r["metrics"]["fragment_masses"]) for r in records
+                   if r.get("metrics") and r["metrics"].get("fragment_masses")), default=None)
+    if largest is not None:
+        mm = np.logspace(np.log10(largest) - 4, np.log10(largest), 50)
+        # Gaudin-Schuhmann mass passing F(R) = (R / R_max)^m (SEED.md section 5), with R ~ mass^(1/3).
+        ax.plot(mm, mass_passing((mm / largest) ** (1 / 3), r_max=1.0, r_dust=1e-3, m=law_m), "k--",
+                label=f"G-S law, m={law_m:.2f}")
+    ax.set_xscale("log")
+    ax.set_yscale("log")
+    ax.set_xlabel("fragment mass [kg]")
+    ax.set_ylabel("mass fraction in fragments up to this mass")
+    ax.grid(alpha=0.3, which="both")
+    ax.legend(fontsize=7)
+    fig.tight_layout()
+    path = out / "fragment_mass_cdf.png"
+    fig.savefig(path, dpi=100)
+    plt.close(fig)
+    paths.append(path)
+
+    fig, ax = plt.subplots(figsize=(6, 4))
+    for rec in records:
+        line = (rec.get("metrics") or {}).get("timeline") or []
+        if line:
+            ax.plot([p["t"] for p in line], [p["kinetic"] for p in line],
+                    label=f"{rec['elements_requested']} / {LABEL.get(rec['scaling'])}")
+    ax.set_xlabel("time [s]")
+    ax.set_ylabel("kinetic energy [J]")
+    ax.grid(alpha=0.3)
+    ax.legend(fontsize=7)
+    fig.tight_layout()
+    path = out / "kinetic_energy.png"
+    fig.savefig(path, dpi=100)
+    plt.close(fig)
+    paths.append(path)
+    return paths
+
+
+def compare(scene: str, elements=(64, 256, 1024, 4096, 16384), scalings=SCALINGS, seeds=(0,), seconds=None,
+            size=(320, 180), fps: int = 30, out=None, jobs: int | None = None, echo=print) -> dict:
+    """Run every (elements x scaling x seed) combination and write the comparison into `out`."""
+    from .scenes import load_scene
+
+    from .scene import SceneParams
+    from .scenes import build_scene
+
+    module = load_scene(scene)         # a bad scene name fails here, before any worker starts
+    name = Path(module.__file__).stem
+    probe = build_scene(module, SceneParams(elements=64))
+    law_m = next((b.debris.m for b in probe.bodies if b.fracture is not None and b.debris is not None), 0.8)
+    for s in scalings:
+        if s not in SCALINGS:
+            raise ValueError(f"scaling must be among {', '.join(SCALINGS)}, got {s!r}")
+    out = Path(out) if out is not None else Path("recordings") / f"{name}_compare"
+    out.mkdir(parents=True, exist_ok=True)
+    jobs = jobs or os.cpu_count() or 1
+    specs = [RunSpec(scene, int(n), s, int(seed), seconds, tuple(size), fps, str(out))
+             for n in elements for s in scalings for seed in seeds]
+    echo(f"compare {name}: {len(specs)} runs ({', '.join(map(str, elements))} elements x {', '.join(scalings)} "
+         f"x seeds {', '.join(map(str, seeds))}) on {jobs} worker(s) -> {out}")
+    records = {}
+    start = time.perf_counter()
+    import multiprocessing
+
+    with ProcessPoolExecutor(max_workers=jobs, mp_context=multiprocessing.get_context("spawn")) as pool:
+        futures = {pool.submit(run_one, spec): spec for spec in specs}
+        for future in as_completed(futures):
+            spec = futures[future]
+            try:
+                record = future.result()
+            except Exception as exc:   # the worker itself died
+                record = {"key": spec.key, "elements_requested": spec.elements, "scaling": spec.scaling,
+                          "seed": spec.seed, "status": "failed", "error": f"worker died: {exc}", "wall_s": 0.0}
+            records[spec.key] = record
+            status = record["status"] if record["status"] != "failed" else f"FAILED ({record['error']})"
+            echo(f"  [{len(records)}/{len(specs)}] {spec.elements} tets, {LABEL[spec.scaling]}, seed {spec.seed}: "
+                 f"{status} in {record['wall_s']:.0f} s")
+    ordered = [records[s.key] for s in specs]
+    for rec in ordered:
+        video = out / f"{rec['key']}.mp4"
+        rec["video"] = str(video) if rec["status"] != "failed" and video.is_file() else None
+    rows = [_row(r) for r in ordered]
+    duration = seconds if seconds is not None else None
+    frame_counts = [r["metrics"]["frames"] for r in ordered if r.get("metrics")]
+    frames = max(frame_counts) if frame_counts else 0
+    tiled = out / "compare.mp4"
+    tiled_frames = tile_videos(ordered, tiled, tuple(size), fps, frames) if frames else 0
+    plots = plot(ordered, rows, out, law_m)
+    verdicts = [verdict(rows, s) for s in scalings]
+    report = {"scene": name, "seconds": duration, "fps": fps, "size": list(size), "jobs": jobs,
+              "wall_s": time.perf_counter() - start, "tiled_video": str(tiled) if tiled_frames else None,
+              "tiled_frames": tiled_frames, "plots": [str(p) for p in plots], "verdicts": verdicts,
+              "runs": [{**row, "metrics_file": str(out / f"{r['key']}.json") if r.get("metrics") else None,
+                        "video": r.get("video")} for row, r in zip(rows, ordered)]}
+    (out / "compare.json").write_text(json.dumps(report, indent=2))
+    with open(out / "compare.csv", "w", newline="") as f:
+        writer = csv.DictWriter(f, fieldnames=list(rows[0].keys()))
+        writer.writeheader()
+        writer.writerows(rows)
+    echo("")
+    echo(f"{'elements':>9} {'scaling':>15} {'seed':>4} {'status':>8} {'frags':>6} {'largest':>8} {'G-S m':>6} "
+         f"{'crack m^2':>9} {'t_first':>8}")
+
+    def fmt(v, spec):
+        return format(v, spec) if isinstance(v, (int, float)) else "-"
+
+    for r in rows:
+        echo(f"{r['elements_requested']:>9} {LABEL[r['scaling']]:>15} {r['seed']:>4} {r['status']:>8} "
+             f"{fmt(r['fragments'], 'd'):>6} {fmt(r['largest_fragment_fraction'], '.3f'):>8} {fmt(r['gs_m'], '.2f'):>6} "
+             f"{fmt(r['crack_area'], '.3f'):>9} {fmt(r['first_fracture_time'], '.4f'):>8}")
+    for v in verdicts:
+        res = ", ".join(map(str, v["resolutions"])) or "none"
+        fr, gm = v["fragments_ratio"], v["gs_m_ratio"]
+        echo(f"verdict, {LABEL[v['scaling']]}: over {res} elements the fragment count varies "
+             f"{fmt(fr, '.2f')}x (max/min) and the fitted m {fmt(gm, '.2f')}x")
+    echo(f"wrote {out / 'compare.json'}, {out / 'compare.csv'}, {tiled if tiled_frames else 'no tiled video'}, "
+         f"{len(plots)} plots")
+    return report
