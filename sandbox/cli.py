@@ -17,30 +17,27 @@ class _Parser(argparse.ArgumentParser):
         raise BadInput(message)
 
 
-def _int_list(text: str) -> list[int]:
-    try:
-        values = [int(v) for v in text.split(",") if v.strip()]
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"expected comma-separated integers, got {text!r}") from None
-    if not values or any(v < 5 for v in values):
-        raise argparse.ArgumentTypeError(f"element counts must be integers >= 5, got {text!r}")
-    return values
+def _ints(minimum: int, what: str):
+    """An argparse type: comma-separated integers, each at least `minimum`."""
+    def parse(text: str) -> list[int]:
+        try:
+            values = [int(v) for v in text.split(",") if v.strip()]
+        except ValueError:
+            raise argparse.ArgumentTypeError(f"expected comma-separated integers, got {text!r}") from None
+        if not values or any(v < minimum for v in values):
+            raise argparse.ArgumentTypeError(f"{what} must be integers >= {minimum}, got {text!r}")
+        return values
+    return parse
+
+
+_int_list = _ints(5, "element counts")
+_seed_list = _ints(0, "seeds")
 
 
 def _name_list(text: str) -> list[str]:
     values = [v.strip() for v in text.split(",") if v.strip()]
     if not values:
         raise argparse.ArgumentTypeError(f"expected comma-separated names, got {text!r}")
-    return values
-
-
-def _seed_list(text: str) -> list[int]:
-    try:
-        values = [int(v) for v in text.split(",") if v.strip()]
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"expected comma-separated integers, got {text!r}") from None
-    if not values or any(v < 0 for v in values):
-        raise argparse.ArgumentTypeError(f"seeds must be integers >= 0, got {text!r}")
     return values
 
 

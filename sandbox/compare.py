@@ -149,6 +149,17 @@ def plot(records: list[dict], rows: list[dict], out: Path, law_m: float = 0.8) -
     paths = []
     scalings = sorted({r["scaling"] for r in rows})
 
+    def save(fig, ax, name: str, xlabel: str, ylabel: str, legend_size=None):
+        ax.set_xlabel(xlabel)
+        ax.set_ylabel(ylabel)
+        ax.grid(alpha=0.3, which="both")
+        ax.legend(fontsize=legend_size)
+        fig.tight_layout()
+        path = out / f"{name}.png"
+        fig.savefig(path, dpi=100)
+        plt.close(fig)
+        paths.append(path)
+
     def versus(key: str, ylabel: str, name: str, logy: bool = False):
         fig, ax = plt.subplots(figsize=(6, 4))
         for s in scalings:
@@ -162,15 +173,7 @@ def plot(records: list[dict], rows: list[dict], out: Path, law_m: float = 0.8) -
         ax.set_xscale("log", base=2)
         if logy:
             ax.set_yscale("log")
-        ax.set_xlabel("elements (requested)")
-        ax.set_ylabel(ylabel)
-        ax.grid(alpha=0.3)
-        ax.legend()
-        fig.tight_layout()
-        path = out / f"{name}.png"
-        fig.savefig(path, dpi=100)
-        plt.close(fig)
-        paths.append(path)
+        save(fig, ax, name, "elements (requested)", ylabel)
 
     versus("fragments", "fragments", "fragments_vs_elements")
     versus("largest_fragment_fraction", "largest fragment / total mass", "largest_fragment_vs_elements")
@@ -197,15 +200,7 @@ def plot(records: list[dict], rows: list[dict], out: Path, law_m: float = 0.8) -
                 label=f"G-S law, m={law_m:.2f}")
     ax.set_xscale("log")
     ax.set_yscale("log")
-    ax.set_xlabel("fragment mass [kg]")
-    ax.set_ylabel("mass fraction in fragments up to this mass")
-    ax.grid(alpha=0.3, which="both")
-    ax.legend(fontsize=7)
-    fig.tight_layout()
-    path = out / "fragment_mass_cdf.png"
-    fig.savefig(path, dpi=100)
-    plt.close(fig)
-    paths.append(path)
+    save(fig, ax, "fragment_mass_cdf", "fragment mass [kg]", "mass fraction in fragments up to this mass", 7)
 
     fig, ax = plt.subplots(figsize=(6, 4))
     for rec in records:
@@ -213,15 +208,7 @@ def plot(records: list[dict], rows: list[dict], out: Path, law_m: float = 0.8) -
         if line:
             ax.plot([p["t"] for p in line], [p["kinetic"] for p in line],
                     label=f"{rec['elements_requested']} / {LABEL.get(rec['scaling'])}")
-    ax.set_xlabel("time [s]")
-    ax.set_ylabel("kinetic energy [J]")
-    ax.grid(alpha=0.3)
-    ax.legend(fontsize=7)
-    fig.tight_layout()
-    path = out / "kinetic_energy.png"
-    fig.savefig(path, dpi=100)
-    plt.close(fig)
-    paths.append(path)
+    save(fig, ax, "kinetic_energy", "time [s]", "kinetic energy [J]", 7)
     return paths
 
 
