@@ -185,20 +185,11 @@ def collide_with_surfaces(n: ti.i32, table_size: ti.i32, cell: float, thickness:
         for s in range(cell_start[h], ti.min(cell_start[h] + cell_count[h], entries.shape[0])):
             f = entries[s]
             t = face[f]
-            a, b, c = x[t[0]], x[t[1]], x[t[2]]
-            nrm = (b - a).cross(c - a)
-            area2 = nrm.norm()
-            if area2 > 1e-20:
-                nrm = nrm / area2
-                d = (p - a).dot(nrm)
-                gap = d - r
-                if gap < 0.0 and d > -thickness and gap < best_gap:
-                    q = p - d * nrm
-                    w0 = (c - b).cross(q - b).dot(nrm) / area2
-                    w1 = (a - c).cross(q - c).dot(nrm) / area2
-                    w2 = 1.0 - w0 - w1
-                    if w0 >= -1e-6 and w1 >= -1e-6 and w2 >= -1e-6:   # edges belong to both sides
-                        best, best_gap, best_b, best_n = f, gap, vec3(w0, w1, w2), nrm
+            d, nrm, w = contact.triangle_projection(p, x[t[0]], x[t[1]], x[t[2]])
+            gap = d - r
+            # Edges belong to both sides (the 1e-6 slack).
+            if gap < 0.0 and d > -thickness and gap < best_gap and w.min() >= -1e-6:
+                best, best_gap, best_b, best_n = f, gap, w, nrm
         if best >= 0:
             t = face[best]
             pos[i] = p - best_gap * best_n

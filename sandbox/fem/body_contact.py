@@ -25,6 +25,7 @@ import numpy as np
 import taichi as ti
 
 from ..mesh.tetmesh import face_keys
+from . import contact
 
 vec3 = ti.math.vec3
 V3 = ti.types.ndarray(dtype=vec3, ndim=1)
@@ -68,21 +69,11 @@ def vertex_contact_force(c, dt, thickness, cv_vertex: ti.template(), cv_normal: 
     best_w = vec3(0.0)
     for k in range(cv_offset[c], cv_offset[c + 1]):
         f = face[cand_face[k]]
-        a, b, cc = x[f[0]], x[f[1]], x[f[2]]
-        normal = (b - a).cross(cc - a)
-        area2 = normal.norm()
-        if area2 > 1e-30:
-            n = normal / area2
-            d = (xi - a).dot(n)
-            if d < 0.0 and d > best_d and n.dot(cv_normal[c]) < FACING:
-                p = xi - d * n
-                wb = (p - a).cross(cc - a).dot(n) / area2
-                wc = (b - a).cross(p - a).dot(n) / area2
-                w = vec3(1.0 - wb - wc, wb, wc)
-                if w.min() >= -BARY_TOLERANCE:
-                    best, best_d, best_n = cand_face[k], d, n
-                    w = ti.max(w, 0.0)
-                    best_w = w / w.sum()
+        d, n, w = contact.triangle_projection(xi, x[f[0]], x[f[1]], x[f[2]])
+        if d < 0.0 and d > best_d and n.dot(cv_normal[c]) < FACING and w.min() >= -BARY_TOLERANCE:
+            best, best_d, best_n = cand_face[k], d, n
+            w = ti.max(w, 0.0)
+            best_w = w / w.sum()
     state = ti.math.vec2(0.0)
     stretch = vec3(0.0)
     if best >= 0:

@@ -40,6 +40,26 @@ def ground_response(x, v, radius, height, friction, restitution):
 
 
 @ti.func
+def triangle_projection(p, a, b, c):
+    """Point p against triangle abc: its signed distance d along the unit normal n (right-handed in
+    a, b, c) and the barycentric coordinates w of its projection. A degenerate triangle gives d = 0 and
+    w = -1, which no inside test accepts."""
+    normal = (b - a).cross(c - a)
+    area2 = normal.norm()
+    n = vec3(0.0)
+    d = 0.0
+    w = vec3(-1.0)
+    if area2 > 1e-30:
+        n = normal / area2
+        d = (p - a).dot(n)
+        q = p - d * n
+        wb = (q - a).cross(c - a).dot(n) / area2
+        wc = (b - a).cross(q - a).dot(n) / area2
+        w = vec3(1.0 - wb - wc, wb, wc)
+    return d, n, w
+
+
+@ti.func
 def row3(imp: ti.template(), k, c):
     return vec3(imp[k, c], imp[k, c + 1], imp[k, c + 2])
 
