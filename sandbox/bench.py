@@ -84,8 +84,6 @@ def _time_steps(sim, seconds: float) -> tuple[float, int]:
 
 def bench_step(elements: int, policy: str, arch: str, seconds: float = 1.0) -> dict:
     """Time the explicit step on a concrete wall of about `elements` tets."""
-    import taichi as ti
-
     from .simulation import Simulation
 
     sim = Simulation(_wall_scene(elements), arch=arch, policy=policy)

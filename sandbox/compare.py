@@ -160,7 +160,7 @@ def plot(records: list[dict], rows: list[dict], out: Path, law_m: float = 0.8) -
         plt.close(fig)
         paths.append(path)
 
-    def versus(key: str, ylabel: str, name: str, logy: bool = False):
+    def versus(key: str, ylabel: str, name: str):
         fig, ax = plt.subplots(figsize=(6, 4))
         for s in scalings:
             ok = [r for r in rows if r["scaling"] == s and r["status"] == "ok" and r[key] is not None]
@@ -171,8 +171,6 @@ def plot(records: list[dict], rows: list[dict], out: Path, law_m: float = 0.8) -
             ax.errorbar(counts, [np.mean(v) for v in vals], yerr=[np.std(v) for v in vals], marker="o",
                         capsize=3, label=LABEL.get(s, s))
         ax.set_xscale("log", base=2)
-        if logy:
-            ax.set_yscale("log")
         save(fig, ax, name, "elements (requested)", ylabel)
 
     versus("fragments", "fragments", "fragments_vs_elements")
@@ -256,14 +254,13 @@ def compare(scene: str, elements=(64, 256, 1024, 4096, 16384), scalings=SCALINGS
         video = out / f"{rec['key']}.mp4"
         rec["video"] = str(video) if rec["status"] != "failed" and video.is_file() else None
     rows = [_row(r) for r in ordered]
-    duration = seconds if seconds is not None else None
     frame_counts = [r["metrics"]["frames"] for r in ordered if r.get("metrics")]
     frames = max(frame_counts) if frame_counts else 0
     tiled = out / "compare.mp4"
     tiled_frames = tile_videos(ordered, tiled, tuple(size), fps, frames) if frames else 0
     plots = plot(ordered, rows, out, law_m)
     verdicts = [verdict(rows, s) for s in scalings]
-    report = {"scene": name, "seconds": duration, "fps": fps, "size": list(size), "jobs": jobs,
+    report = {"scene": name, "seconds": seconds, "fps": fps, "size": list(size), "jobs": jobs,
               "wall_s": time.perf_counter() - start, "tiled_video": str(tiled) if tiled_frames else None,
               "tiled_frames": tiled_frames, "plots": [str(p) for p in plots], "verdicts": verdicts,
               "runs": [{**row, "metrics_file": str(out / f"{r['key']}.json") if r.get("metrics") else None,

@@ -6,7 +6,7 @@ import math
 import numpy as np
 
 from .fem import contact as C
-from .shapes import Box, Cylinder, Sphere
+from .shapes import Box, Sphere
 
 PATH_SLOTS = 256    # kinematic positions uploaded per launch (the serial chunk)
 

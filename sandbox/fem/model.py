@@ -118,7 +118,8 @@ class Model:
             for body, b in zip(scene.bodies, bodies)])
         checks = [body.fracture.check_every for body in scene.bodies if body.fracture is not None]
         altitude = 3.0 * volume / area.max(axis=1)
-        omega = 2.0 * np.sqrt((lam + 2.0 * mu) / rho) / altitude
+        wave_speed = np.sqrt((lam + 2.0 * mu) / rho)
+        omega = 2.0 * wave_speed / altitude
         count = np.bincount(tets.ravel(), minlength=len(rest_pos))
         vertex_omega = np.bincount(tets.ravel(), weights=np.repeat(omega, 4), minlength=len(rest_pos)) \
             / np.maximum(count, 1)
@@ -132,8 +133,7 @@ class Model:
         return cls(
             rest_pos=rest_pos, tets=tets, tet_body=tet_body, tet_rest_volume=volume,
             tet_Dm_inv=np.linalg.inv(Dm), tet_lame=np.stack([lam, mu], axis=1), tet_density=rho,
-            tet_beta=per_tet("damping"), tet_altitude=3.0 * volume / area.max(axis=1),
-            tet_wave_speed=np.sqrt((lam + 2.0 * mu) / rho), vertex_mass=mass,
+            tet_beta=per_tet("damping"), tet_altitude=altitude, tet_wave_speed=wave_speed, vertex_mass=mass,
             vertex_pinned=np.concatenate(pinned), vertex_vel0=np.concatenate(vel), bodies=bodies,
             vertex_capacity=4 * len(tets), tet_strength=strength, vertex_criterion=criterion,
             check_every=min(checks, default=1),

@@ -4,7 +4,7 @@ from __future__ import annotations
 import numpy as np
 import taichi as ti
 
-PATH_SLOTS = 256    # displacements uploaded per launch (the serial chunk)
+from ..impactors import PATH_SLOTS   # displacements uploaded per launch, like kinematic impactor paths
 
 
 class SupportMotion:
