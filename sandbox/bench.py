@@ -179,8 +179,35 @@ def bench_render(elements: int = 16384, particles: int = 100_000, size=(1280, 72
             "encode_ms": encode / frames, "total_ms": (raster + shade + encode) / frames}
 
 
+def bench_play(elements=(256, 1024), scene: str = "wall_impact", frames: int = 240, size=(800, 450),
+               arch: str = "cpu") -> list[dict]:
+    """The `sandbox play` loop without a screen (the image is still packed for the window): frames per
+    second and the simulated-to-wall time ratio, with one shot fired at the wall one second in. The
+    first second (kernel compilation, splash) is left out of the figures."""
+    import numpy as np
+
+    from .controls import Event
+    from .interactive import TARGET_FPS, OffscreenWindow, Player
+
+    out = []
+    warm = TARGET_FPS
+    for n in elements:
+        window = OffscreenWindow(size, {warm: [Event("press", "LMB", (0.5, 0.5))]})
+        player = Player(scene, elements=n, size=size, arch=arch, window=window, frames=frames + warm, echo=lambda s: None)
+        player.run()
+        f = np.array(player.frame_seconds[warm:])
+        paced = np.maximum(f, 1.0 / player.fps)      # a frame shorter than the period waits for it
+        sim = player.simulated_seconds[warm:]
+        out.append({"scene": scene, "elements": player.sim.model.tet_count, "size": list(size), "frames": len(f),
+                    "target_fps": player.fps, "fps": float(len(f) / paced.sum()),
+                    "frame_ms_median": float(1e3 * np.median(f)), "frame_ms_p90": float(1e3 * np.percentile(f, 90)),
+                    "frames_over_50ms": int((f > 0.05).sum()),
+                    "sim_wall_ratio": float(np.sum(sim) / paced.sum()), "debris": player.sim.particles.count})
+    return out
+
+
 def run(elements=DEFAULT_ELEMENTS, arch: str = "cpu", json_path=None, seconds: float = 1.0, echo=print,
-        render: bool = True, fracture: bool = True, contact: bool = True) -> dict:
+        render: bool = True, fracture: bool = True, contact: bool = True, play: bool = True) -> dict:
     from . import runtime
 
     rt = runtime.ensure(arch)
@@ -224,6 +251,13 @@ def run(elements=DEFAULT_ELEMENTS, arch: str = "cpu", json_path=None, seconds: f
         echo(f"render {r['size'][0]}x{r['size'][1]}, {r['elements']} tets ({r['triangles']} triangles) + "
              f"{r['particles']} particles: rasterize {r['rasterize_ms']:.1f} ms, shade {r['shade_ms']:.1f} ms, "
              f"encode {r['encode_ms']:.1f} ms, total {r['total_ms']:.1f} ms/frame")
+    if play:
+        report["play"] = bench_play(arch=arch)
+        for p in report["play"]:
+            echo(f"play {p['scene']} {p['size'][0]}x{p['size'][1]}, {p['elements']} tets: {p['fps']:.1f} fps "
+                 f"(aim {p['target_fps']}; frame median {p['frame_ms_median']:.0f} ms, p90 {p['frame_ms_p90']:.0f} ms, "
+                 f"{p['frames_over_50ms']} of {p['frames']} over 50 ms), simulated/wall {p['sim_wall_ratio']:.3g}, "
+                 f"{p['debris']} debris")
     if json_path is not None:
         path = Path(json_path)
         path.parent.mkdir(parents=True, exist_ok=True)

@@ -1,4 +1,4 @@
-"""The `sandbox` command line: render, scenes, bench.
+"""The `sandbox` command line: render, compare, play, scenes, bench.
 
 Exit status: 0 on success, 2 on bad input (one line naming the bad value), 1 otherwise.
 """
@@ -104,6 +104,7 @@ def build_parser() -> argparse.ArgumentParser:
     bench.add_argument("--no-render", action="store_true", help="skip the renderer benchmark")
     bench.add_argument("--no-fracture", action="store_true", help="skip the fracture benchmark")
     bench.add_argument("--no-contact", action="store_true", help="skip the body-contact benchmark")
+    bench.add_argument("--no-play", action="store_true", help="skip the play-window benchmark")
 
     compare = sub.add_parser("compare", help="the same scene at several resolutions and strength scalings")
     compare.add_argument("scene", nargs="?", default=DEFAULT_SCENE, help=f"name under scenes/ or a path (default {DEFAULT_SCENE})")
@@ -117,6 +118,15 @@ def build_parser() -> argparse.ArgumentParser:
     compare.add_argument("--fps", type=_positive(int), default=30)
     compare.add_argument("--out", help="output folder (default recordings/<scene>_compare/)")
     compare.add_argument("--jobs", type=_positive(int), help="worker processes (default: the number of cores)")
+    play = sub.add_parser("play", help="the live simulation in a window: click to shoot, h for the keys")
+    play.add_argument("scene", nargs="?", default=DEFAULT_SCENE, help=f"name under scenes/ or a path (default {DEFAULT_SCENE})")
+    play.add_argument("--elements", type=_positive(int),
+                      help="elements per body (default: the scene's default, at most 1024)")
+    play.add_argument("--size", type=_size, default=(800, 450), help="window WIDTHxHEIGHT (default 800x450)")
+    play.add_argument("--frames", type=_positive(int), help="quit after N frames (for automation)")
+    play.add_argument("--fps", type=_positive(int), default=24, help="frame rate aimed at (default 24)")
+    play.add_argument("--seed", type=_nonnegative_int, default=0)
+    play.add_argument("--arch", choices=("cpu", "cuda", "vulkan", "auto"), default="cpu")
     return parser
 
 
@@ -131,7 +141,7 @@ def main(argv=None) -> int:
 
             bench.run(elements=args.elements or bench.DEFAULT_ELEMENTS, arch=args.arch, json_path=args.json,
                       seconds=args.seconds, render=not args.no_render, fracture=not args.no_fracture,
-                      contact=not args.no_contact)
+                      contact=not args.no_contact, play=not args.no_play)
             return 0
         if args.command == "render":
             from .run import render_command
@@ -146,6 +156,10 @@ def main(argv=None) -> int:
             except ValueError as exc:
                 raise BadInput(str(exc)) from None
             return 0
+        if args.command == "play":
+            from .interactive import play_command
+
+            return play_command(args)
     except BadInput as exc:
         print(f"sandbox: error: {exc}", file=sys.stderr)
         return 2

@@ -44,48 +44,88 @@ def shape_properties(shape, density: float):
 
 
 class ImpactorSet:
-    """All impactors of a scene in one table (see fem/contact.py for the columns)."""
+    """All impactors of a scene in one table (see fem/contact.py for the columns).
 
-    def __init__(self, impactors, fp):
+    `spare` rows are reserved for impactors added while running (`spawn`, e.g. shots in `sandbox play`);
+    the kernels read the first `count` rows, so adding one needs no recompilation.
+    """
+
+    def __init__(self, impactors, fp, spare: int = 0):
         import taichi as ti
 
-        self.specs = list(impactors)
-        self.count = len(self.specs)
+        if not isinstance(spare, int) or not 0 <= spare <= 1024:
+            raise ValueError(f"spare must be an integer in [0, 1024], got {spare!r}")
+        self.specs = []
+        self.count = 0
         self.fp = fp
-        rows = max(self.count, 1)
-        table = np.zeros((rows, C.COLUMNS))
-        self.mass = np.zeros(self.count)
-        self.inertia = np.zeros((self.count, 3))
-        for k, spec in enumerate(self.specs):
-            code, size, mass, inertia, q = shape_properties(spec.shape, spec.material.density)
-            self.mass[k], self.inertia[k] = mass, inertia
-            table[k, C.POS:C.POS + 3] = spec.start
-            table[k, C.QUAT:C.QUAT + 4] = q
-            v0 = np.array(spec.velocity)
-            if spec.kinematic:
-                dt = 1e-4
-                v0 = (np.array(spec.path(dt)) - np.array(spec.path(0.0))) / dt
-            table[k, C.VEL:C.VEL + 3] = v0
-            table[k, C.OMEGA:C.OMEGA + 3] = spec.angular_velocity
-            table[k, C.INV_MASS] = 0.0 if spec.kinematic else 1.0 / mass
-            table[k, C.INV_INERTIA:C.INV_INERTIA + 3] = 0.0 if spec.kinematic else 1.0 / np.maximum(inertia, 1e-300)
-            table[k, C.SHAPE] = code
-            table[k, C.SIZE:C.SIZE + 3] = size
-            table[k, C.RESTITUTION] = spec.material.restitution
-            table[k, C.FRICTION] = spec.material.friction
-            table[k, C.KINEMATIC] = float(spec.kinematic)
-            if spec.pivot is not None:
-                table[k, C.HAS_PIVOT] = 1.0
-                table[k, C.PIVOT:C.PIVOT + 3] = spec.pivot
-                table[k, C.ROD] = float(np.linalg.norm(np.array(spec.start) - np.array(spec.pivot)))
+        self.capacity = max(len(impactors) + spare, 1)
+        self.fixed = len(impactors)          # rows of the scene's own impactors; spawned ones follow
+        self._next_recycled = self.fixed
+        self.mass = np.zeros(self.capacity)
+        self.inertia = np.zeros((self.capacity, 3))
+        table = np.zeros((self.capacity, C.COLUMNS))
+        for spec in impactors:
+            table[self.count] = self._row(spec, self.count)
+            self.specs.append(spec)
+            self.count += 1
         real = ti.f64 if fp is np.float64 else ti.f32
-        self.table = ti.ndarray(real, (rows, C.COLUMNS))
+        self.table = ti.ndarray(real, (self.capacity, C.COLUMNS))
         self.table.from_numpy(table.astype(fp))
-        self.impulse = ti.ndarray(real, (rows, 6))
-        self.impulse.from_numpy(np.zeros((rows, 6), dtype=fp))
-        self.path = ti.ndarray(ti.math.vec3, (PATH_SLOTS, rows))
+        self.impulse = ti.ndarray(real, (self.capacity, 6))
+        self.impulse.from_numpy(np.zeros((self.capacity, 6), dtype=fp))
+        self.path = ti.ndarray(ti.math.vec3, (PATH_SLOTS, self.capacity))
         self.kinematic = [k for k, s in enumerate(self.specs) if s.kinematic]
-        self._path_host = np.zeros((PATH_SLOTS, rows, 3), dtype=fp)
+        self._path_host = np.zeros((PATH_SLOTS, self.capacity, 3), dtype=fp)
+
+    def _row(self, spec, k: int) -> np.ndarray:
+        """The table row of `spec` at its start; records its mass and inertia as row k."""
+        code, size, mass, inertia, q = shape_properties(spec.shape, spec.material.density)
+        self.mass[k], self.inertia[k] = mass, inertia
+        row = np.zeros(C.COLUMNS)
+        row[C.POS:C.POS + 3] = spec.start
+        row[C.QUAT:C.QUAT + 4] = q
+        v0 = np.array(spec.velocity)
+        if spec.kinematic:
+            dt = 1e-4
+            v0 = (np.array(spec.path(dt)) - np.array(spec.path(0.0))) / dt
+        row[C.VEL:C.VEL + 3] = v0
+        row[C.OMEGA:C.OMEGA + 3] = spec.angular_velocity
+        row[C.INV_MASS] = 0.0 if spec.kinematic else 1.0 / mass
+        row[C.INV_INERTIA:C.INV_INERTIA + 3] = 0.0 if spec.kinematic else 1.0 / np.maximum(inertia, 1e-300)
+        row[C.SHAPE] = code
+        row[C.SIZE:C.SIZE + 3] = size
+        row[C.RESTITUTION] = spec.material.restitution
+        row[C.FRICTION] = spec.material.friction
+        row[C.KINEMATIC] = float(spec.kinematic)
+        if spec.pivot is not None:
+            row[C.HAS_PIVOT] = 1.0
+            row[C.PIVOT:C.PIVOT + 3] = spec.pivot
+            row[C.ROD] = float(np.linalg.norm(np.array(spec.start) - np.array(spec.pivot)))
+        return row
+
+    def spawn(self, spec) -> int:
+        """Add a dynamic impactor at its start state; returns its row. When the spare rows are used up,
+        the oldest spawned impactor is replaced (its momentum leaves the scene with it)."""
+        from .scene import Impactor
+
+        if not isinstance(spec, Impactor):
+            raise ValueError(f"spawn takes a sandbox Impactor, got {spec!r}")
+        if spec.kinematic:
+            raise ValueError("only dynamic impactors can be spawned (kinematic paths are uploaded per chunk)")
+        if self.capacity == self.fixed:
+            raise ValueError("this impactor set has no spare rows: build the Simulation with spare_impactors > 0")
+        if self.count < self.capacity:
+            k = self.count
+            self.count += 1
+            self.specs.append(spec)
+        else:
+            k = self._next_recycled
+            self._next_recycled = self.fixed + (k + 1 - self.fixed) % (self.capacity - self.fixed)
+            self.specs[k] = spec
+        table = self.table.to_numpy()
+        table[k] = self._row(spec, k).astype(self.fp)
+        self.table.from_numpy(table)
+        return k
 
     def prepare_path(self, t0: float, dt: float, n: int) -> None:
         """Positions of the kinematic impactors after each of the next n substeps."""

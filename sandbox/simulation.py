@@ -18,6 +18,7 @@ class Simulation:
 
     `cfl` scales the stable time step (<= 1); `policy` picks the kernel launch strategy
     (auto | serial | parallel). `precision` is f64 or f32 (default: f64 on the CPU, f32 on a GPU).
+    `spare_impactors` reserves room for impactors added while running (`add_impactor`).
 
     >>> import sandbox as sb
     >>> scene = sb.Scene(name="drop", duration=0.1)
@@ -30,7 +31,7 @@ class Simulation:
     """
 
     def __init__(self, scene, arch: str = "cpu", *, cfl: float = 0.5, policy: str = "auto",
-                 precision: str | None = None):
+                 precision: str | None = None, spare_impactors: int = 0):
         if not (isinstance(cfl, (int, float)) and 0.0 < cfl <= 1.0):
             raise ValueError(f"cfl must be in (0, 1], got {cfl!r}")
         self.scene = scene
@@ -44,7 +45,7 @@ class Simulation:
         self.arrays = DeviceArrays(self.model)
         from .impactors import ImpactorSet
 
-        self.impactors = ImpactorSet(scene.impactors, self.arrays.fp)
+        self.impactors = ImpactorSet(scene.impactors, self.arrays.fp, spare=spare_impactors)
         self.stepper = ExplicitStepper(self.arrays, gravity=scene.gravity, ground=scene.ground,
                                        impactors=self.impactors, policy=policy, is_gpu=self.runtime.is_gpu,
                                        check_every=self.model.check_every, contact=scene.body_contact)
@@ -65,8 +66,12 @@ class Simulation:
                                 20.0 * float(np.abs(self.model.vertex_vel0).max(initial=0.0)))
 
     # ------------------------------------------------------------------------------------ stepping
-    def advance(self, seconds: float) -> None:
-        """Advance the simulated time by `seconds`, in equal substeps no longer than `dt`."""
+    def advance(self, seconds: float, *, sync_particles: bool = True) -> None:
+        """Advance the simulated time by `seconds`, in equal substeps no longer than `dt`.
+
+        The debris particles step every PARTICLE_DT; `sync_particles` brings them up to the bodies' time
+        at the end. Without it they may stay up to PARTICLE_DT behind (the play window's short advances).
+        """
         if not (isinstance(seconds, (int, float)) and seconds >= 0 and math.isfinite(seconds)):
             raise ValueError(f"seconds must be a finite number >= 0, got {seconds!r}")
         if seconds == 0:
@@ -86,8 +91,16 @@ class Simulation:
             if self._particle_lag >= self._particle_dt:
                 self._step_particles()
         self.time = start + seconds
-        self._step_particles()
+        if sync_particles:
+            self._step_particles()
         self._check_stable()
+
+    def add_impactor(self, impactor) -> int:
+        """Add a dynamic `Impactor` at the current time (a shot); returns its row in the impactor table.
+        Needs `spare_impactors`; once they are used up, the oldest added impactor is replaced."""
+        k = self.impactors.spawn(impactor)
+        self.stepper.contact.stale = True     # a new fast body: the contact lists' safe window changes
+        return k
 
     def _step_particles(self) -> None:
         """Bring the debris particles up to the bodies' time."""

@@ -37,7 +37,7 @@ def test_scenes_lists_names_with_descriptions(capsys):
 def test_bench_writes_json(tmp_path, capsys):
     out = tmp_path / "bench.json"
     assert main(["bench", "--elements", "64", "--seconds", "0.05", "--json", str(out), "--no-render",
-                 "--no-fracture"]) == 0
+                 "--no-fracture", "--no-play"]) == 0
     data = json.loads(out.read_text())
     policies = {r["policy"] for r in data["results"]}
     assert policies == {"serial", "parallel"}

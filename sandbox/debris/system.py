@@ -6,6 +6,8 @@ import warnings
 
 import numpy as np
 
+from ..fem.state import read_rows
+
 PARTICLE_DT = 1e-3      # s; particles have no stiffness limit, contacts are projected
 RESTITUTION = 0.3       # between particles, and against bodies
 FRICTION = 0.5          # particles against bodies
@@ -115,7 +117,7 @@ class ParticleSystem:
         return self._empty
 
     def positions(self) -> np.ndarray:
-        return self.pos.to_numpy()[: self.count].astype(np.float64)
+        return read_rows(self.pos, self.count, self.fp)
 
     def velocities(self) -> np.ndarray:
-        return self.vel.to_numpy()[: self.count].astype(np.float64)
+        return read_rows(self.vel, self.count, self.fp)

@@ -290,3 +290,10 @@ def compute_stress_energy(tet_count: ti.i32, x: V3, tet: I4, Dm_inv: M3, rest_vo
             cauchy = P @ F.transpose() / J
         stress[e] = cauchy
         energy[e] = rest_volume[e] * (mu * (eps @ eps).trace() + 0.5 * lam * eps.trace() ** 2)
+
+
+@ti.kernel
+def copy_rows(n: ti.i32, src: V3, dst: V3):
+    """The first n rows of src into dst (a host array on the CPU: no full-buffer copy)."""
+    for i in range(n):
+        dst[i] = src[i]

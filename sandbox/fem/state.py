@@ -13,6 +13,16 @@ def _fp() -> type:
     return np.float64 if runtime.current().precision == "f64" else np.float32
 
 
+def read_rows(arr, n: int, fp) -> np.ndarray:
+    """The first n rows of a vec3 ndarray as float64 (n, 3), copying only those rows."""
+    from .kernels import copy_rows
+
+    out = np.empty((n, 3), dtype=fp)
+    if n:
+        copy_rows(n, arr, out)
+    return out.astype(np.float64, copy=False)
+
+
 def _array(dtype, data: np.ndarray, capacity: int | None = None):
     shape = capacity if capacity is not None else len(data)
     arr = ti.ndarray(dtype=dtype, shape=shape)
@@ -99,10 +109,10 @@ class DeviceArrays:
         self.rest = _array(vec3, model.rest_pos.astype(fp), cap)
 
     def positions(self) -> np.ndarray:
-        return self.x.to_numpy()[: self.vertex_count].astype(np.float64)
+        return read_rows(self.x, self.vertex_count, self.fp)
 
     def velocities(self) -> np.ndarray:
-        return self.v.to_numpy()[: self.vertex_count].astype(np.float64)
+        return read_rows(self.v, self.vertex_count, self.fp)
 
     def set_screen(self, threshold: np.ndarray) -> None:
         """Per-tet threshold of the fracture screen [Pa] (inf: the tet cannot trigger a check)."""

@@ -6,21 +6,35 @@ import numpy as np
 
 def draw_hud(image: np.ndarray, lines: list[str], *, stress_range: tuple[float, float] | None = None) -> np.ndarray:
     """Draw `lines` top-left on a translucent panel (and a colour bar when given a Pa range); in place."""
+    text_panel(image, lines, (8, 8))
+    if stress_range is not None:
+        scale, thick = _font(image)
+        _colour_bar(image, stress_range, scale, thick)
+    return image
+
+
+def text_panel(image: np.ndarray, lines: list[str], origin=None) -> np.ndarray:
+    """`lines` on a translucent panel with its top-left corner at `origin` (pixels; None: centred)."""
     import cv2
 
-    h, w = image.shape[:2]
-    scale = max(0.35, min(h, w) / 1100.0)
-    thick = 1 if scale < 0.8 else 2
+    scale, thick = _font(image)
     line_h = int(26 * scale) + 4
     width = max((cv2.getTextSize(t, cv2.FONT_HERSHEY_SIMPLEX, scale, thick)[0][0] for t in lines), default=0)
-    panel = (8, 8, 8 + width + 16, 8 + line_h * len(lines) + 10)
+    size = (width + 16, line_h * len(lines) + 10)
+    if origin is None:
+        origin = (max(0, (image.shape[1] - size[0]) // 2), max(0, (image.shape[0] - size[1]) // 2))
+    panel = (origin[0], origin[1], origin[0] + size[0], origin[1] + size[1])
     _panel(image, panel)
     for i, text in enumerate(lines):
         org = (panel[0] + 8, panel[1] + 6 + line_h * (i + 1) - 6)
         cv2.putText(image, text, org, cv2.FONT_HERSHEY_SIMPLEX, scale, (245, 245, 245), thick, cv2.LINE_AA)
-    if stress_range is not None:
-        _colour_bar(image, stress_range, scale, thick)
     return image
+
+
+def _font(image) -> tuple[float, int]:
+    h, w = image.shape[:2]
+    scale = max(0.35, min(h, w) / 1100.0)
+    return scale, 1 if scale < 0.8 else 2
 
 
 def _panel(image, box, alpha=0.45):

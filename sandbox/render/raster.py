@@ -72,9 +72,10 @@ def ray_sphere(origin, d, c, r):
 
 @ti.kernel
 def clear_buffers(depth: I2, ids: I2):
-    for y, x in ti.ndrange(depth.shape[0], depth.shape[1]):
-        depth[y, x] = 0
-        ids[y, x] = -1
+    for y in range(depth.shape[0]):          # rows in parallel, each row's pixels in order
+        for x in range(depth.shape[1]):
+            depth[y, x] = 0
+            ids[y, x] = -1
 
 
 @ti.kernel
@@ -176,5 +177,6 @@ def rasterize_shadow(face_count: ti.i32, corners: V3, sphere_count: ti.i32, cent
 
 @ti.kernel
 def clear_shadow(shadow: I2):
-    for y, x in ti.ndrange(shadow.shape[0], shadow.shape[1]):
-        shadow[y, x] = 0
+    for y in range(shadow.shape[0]):
+        for x in range(shadow.shape[1]):
+            shadow[y, x] = 0

@@ -41,8 +41,12 @@ class Renderer:
         self.depth = ti.ndarray(ti.i32, (hs, ws))
         self.ids = ti.ndarray(ti.i32, (hs, ws))
         self.image = ti.ndarray(ti.math.vec3, hs * ws)
-        self.out = ti.ndarray(ti.u8, (height, width, 3))
+        self.out = np.zeros((height, width, 3), dtype=np.uint8)   # written by the kernel in place (CPU: no copy)
         self.shadow = ti.ndarray(ti.i32, (shadow_resolution, shadow_resolution))
+        from .shading import SRGB_LUT, srgb_table
+
+        self.srgb = ti.ndarray(ti.u8, SRGB_LUT)
+        self.srgb.from_numpy(srgb_table())
         self._capacity = {}
         self._arrays = {}
         self.timing = {}
@@ -99,8 +103,8 @@ class Renderer:
         shading.shade(self.depth, self.ids, F, corners, normals, colors, centers, radii, scolors, *cam,
                       int(has_ground), float(frame.ground_height or 0.0), float(frame.grid), *light, self.shadow,
                       self.image)
-        shading.downsample(self.ss, self.width * self.ss, self.image, self.out)
-        image = self.out.to_numpy()
+        shading.downsample(self.ss, self.width * self.ss, self.image, self.srgb, self.out)
+        image = self.out.copy()
         t2 = time.perf_counter()
         self.timing = {"rasterize_ms": 1e3 * (t1 - t0), "shade_ms": 1e3 * (t2 - t1)}
         return image

@@ -13,13 +13,32 @@ GROUND = vec3(0.26, 0.25, 0.23)
 AMBIENT = 0.32
 DIFFUSE = 0.85
 SPECULAR = 0.22
-SHININESS = 48.0
+SHININESS = 48     # Blinn-Phong exponent, computed by squaring (pow is the costliest op per pixel)
+SRGB_LUT = 16384   # entries of the linear -> 8-bit sRGB table: under one level of error anywhere
 
 
 @ti.func
 def sky(d):
     u = ti.math.clamp(d.normalized()[2] * 1.6, 0.0, 1.0)
     return SKY_HORIZON * (1.0 - u) + SKY_ZENITH * u
+
+
+@ti.func
+def power48(x):
+    x3 = x * x * x
+    x6 = x3 * x3
+    x12 = x6 * x6
+    x24 = x12 * x12
+    return x24 * x24
+
+
+def srgb_table():
+    """8-bit sRGB code of linear intensity (i + 0.5) / SRGB_LUT (IEC 61966-2-1 transfer curve)."""
+    import numpy as np
+
+    v = (np.arange(SRGB_LUT) + 0.5) / SRGB_LUT
+    srgb = np.where(v <= 0.0031308, 12.92 * v, 1.055 * v ** (1 / 2.4) - 0.055)
+    return np.round(srgb * 255.0).astype(np.uint8)
 
 
 @ti.func
@@ -90,8 +109,8 @@ def shade(depth: I2, ids: I2, face_count: ti.i32, corners: V3, corner_normals: V
                 p = eye + t_ground * d
                 # A faint grid: lines every `grid` metres, width growing with distance.
                 width_m = 0.012 * grid + 0.0015 * t_ground
-                gx = ti.abs(p[0] / grid - ti.round(p[0] / grid)) * grid
-                gy = ti.abs(p[1] / grid - ti.round(p[1] / grid)) * grid
+                gx = ti.abs(p[0] / grid - ti.floor(p[0] / grid + 0.5)) * grid
+                gy = ti.abs(p[1] / grid - ti.floor(p[1] / grid + 0.5)) * grid
                 line = 1.0 if ti.min(gx, gy) < width_m else 0.0
                 albedo = GROUND * (1.0 - 0.18 * line)
                 shiny = 0.15
@@ -102,7 +121,7 @@ def shade(depth: I2, ids: I2, face_count: ti.i32, corners: V3, corner_normals: V
                                 height_span, shadow)
             diffuse = ti.max(n.dot(light_dir), 0.0)
             half = (light_dir - dn).normalized()
-            spec = ti.max(n.dot(half), 0.0) ** SHININESS * SPECULAR * shiny
+            spec = power48(ti.max(n.dot(half), 0.0)) * SPECULAR * shiny
             ambient = AMBIENT * (0.75 + 0.25 * n[2])
             color = albedo * (ambient + DIFFUSE * diffuse * lit) + spec * lit
             if hit == -2:
@@ -113,14 +132,15 @@ def shade(depth: I2, ids: I2, face_count: ti.i32, corners: V3, corner_normals: V
 
 
 @ti.kernel
-def downsample(ss: ti.i32, width: ti.i32, image: V3, out: ti.types.ndarray(dtype=ti.u8, ndim=3)):
-    """Average ss x ss samples per pixel, then encode with the sRGB curve into 8 bits."""
-    for y, x in ti.ndrange(out.shape[0], out.shape[1]):
-        acc = vec3(0.0)
-        for j, i in ti.ndrange(ss, ss):
-            acc += image[(y * ss + j) * width + x * ss + i]
-        c = acc / (ss * ss)
-        for k in ti.static(range(3)):
-            v = ti.math.clamp(c[k], 0.0, 1.0)
-            srgb = 12.92 * v if v <= 0.0031308 else 1.055 * v ** (1.0 / 2.4) - 0.055
-            out[y, x, k] = ti.cast(srgb * 255.0 + 0.5, ti.u8)
+def downsample(ss: ti.i32, width: ti.i32, image: V3, lut: ti.types.ndarray(dtype=ti.u8, ndim=1),
+               out: ti.types.ndarray(dtype=ti.u8, ndim=3)):
+    """Average ss x ss samples per pixel, then encode with the sRGB curve (table `srgb_table`) into 8 bits."""
+    for y in range(out.shape[0]):
+        for x in range(out.shape[1]):
+            acc = vec3(0.0)
+            for j, i in ti.ndrange(ss, ss):
+                acc += image[(y * ss + j) * width + x * ss + i]
+            c = acc / (ss * ss)
+            for k in ti.static(range(3)):
+                i = ti.cast(ti.math.clamp(c[k], 0.0, 1.0) * SRGB_LUT, ti.i32)
+                out[y, x, k] = lut[ti.min(i, SRGB_LUT - 1)]

@@ -1,0 +1,414 @@
+"""`sandbox play`: the live simulation in a window (ti.GUI, X11), shot at with the mouse.
+
+Each frame: handle the input (controls.py), advance the simulation by as many substeps as fit the frame
+budget (never faster than real time), render with the offscreen renderer, draw the HUD, show. When the
+simulation cannot keep up, the window stays at its frame rate and the HUD shows the slowdown.
+"""
+from __future__ import annotations
+
+import collections
+import os
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+
+from .controls import HELP, Controls, Event, OrbitCamera, launch_velocity, ray_hit
+
+NO_DISPLAY = "no display: use `sandbox render`, or run under xvfb-run"
+PLAY_ELEMENTS = 1024      # default resolution: the largest that plays at 20 fps or more here (sandbox bench)
+SHOTS = 32                # balls alive at once; the oldest is reused after that
+TARGET_FPS = 24
+SHADOW_MAP = 512          # texels a side: a quarter of the cost of the recordings' 1024, still soft-edged
+MIN_SIMULATE_S = 0.004    # the simulation's least share of a frame, so a slow render cannot stall it
+
+
+class NoDisplay(RuntimeError):
+    """No X11 display to open a window on."""
+
+
+def pack_rgb(image: np.ndarray) -> np.ndarray:
+    """(H, W, 3) uint8 RGB -> (H * W,) uint32 0xRRGGBB, rows top first: ti.GUI's fast-mode buffer."""
+    a = image.astype(np.uint32)
+    return ((a[:, :, 0] << 16) | (a[:, :, 1] << 8) | a[:, :, 2]).ravel()
+
+
+class GuiWindow:
+    """A ti.GUI window in fast mode: the image goes straight into its pixel buffer."""
+
+    def __init__(self, title: str, size: tuple[int, int]):
+        if not os.environ.get("DISPLAY"):
+            raise NoDisplay(NO_DISPLAY)
+        import taichi as ti
+
+        try:
+            self.gui = ti.GUI(title, res=size, fast_gui=True)
+        except RuntimeError as exc:
+            raise NoDisplay(f"{NO_DISPLAY} (DISPLAY={os.environ.get('DISPLAY')}: {exc})") from None
+        self.gui.fps_limit = None     # the player paces itself
+        self._ti = ti
+
+    @property
+    def running(self) -> bool:
+        return self.gui.running
+
+    def events(self) -> list[Event]:
+        GUI = self._ti.GUI
+        out = []
+        for e in self.gui.get_events():
+            pos = (float(e.pos[0]), 1.0 - float(e.pos[1]))    # ti.GUI has y up; Event has y down
+            if e.key == GUI.WHEEL:
+                out.append(Event("wheel", pos=pos, delta=float(e.delta[1])))
+            elif e.type == GUI.PRESS:
+                out.append(Event("press", e.key, pos))
+            elif e.type == GUI.RELEASE:
+                out.append(Event("release", e.key, pos))
+            elif e.type == GUI.MOTION:
+                out.append(Event("motion", e.key, pos))
+        return out
+
+    def show(self, image: np.ndarray) -> None:
+        self.gui.img[:] = pack_rgb(image)
+        self.gui.show()
+
+    def close(self) -> None:
+        self.gui.close()
+
+
+class OffscreenWindow:
+    """A window without a screen, for `sandbox bench` and the tests: `script` maps a frame number to
+    the events delivered before it; the image is packed as for ti.GUI, so the cost is the same."""
+
+    def __init__(self, size: tuple[int, int], script: dict | None = None):
+        self.buffer = np.zeros(size[0] * size[1], dtype=np.uint32)
+        self.script = dict(script or {})
+        self.frames = 0
+        self.running = True
+        self.last = None
+
+    def events(self) -> list[Event]:
+        return list(self.script.get(self.frames, []))
+
+    def show(self, image: np.ndarray) -> None:
+        self.buffer[:] = pack_rgb(image)
+        self.last = image
+        self.frames += 1
+
+    def close(self) -> None:
+        self.running = False
+
+
+class Player:
+    """One play session: a scene, its simulation, the controls and the window."""
+
+    def __init__(self, scene="wall_impact", *, elements: int | None = None, size=(800, 450), arch: str = "cpu",
+                 seed: int = 0, window=None, frames: int | None = None, out_dir="recordings",
+                 fps: int = TARGET_FPS, echo=print, pace: bool = True):
+        from .scenes import load_scene
+
+        if frames is not None and (not isinstance(frames, int) or frames < 1):
+            raise ValueError(f"frames must be an integer >= 1, got {frames!r}")
+        if not (isinstance(fps, int) and 1 <= fps <= 240):
+            raise ValueError(f"fps must be an integer in [1, 240], got {fps!r}")
+        self.module = load_scene(scene)
+        self.elements = elements or min(getattr(self.module, "DEFAULT_ELEMENTS", PLAY_ELEMENTS), PLAY_ELEMENTS)
+        self.size, self.arch, self.seed, self.fps = tuple(size), arch, seed, fps
+        self.frames_limit, self.out_dir, self.echo, self.pace = frames, Path(out_dir), echo, pace
+        self.window = window
+        self.controls = None
+        self.sim = None
+        self.saved: list[Path] = []
+        self._writer = None
+        self._message, self._message_until = "", 0.0
+        self._failed = None
+        self._last_image = None
+        self.frame_seconds: list[float] = []       # wall time of each frame, pacing excluded
+        self.simulated_seconds: list[float] = []   # simulated time advanced in each frame
+        self._history = collections.deque(maxlen=4 * fps)     # (wall time, simulated seconds) per frame
+        self.stats = {"frames": 0, "simulated_s": 0.0, "simulate_s": 0.0, "render_s": 0.0, "shots": 0}
+
+    # ------------------------------------------------------------------------------------ building
+    def _build(self, elements: int) -> None:
+        from .render.draw import SceneDrawer
+        from .render.renderer import Renderer
+        from .scene import SceneParams
+        from .scenes import build_scene
+        from .simulation import Simulation
+
+        scene = build_scene(self.module, SceneParams(elements=elements, seed=self.seed))
+        sim = Simulation(scene, arch=self.arch, spare_impactors=SHOTS)
+        self.sim, self.scene = sim, scene
+        self.elements = elements
+        self.drawer = SceneDrawer(sim, color=self.controls.color if self.controls else "material")
+        if self.controls is None:
+            from .render.camera import default_camera
+
+            w, h = self.size
+            rest = sim.model.rest_pos
+            cam = scene.camera or default_camera(rest.min(axis=0), rest.max(axis=0))
+            camera = OrbitCamera.looking(cam.eye, cam.target, fov=cam.fov)
+            self.controls = Controls(camera, w / h, elements, ball_radius=_ball_radius(sim))
+            self.renderer = Renderer(w, h, supersample=1, shadow_resolution=SHADOW_MAP)
+        self._frame = None
+        self._step_cost = None       # wall seconds per substep, measured
+        self._other_cost = None      # wall seconds per frame outside the simulation, measured
+        self._failed = None
+
+    def _rebuild(self, elements: int, why: str) -> None:
+        if self._last_image is not None:
+            from .render.hud import text_panel
+
+            self.window.show(text_panel(self._last_image.copy(), [f"{why}: building {elements} elements ..."]))
+        try:
+            self._build(elements)
+        except ValueError as exc:
+            self._say(f"could not build at {elements} elements: {exc}")
+            self.controls.elements = self.elements
+            return
+        self._say(f"{why}: {self.sim.model.tet_count} tets")
+
+    # ------------------------------------------------------------------------------------ the loop
+    def run(self) -> dict:
+        """Play until Esc, the window closes, or `frames` frames; returns the session's figures."""
+        from .render.hud import text_panel
+
+        w, h = self.size
+        if self.window is None:
+            self.window = GuiWindow(f"sandbox play: {getattr(self.module, '__name__', 'scene')}", self.size)
+        splash = np.full((h, w, 3), 40, dtype=np.uint8)
+        self.window.show(text_panel(splash, [f"loading at {self.elements} elements",
+                                             "(the first start compiles the kernels)"]))
+        self._build(self.elements)
+        start = time.perf_counter()
+        quit_ = False
+        try:
+            while not quit_ and self.window.running:
+                frame_start = time.perf_counter()
+                for event in self.window.events():
+                    for action in self.controls.handle(event):
+                        quit_ |= self._do(action)
+                if quit_:
+                    break
+                simulated, sim_at_start, sim_before = 0.0, self.sim, self.sim.time
+                if not self.controls.paused and self._failed is None:
+                    simulated = self._simulate(1.0 / self.fps)
+                self._show(frame_start)
+                spent = time.perf_counter() - frame_start
+                self.frame_seconds.append(spent)
+                self.simulated_seconds.append(self.sim.time - sim_before if self.sim is sim_at_start else 0.0)
+                # What the frame costs besides the simulation (input, render, HUD, display): the budget's rest.
+                other = spent - simulated
+                self._other_cost = other if self._other_cost is None else 0.7 * self._other_cost + 0.3 * other
+                if self.frames_limit is not None and self.stats["frames"] >= self.frames_limit:
+                    break
+                spare = 1.0 / self.fps - (time.perf_counter() - frame_start)
+                if self.pace and spare > 0:
+                    time.sleep(spare)
+        except KeyboardInterrupt:
+            self.echo("sandbox: interrupted")
+        finally:
+            self._stop_recording()
+        wall = time.perf_counter() - start
+        s = self.stats
+        s.update(wall_s=wall, fps=s["frames"] / wall if wall > 0 else 0.0,
+                 elements=self.sim.model.tet_count, sim_wall_ratio=s["simulated_s"] / wall if wall > 0 else 0.0)
+        return s
+
+    def _simulate(self, period: float) -> float:
+        """Advance by the substeps that fit this frame's budget, at most real time; returns the wall
+        seconds spent."""
+        from .simulation import SimulationUnstable
+
+        sim = self.sim
+        budget = max(MIN_SIMULATE_S, period - (self._other_cost or period))
+        most = max(1, int(period / sim.dt))
+        steps = most if self._step_cost is None else int(np.clip(budget / self._step_cost, 1, most))
+        if self._step_cost is None:
+            steps = min(steps, 16)      # the first call compiles: measure on a few substeps
+        t0 = time.perf_counter()
+        try:
+            sim.advance(steps * sim.dt, sync_particles=False)
+        except SimulationUnstable as exc:
+            self._failed = str(exc)
+            print(f"sandbox: {exc}", file=sys.stderr)
+            self._say("unstable: press r to reset")
+            return time.perf_counter() - t0
+        spent = time.perf_counter() - t0
+        cost = spent / steps
+        self._step_cost = cost if self._step_cost is None else 0.7 * self._step_cost + 0.3 * cost
+        self.stats["simulate_s"] += spent
+        self.stats["simulated_s"] += steps * sim.dt
+        self._history.append((time.perf_counter(), steps * sim.dt))
+        return spent
+
+    def _show(self, frame_start: float) -> None:
+        from .render.hud import draw_hud, text_panel
+
+        t0 = time.perf_counter()
+        self.drawer.color = self.controls.color
+        self._frame = self.drawer.frame(self.sim.snapshot())
+        image = self.renderer.render(self._frame, self.controls.camera.view(self.size[0] / self.size[1]))
+        draw_hud(image, self._hud_lines(), stress_range=self.drawer.stress_range
+                 if self.controls.color == "stress" else None)
+        self.stats["render_s"] += time.perf_counter() - t0
+        self._last_image = image
+        if self._writer is not None:
+            self._writer.write(image)
+        shown = text_panel(image.copy(), list(HELP)) if self.controls.show_help else image
+        self.window.show(shown)
+        self.stats["frames"] += 1
+        if not self._history or self._history[-1][0] < frame_start:
+            self._history.append((time.perf_counter(), 0.0))
+
+    def _hud_lines(self) -> list[str]:
+        sim, c = self.sim, self.controls
+        if c.message:
+            self._say(c.message)
+            c.message = ""
+        now = time.perf_counter()
+        recent = [(t, s) for t, s in self._history if now - t <= 1.0]
+        fps = len(recent) / max(now - recent[0][0], 1e-9) if len(recent) > 1 else 0.0
+        ratio = sum(s for _, s in recent[1:]) / max(now - recent[0][0], 1e-9) if len(recent) > 1 else 0.0
+        state = "PAUSED (space)" if c.paused else ("FAILED (r resets)" if self._failed else _speed(ratio))
+        lines = [f"{self.scene.name}   {sim.model.tet_count} tets   [{c.color}]",
+                 f"t = {sim.time:6.3f} s   {state}",
+                 f"fragments {len(np.unique(sim.fracture.labels))}   debris {sim.particles.count}",
+                 f"fps {fps:4.1f}   ball {c.ball_radius:.3g} m at {c.ball_speed:.3g} m/s",
+                 "h: help"]
+        if self._writer is not None:
+            lines.append(f"REC {self._writer_frames / self.fps:5.1f} s")
+        if self._message and now < self._message_until:
+            lines.append(self._message)
+        return lines
+
+    # ------------------------------------------------------------------------------------ actions
+    def _do(self, action: tuple) -> bool:
+        """Carry out one action from the controls; True means quit."""
+        kind = action[0]
+        if kind == "quit":
+            return True
+        if kind == "shoot":
+            self.shoot(action[1])
+        elif kind == "reset":
+            self._rebuild(self.elements, "reset")
+        elif kind == "elements":
+            self._rebuild(action[1], f"{action[1]} elements")
+        elif kind == "screenshot":
+            self._screenshot()
+        elif kind == "record":
+            if self._writer is None:
+                self._start_recording()
+            else:
+                self._stop_recording()
+        return False
+
+    def shoot(self, pos) -> int:
+        """A steel ball fired from the camera through the window point `pos` (x right, y down, in [0, 1]),
+        aimed so that its ballistic path passes through the first surface the ray meets. It enters the
+        simulation where it spans a quarter of the view's height (not beyond half way to the surface), so
+        that it does not blind the view while the simulation runs slower than real time. Returns its row."""
+        from .materials import STEEL
+        from .scene import Impactor
+        from .shapes import Sphere
+
+        c = self.controls
+        origin, direction = c.camera.ray(pos, c.aspect)
+        r = c.ball_radius
+        corners = self._frame.corners if self._frame is not None else np.zeros((0, 3, 3))
+        ground = self.scene.ground
+        hit = ray_hit(origin, direction, corners, None if ground is None else ground.height)
+        enter = max(1.5 * r, r / (0.25 * c.camera.view(c.aspect).tan_half_fov))
+        if hit is not None:
+            enter = min(enter, 0.5 * hit)
+        start = origin + enter * direction
+        if hit is not None and hit - enter > r:
+            velocity = launch_velocity(start, origin + hit * direction, c.ball_speed, self.scene.gravity)
+        else:
+            velocity = c.ball_speed * direction
+        self.stats["shots"] += 1
+        ball = Impactor(shape=Sphere(radius=r), material=STEEL, position=tuple(start), velocity=tuple(velocity),
+                        name=f"shot{self.stats['shots']}")
+        return self.sim.add_impactor(ball)
+
+    def _stamp(self, suffix: str) -> Path:
+        base = f"play_{self.scene.name}_{time.strftime('%Y%m%d-%H%M%S')}"
+        path, n = self.out_dir / f"{base}{suffix}", 1
+        while path.exists():
+            n += 1
+            path = self.out_dir / f"{base}_{n}{suffix}"
+        return path
+
+    def _screenshot(self) -> None:
+        from .run import write_png
+
+        if self._last_image is None:
+            return
+        path = self._stamp(".png")
+        write_png(path, self._last_image)
+        self.saved.append(path)
+        self._say(f"saved {path}")
+
+    def _start_recording(self) -> None:
+        from .render.video import VideoWriter
+
+        self.out_dir.mkdir(parents=True, exist_ok=True)
+        self._writer_path = self._stamp(".mp4")
+        self._writer = VideoWriter(self._writer_path, self.fps, self.size)
+        self._writer_start = self.stats["frames"]
+        self._say(f"recording {self._writer_path}")
+
+    @property
+    def _writer_frames(self) -> int:
+        return self.stats["frames"] - self._writer_start
+
+    def _stop_recording(self) -> None:
+        if self._writer is None:
+            return
+        self._writer.close()
+        self._writer = None
+        self.saved.append(self._writer_path)
+        self._say(f"saved {self._writer_path}")
+
+    def _say(self, text: str) -> None:
+        self._message, self._message_until = text, time.perf_counter() + 3.0
+        self.echo(f"sandbox play: {text}")
+
+
+def _speed(ratio: float) -> str:
+    """Simulated over wall time, readable at any slowdown."""
+    if ratio <= 0:
+        return "starting"
+    if ratio >= 0.1:
+        return f"{ratio:.2g}x real time"
+    return f"1/{1 / ratio:.0f} of real time"
+
+
+def _ball_radius(sim) -> float:
+    """A default shot: 5% of the scene's size, but no smaller than the mesh spacing (contact is per
+    vertex: a smaller ball slips between vertices). Two significant digits."""
+    rest, tets = sim.model.rest_pos, sim.model.tets
+    extent = float(np.ptp(rest, axis=0).max())
+    spacing = float(np.median(np.linalg.norm(rest[tets[:, 0]] - rest[tets[:, 1]], axis=1))) if len(tets) else 0.0
+    r = max(0.05 * extent, spacing)
+    return float(f"{r:.2g}")
+
+
+def play_command(args) -> int:
+    """`sandbox play`: refuse without a display (exit 2), else play and print the session's figures."""
+    from .cli import BadInput
+
+    if not os.environ.get("DISPLAY"):
+        raise BadInput(NO_DISPLAY)
+    try:
+        player = Player(args.scene, elements=args.elements, size=args.size, arch=args.arch, seed=args.seed,
+                        frames=args.frames, fps=args.fps)
+        player.window = GuiWindow(f"sandbox play: {args.scene}", args.size)
+    except (ValueError, NoDisplay) as exc:
+        raise BadInput(str(exc)) from None
+    s = player.run()
+    print(f"played {s['frames']} frames in {s['wall_s']:.1f} s ({s['fps']:.1f} fps) at {s['elements']} tets; "
+          f"simulated {s['simulated_s']:.3f} s ({s['sim_wall_ratio']:.3g}x real time), {s['shots']} shots")
+    for path in player.saved:
+        print(f"saved:   {path}")
+    return 0
