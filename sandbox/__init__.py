@@ -16,13 +16,13 @@ from .debris import Debris
 from .fracture import Criterion, Fracture, StrengthScaling
 from .materials import Material
 from .mesh import MeshError, TetMesh
-from .scene import LADDER, Body, Camera, Ground, Scene, SceneParams
+from .scene import LADDER, Body, Camera, Ground, Impactor, Scene, SceneParams
 from .scenes import check_broken, load_scene, scene_names
 from .run import RunResult, run
 from .simulation import Simulation, SimulationUnstable
 
 __all__ = [
-    "Criterion", "Debris", "Fracture", "StrengthScaling", "LADDER", "Body", "RunResult", "run", "Camera", "Ground", "Material", "MeshError", "Scene", "SceneParams", "Simulation",
+    "Criterion", "Debris", "Fracture", "StrengthScaling", "LADDER", "Body", "RunResult", "run", "Camera", "Ground", "Impactor", "Material", "MeshError", "Scene", "SceneParams", "Simulation",
     "SimulationUnstable", "TetMesh", "check_broken", "load_scene", "materials", "scene_names", "shapes",
 ]
 __version__ = "0.1.0"

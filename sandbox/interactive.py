@@ -77,18 +77,22 @@ class GuiWindow:
 
 
 class OffscreenWindow:
-    """A window without a screen, for `sandbox bench` and the tests: `script` maps a frame number to
-    the events delivered before it; the image is packed as for ti.GUI, so the cost is the same."""
+    """A window without a screen, for `sandbox bench` and the tests. `script` maps a frame number (the
+    count of earlier polls) to the events delivered at that frame's start. Images are packed as for
+    ti.GUI, so a frame costs what it costs in a window, less the display."""
 
     def __init__(self, size: tuple[int, int], script: dict | None = None):
         self.buffer = np.zeros(size[0] * size[1], dtype=np.uint32)
         self.script = dict(script or {})
-        self.frames = 0
+        self.polls = 0
+        self.frames = 0       # images shown, splash and rebuild notices included
         self.running = True
         self.last = None
 
     def events(self) -> list[Event]:
-        return list(self.script.get(self.frames, []))
+        events = list(self.script.get(self.polls, []))
+        self.polls += 1
+        return events
 
     def show(self, image: np.ndarray) -> None:
         self.buffer[:] = pack_rgb(image)

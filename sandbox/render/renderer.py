@@ -40,7 +40,7 @@ class Renderer:
         hs, ws = height * supersample, width * supersample
         self.depth = ti.ndarray(ti.i32, (hs, ws))
         self.ids = ti.ndarray(ti.i32, (hs, ws))
-        self.image = ti.ndarray(ti.math.vec3, hs * ws)
+        self.image = ti.ndarray(ti.math.vec3, hs * ws if supersample > 1 else 1)   # 1 sample: encoded directly
         self.out = np.zeros((height, width, 3), dtype=np.uint8)   # written by the kernel in place (CPU: no copy)
         self.shadow = ti.ndarray(ti.i32, (shadow_resolution, shadow_resolution))
         from .shading import SRGB_LUT, srgb_table
@@ -102,8 +102,9 @@ class Renderer:
         has_ground = frame.ground_height is not None
         shading.shade(self.depth, self.ids, F, corners, normals, colors, centers, radii, scolors, *cam,
                       int(has_ground), float(frame.ground_height or 0.0), float(frame.grid), *light, self.shadow,
-                      self.image)
-        shading.downsample(self.ss, self.width * self.ss, self.image, self.srgb, self.out)
+                      self.image, self.ss == 1, self.srgb, self.out)
+        if self.ss > 1:
+            shading.downsample(self.ss, self.width * self.ss, self.image, self.srgb, self.out)
         image = self.out.copy()
         t2 = time.perf_counter()
         self.timing = {"rasterize_ms": 1e3 * (t1 - t0), "shade_ms": 1e3 * (t2 - t1)}

@@ -7,6 +7,8 @@ import taichi as ti
 from .raster import KEY_SCALE, F1, I2, V3, pixel_ray, ray_sphere, to_light
 
 vec3 = ti.math.vec3
+U1 = ti.types.ndarray(dtype=ti.u8, ndim=1)
+U3 = ti.types.ndarray(dtype=ti.u8, ndim=3)
 SKY_ZENITH = vec3(0.20, 0.36, 0.66)
 SKY_HORIZON = vec3(0.72, 0.78, 0.86)
 GROUND = vec3(0.26, 0.25, 0.23)
@@ -69,7 +71,8 @@ def shade(depth: I2, ids: I2, face_count: ti.i32, corners: V3, corner_normals: V
           eye: vec3, right: vec3, up: vec3, forward: vec3, th: float, aspect: float,
           has_ground: ti.i32, ground_height: float, grid: float,
           light_dir: vec3, light_right: vec3, light_up: vec3, origin: vec3, extent: float,
-          height_lo: float, height_span: float, shadow: I2, image: V3):
+          height_lo: float, height_span: float, shadow: I2, image: V3, direct: ti.template(), lut: U1, out: U3):
+    """Colour per sample into `image`; with `direct` (one sample per pixel), encoded straight into `out`."""
     height, width = depth.shape[0], depth.shape[1]
     for py, px in ti.ndrange(height, width):
         d = pixel_ray(px, py, right, up, forward, th, aspect, width, height)
@@ -128,19 +131,26 @@ def shade(depth: I2, ids: I2, face_count: ti.i32, corners: V3, corner_normals: V
                 # Distance haze on the ground so the horizon blends into the sky.
                 fog = 1.0 - ti.exp(-0.012 * t_obj)
                 color = color * (1.0 - fog) + sky(d) * fog
-        image[py * width + px] = color
+        if ti.static(direct):
+            encode(color, lut, out, py, px)
+        else:
+            image[py * width + px] = color
+
+
+@ti.func
+def encode(c, lut: ti.template(), out: ti.template(), y, x):
+    """Linear colour -> 8-bit sRGB through the table `srgb_table`."""
+    for k in ti.static(range(3)):
+        i = ti.cast(ti.math.clamp(c[k], 0.0, 1.0) * SRGB_LUT, ti.i32)
+        out[y, x, k] = lut[ti.min(i, SRGB_LUT - 1)]
 
 
 @ti.kernel
-def downsample(ss: ti.i32, width: ti.i32, image: V3, lut: ti.types.ndarray(dtype=ti.u8, ndim=1),
-               out: ti.types.ndarray(dtype=ti.u8, ndim=3)):
-    """Average ss x ss samples per pixel, then encode with the sRGB curve (table `srgb_table`) into 8 bits."""
+def downsample(ss: ti.i32, width: ti.i32, image: V3, lut: U1, out: U3):
+    """Average ss x ss samples per pixel, then encode with the sRGB curve into 8 bits."""
     for y in range(out.shape[0]):
         for x in range(out.shape[1]):
             acc = vec3(0.0)
             for j, i in ti.ndrange(ss, ss):
                 acc += image[(y * ss + j) * width + x * ss + i]
-            c = acc / (ss * ss)
-            for k in ti.static(range(3)):
-                i = ti.cast(ti.math.clamp(c[k], 0.0, 1.0) * SRGB_LUT, ti.i32)
-                out[y, x, k] = lut[ti.min(i, SRGB_LUT - 1)]
+            encode(acc / (ss * ss), lut, out, y, x)
