@@ -24,6 +24,33 @@ SHADOW_MAP = 512          # texels a side: a quarter of the cost of the recordin
 MIN_SIMULATE_S = 0.004    # the simulation's least share of a frame, so a slow render cannot stall it
 
 
+_warm = set()                # archs whose kernels this process has compiled (see warm_up)
+
+
+def warm_up(arch: str) -> None:
+    """Compile the kernels a session meets only later (fracture, debris conversion, particle steps,
+    shots): a tiny weak block thrown at the ground with a ball, once per process and arch. Behind the
+    splash this takes a few seconds; met in play, each first use froze the window for 1 to 1.5 s."""
+    if arch in _warm:
+        return
+    from . import materials, shapes
+    from .scene import Impactor, Scene
+    from .simulation import Simulation
+
+    scene = Scene(name="warm_up", duration=0.01)
+    scene.add_ground()
+    weak = materials.Material(E=1e6, nu=0.25, density=1000.0, tensile_strength=2e3, compressive_strength=2e4,
+                              name="warm_up")
+    scene.add_body(shapes.Box(size=(0.2, 0.2, 0.2), center=(0.0, 0.0, 0.101)), material=weak, elements=64,
+                   velocity=(0.0, 0.0, -5.0))
+    sim = Simulation(scene, arch=arch, spare_impactors=1)
+    sim.add_impactor(Impactor(shape=shapes.Sphere(radius=0.05), material=materials.STEEL,
+                              position=(0.0, 0.0, 0.3), velocity=(0.0, 0.0, -5.0)))
+    sim.advance(0.004, sync_particles=False)
+    sim.advance(0.002)
+    _warm.add(arch)
+
+
 class NoDisplay(RuntimeError):
     """No X11 display to open a window on."""
 
@@ -157,6 +184,7 @@ class Player:
         self._frame = None
         self._step_cost = None       # wall seconds per substep, measured
         self._other_cost = None      # wall seconds per frame outside the simulation, measured
+        self._share = 1.0            # of the budget the simulation may use: lowered while frames run late
         self._failed = None
 
     def _rebuild(self, elements: int, why: str) -> None:
@@ -183,6 +211,7 @@ class Player:
         splash = np.full((h, w, 3), 40, dtype=np.uint8)
         self.window.show(text_panel(splash, [f"loading at {self.elements} elements",
                                              "(the first start compiles the kernels)"]))
+        warm_up(self.arch)
         self._build(self.elements)
         start = time.perf_counter()
         quit_ = False
@@ -204,6 +233,7 @@ class Player:
                 # What the frame costs besides the simulation (input, render, HUD, display): the budget's rest.
                 other = spent - simulated
                 self._other_cost = other if self._other_cost is None else 0.7 * self._other_cost + 0.3 * other
+                self._pace_share()
                 if self.frames_limit is not None and self.stats["frames"] >= self.frames_limit:
                     break
                 spare = 1.0 / self.fps - (time.perf_counter() - frame_start)
@@ -213,11 +243,20 @@ class Player:
             self.echo("sandbox: interrupted")
         finally:
             self._stop_recording()
+            self.window.close()
         wall = time.perf_counter() - start
         s = self.stats
         s.update(wall_s=wall, fps=s["frames"] / wall if wall > 0 else 0.0,
                  elements=self.sim.model.tet_count, sim_wall_ratio=s["simulated_s"] / wall if wall > 0 else 0.0)
         return s
+
+    def _pace_share(self) -> None:
+        """Keep the frame rate: when the last frames ran late on average (debris and fracture passes come
+        in bursts the per-substep cost cannot foresee), the simulation gets a smaller share of its
+        budget; it wins it back while frames are on time."""
+        recent = self.frame_seconds[-12:]
+        late = sum(max(f, 1.0 / self.fps) for f in recent) / len(recent) > 1.03 / self.fps
+        self._share = max(0.02, 0.8 * self._share) if late else min(1.0, 1.1 * self._share)
 
     def _simulate(self, period: float) -> float:
         """Advance by the substeps that fit this frame's budget, at most real time; returns the wall
@@ -225,7 +264,7 @@ class Player:
         from .simulation import SimulationUnstable
 
         sim = self.sim
-        budget = max(MIN_SIMULATE_S, period - (self._other_cost or period))
+        budget = self._share * max(MIN_SIMULATE_S, period - (self._other_cost or period))
         most = max(1, int(period / sim.dt))
         steps = most if self._step_cost is None else int(np.clip(budget / self._step_cost, 1, most))
         if self._step_cost is None:
@@ -408,11 +447,11 @@ def play_command(args) -> int:
         player = Player(args.scene, elements=args.elements, size=args.size, arch=args.arch, seed=args.seed,
                         frames=args.frames, fps=args.fps)
         player.window = GuiWindow(f"sandbox play: {args.scene}", args.size)
+        s = player.run()          # a scene whose build fails raises before the first frame
     except (ValueError, NoDisplay) as exc:
         raise BadInput(str(exc)) from None
-    s = player.run()
     print(f"played {s['frames']} frames in {s['wall_s']:.1f} s ({s['fps']:.1f} fps) at {s['elements']} tets; "
-          f"simulated {s['simulated_s']:.3f} s ({s['sim_wall_ratio']:.3g}x real time), {s['shots']} shots")
+          f"simulated {s['simulated_s']:.3f} s ({_speed(s['sim_wall_ratio'])}), {s['shots']} shots")
     for path in player.saved:
         print(f"saved:   {path}")
     return 0

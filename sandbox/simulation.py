@@ -70,7 +70,8 @@ class Simulation:
         """Advance the simulated time by `seconds`, in equal substeps no longer than `dt`.
 
         The debris particles step every PARTICLE_DT; `sync_particles` brings them up to the bodies' time
-        at the end. Without it they may stay up to PARTICLE_DT behind (the play window's short advances).
+        at the end. Without it (the play window's short advances) they may stay up to PARTICLE_DT behind,
+        and step when they fall due, in one step up to 5% longer than PARTICLE_DT rather than two halves.
         """
         if not (isinstance(seconds, (int, float)) and seconds >= 0 and math.isfinite(seconds)):
             raise ValueError(f"seconds must be a finite number >= 0, got {seconds!r}")
@@ -84,12 +85,16 @@ class Simulation:
             if self.interrupt_requested:
                 self.time = start + done * h
                 raise KeyboardInterrupt("interrupted")
-            k = self._step(h, substeps - done)
+            n = substeps - done
+            if not sync_particles and self.particles.count:
+                # Stop where the particles fall due, so that they take one step of PARTICLE_DT, not two halves.
+                n = min(n, max(1, math.ceil((self._particle_dt - self._particle_lag) / h - 1e-9)))
+            k = self._step(h, n)
             done += k
             self.time = start + done * h
             self._particle_lag += k * h
             if self._particle_lag >= self._particle_dt:
-                self._step_particles()
+                self._step_particles(overshoot=0.0 if sync_particles else 0.05)
         self.time = start + seconds
         if sync_particles:
             self._step_particles()
@@ -102,10 +107,10 @@ class Simulation:
         self.stepper.contact.stale = True     # a new fast body: the contact lists' safe window changes
         return k
 
-    def _step_particles(self) -> None:
+    def _step_particles(self, overshoot: float = 0.0) -> None:
         """Bring the debris particles up to the bodies' time."""
         self.particles.step(self._particle_lag, self.scene.gravity, self.scene.ground, self.scene.air_drag,
-                            self.impactors, self.arrays)
+                            self.impactors, self.arrays, overshoot=overshoot)
         self._particle_lag = 0.0
 
     def _step(self, h: float, substeps: int) -> int:

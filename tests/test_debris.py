@@ -249,3 +249,40 @@ def test_debris_piles_on_a_body_instead_of_passing_through(cpu):
     assert np.all(p[over_block, 2] - r[over_block] > 0.3 - 2e-3)
     inside = over_block & (p[:, 2] < 0.3 - 2e-3)
     assert not inside.any()
+
+
+def _host_hash(c, table_size):
+    """cell_hash of particles.py on the host, with int32 wrap-around as in the kernel."""
+    h = np.int32(0)
+    with np.errstate(over="ignore"):
+        h = (np.int32(c[0]) * np.int32(73856093)) ^ (np.int32(c[1]) * np.int32(19349663)) \
+            ^ (np.int32(c[2]) * np.int32(83492791))
+    return int((int(h) % table_size + table_size) % table_size)
+
+
+def test_the_surface_hash_lists_a_large_triangle_in_every_cell_it_reaches(cpu):
+    """A triangle 12 cells wide: every cell its box plus the margin overlaps lists it, once the entry
+    buffer has grown to what the first build reported it needs. One over 16 cells (blown up) is left out."""
+    import taichi as ti
+
+    from sandbox.debris import particles as k
+
+    tri = np.array([[0.0, 0.0, 0.0], [1.2, 0.0, 0.0], [0.0, 1.0, 0.3]])
+    cell, margin, table = 0.1, 0.05, 1 << 16
+    x = ti.ndarray(ti.math.vec3, 3)
+    x.from_numpy(tri)
+    face = ti.ndarray(ti.types.vector(3, ti.i32), 1)
+    face.from_numpy(np.array([[0, 1, 2]], dtype=np.int32))
+    count, start, fill = (ti.ndarray(ti.i32, table) for _ in range(3))
+    small = ti.ndarray(ti.i32, 8)
+    lo, hi = np.floor((tri.min(0) - margin) / cell).astype(int), np.floor((tri.max(0) + margin) / cell).astype(int)
+    cells = [(i, j, l) for i in range(lo[0], hi[0] + 1) for j in range(lo[1], hi[1] + 1) for l in range(lo[2], hi[2] + 1)]
+    needed = k.build_face_hash(1, table, cell, margin, x, face, count, start, fill, small)
+    assert needed == len(cells) > 8                 # what it would need, though only 8 fitted
+    entries = ti.ndarray(ti.i32, needed)
+    assert k.build_face_hash(1, table, cell, margin, x, face, count, start, fill, entries) == needed
+    c = count.to_numpy()
+    assert all(c[_host_hash(cc, table)] >= 1 for cc in cells)
+    assert (entries.to_numpy() == 0).all()
+    x.from_numpy(tri * [2.0, 1.0, 1.0])
+    assert k.build_face_hash(1, table, cell, margin, x, face, count, start, fill, entries) == 0

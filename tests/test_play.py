@@ -190,6 +190,10 @@ def test_a_click_shoots_a_ball_along_the_clicked_ray_through_the_surface(tmp_pat
         else:
             assert hit is None
             assert np.allclose(v0, p.controls.ball_speed * d, atol=1e-9)
+    # Past SHOTS live balls, the oldest shot's row is reused: the scene's own ball is never replaced.
+    rows = [p.shoot((0.5, 0.6)) for _ in range(SHOTS)]
+    assert p.sim.impactors.count == 1 + SHOTS and rows[-2:] == [1, 2]
+    assert p.sim.impactors.specs[0].name == "ball"
 
 
 def test_a_click_event_reaches_the_simulation(tmp_path, cpu):
@@ -310,7 +314,8 @@ def test_play_opens_a_window_under_xvfb_and_takes_input(tmp_path):
             found = subprocess.run(["xdotool", "search", "--sync", "--name", "sandbox play"], env=env,
                                    capture_output=True, text=True, timeout=120)
             window = found.stdout.split()[0] if found.stdout.split() else None
-            if window and proc.poll() is None:
+            assert window, f"the play window did not appear: {found.stderr}"
+            if proc.poll() is None:
                 time.sleep(1.0)
                 subprocess.run(["xdotool", "mousemove", "--window", window, "160", "100", "click", "1"], env=env,
                                timeout=30)

@@ -139,16 +139,18 @@ def face_cells(x: ti.template(), t, margin, cell):
 
 @ti.func
 def valid_span(a, b):
-    """A triangle box covering at most 2 cells per axis (cells are sized so); a blown-up or non-finite
-    triangle is left out instead of looping over garbage ranges."""
+    """A triangle box covering at most 16 cells per axis (cells are about a typical triangle's size, so
+    that is over 20 times the median); a blown-up or non-finite triangle is left out instead of looping
+    over garbage ranges."""
     d = b - a
-    return d[0] >= 0 and d[1] >= 0 and d[2] >= 0 and d[0] <= 1 and d[1] <= 1 and d[2] <= 1
+    return d[0] >= 0 and d[1] >= 0 and d[2] >= 0 and d[0] <= 15 and d[1] <= 15 and d[2] <= 15
 
 
 @ti.kernel
 def build_face_hash(face_count: ti.i32, table_size: ti.i32, cell: float, margin: float, x: V3, face: I3,
-                    cell_count: I1, cell_start: I1, cell_fill: I1, entries: I1):
-    """Insert each body boundary triangle into the hash cells its bounding box (+ margin) overlaps."""
+                    cell_count: I1, cell_start: I1, cell_fill: I1, entries: I1) -> ti.i32:
+    """Insert each body boundary triangle into the hash cells its bounding box (+ margin) overlaps.
+    Returns the entries needed; those beyond `entries` are dropped (the caller grows it and rebuilds)."""
     for c in range(table_size):
         cell_count[c] = 0
     for f in range(face_count):
@@ -164,6 +166,7 @@ def build_face_hash(face_count: ti.i32, table_size: ti.i32, cell: float, margin:
                 slot = ti.atomic_add(cell_fill[cell_hash(ti.Vector([i, j, k]), table_size)], 1)
                 if slot < entries.shape[0]:
                     entries[slot] = f
+    return cell_start[table_size - 1] + cell_count[table_size - 1]
 
 
 @ti.kernel

@@ -70,15 +70,16 @@ class ParticleSystem:
         self.host_mass = np.concatenate([self.host_mass, mass])
         self.host_color = np.concatenate([self.host_color, color])
 
-    def step(self, seconds: float, gravity, ground, drag: bool, impactors=None, bodies=None) -> None:
-        """`bodies`: the Simulation's DeviceArrays, for collisions with body surfaces."""
-        """Advance the particles by `seconds` in equal steps of at most PARTICLE_DT."""
+    def step(self, seconds: float, gravity, ground, drag: bool, impactors=None, bodies=None,
+             overshoot: float = 0.0) -> None:
+        """Advance the particles by `seconds` in equal steps of at most PARTICLE_DT (1 + overshoot).
+        `bodies`: the Simulation's DeviceArrays, for collisions with body surfaces."""
         if self.count == 0 or seconds <= 0:
             return
         from ..fem.kernels import vec3
         from . import particles as k
 
-        steps = max(1, math.ceil(seconds / PARTICLE_DT - 1e-9))
+        steps = max(1, math.ceil(seconds / PARTICLE_DT - overshoot - 1e-9))
         dt = seconds / steps
         n = self.count
         cell = 2.0 * float(self.host_radius.max())
@@ -97,10 +98,15 @@ class ParticleSystem:
             if bodies is not None and bodies.face_count:
                 b = bodies
                 margin = float(self.host_radius.max()) + b.face_thickness
-                # Cells wider than any triangle's box plus both margins: each lands in at most 8 cells.
-                cell_b = max(b.face_cell + 2.0 * margin, cell)
-                k.build_face_hash(b.face_count, b.face_table, cell_b, margin, b.x, b.face, b.face_cell_count,
-                                  b.face_cell_start, b.face_cell_fill, b.face_entries)
+                # Cells of a typical triangle's size: each triangle goes into every cell its box plus the
+                # margin overlaps (27 or so), and a particle tests only the triangles near it.
+                cell_b = max(b.face_cell, cell, margin)
+                args = (b.face_count, b.face_table, cell_b, margin, b.x, b.face, b.face_cell_count,
+                        b.face_cell_start, b.face_cell_fill)
+                needed = k.build_face_hash(*args, b.face_entries)
+                if needed > b.face_entries.shape[0]:
+                    b.grow_face_entries(needed)
+                    k.build_face_hash(*args, b.face_entries)
                 k.collide_with_surfaces(n, b.face_table, cell_b, b.face_thickness, RESTITUTION, FRICTION, self.pos,
                                         self.vel,
                                         self.radius, self.mass, b.x, b.v, b.mass, b.pinned, b.face,

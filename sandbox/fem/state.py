@@ -151,8 +151,9 @@ class DeviceArrays:
         self.rest.from_numpy(padded(self.rest_host[origin], self.fp))
 
     def set_faces(self, faces: np.ndarray, rest_corners: np.ndarray) -> None:
-        """Boundary triangles (F, 3) for particle contact; the hash cell is at least as big as any
-        triangle at rest (1.5x for deformation) and the contact thickness half the median size."""
+        """Boundary triangles (F, 3) for particle contact. The hash cell is 1.5x the median triangle at
+        rest, so a particle tests only the triangles near it (a cell sized for the largest triangle plus
+        the margins held hundreds on coarse meshes); the contact thickness is half the median size."""
         self.face_count = len(faces)
         if not len(faces):
             return
@@ -160,8 +161,12 @@ class DeviceArrays:
         full[: len(faces)] = faces
         self.face.from_numpy(full)
         extent = np.ptp(rest_corners, axis=1).max(axis=1)
-        self.face_cell = float(1.5 * extent.max())
+        self.face_cell = float(1.5 * np.median(extent))
         self.face_thickness = float(0.5 * np.median(extent))
+
+    def grow_face_entries(self, needed: int) -> None:
+        """Room for `needed` triangle-in-cell entries (large triangles span many cells)."""
+        self.face_entries = ti.ndarray(ti.i32, int(1.25 * needed) + 16)
 
     def set_gravity_scale(self, scale: np.ndarray) -> None:
         full = np.ones(self.x.shape[0], dtype=self.fp)
