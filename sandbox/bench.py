@@ -187,7 +187,8 @@ def bench_play(elements=(256, 1024), scene: str = "wall_impact", frames: int = 2
     import numpy as np
 
     from .controls import Event
-    from .interactive import TARGET_FPS, OffscreenWindow, Player
+    from .interactive import TARGET_FPS, Player
+    from .windows import OffscreenWindow
 
     out = []
     warm = TARGET_FPS

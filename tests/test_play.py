@@ -15,7 +15,8 @@ import pytest
 import sandbox as sb
 from sandbox.cli import main
 from sandbox.controls import BALL_SPEEDS, ZOOM, Controls, Event, OrbitCamera, launch_velocity, ray_hit
-from sandbox.interactive import NO_DISPLAY, SHOTS, OffscreenWindow, Player, pack_rgb
+from sandbox.interactive import SHOTS, Player
+from sandbox.windows import NO_DISPLAY, OffscreenWindow, pack_rgb
 
 SIZE = (160, 90)
 
