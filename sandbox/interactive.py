@@ -21,7 +21,7 @@ PLAY_ELEMENTS = 1024      # default resolution: the largest that plays at 20 fps
 SHOTS = 32                # balls alive at once; the oldest is reused after that
 TARGET_FPS = 24
 SHADOW_MAP = 512          # texels a side: 1/16 of the recordings' 2048^2, still soft-edged (3x3 PCF)
-MIN_SIMULATE_S = 0.004    # the simulation's least share of a frame, so a slow render cannot stall it
+MIN_SIMULATE_S = 0.004    # the simulation budget's floor (before the late-frame share), so a slow render cannot stall it
 
 
 _warm = set()                # archs whose kernels this process has compiled (see warm_up)
