@@ -159,7 +159,7 @@ class Controls:
 
     def handle(self, event: Event) -> list[tuple]:
         kind, key = event.kind, event.key
-        if kind == "press" and key in ("LMB",):
+        if kind == "press" and key == "LMB":
             return [("shoot", event.pos)]
         if kind == "press" and key in ("RMB", "MMB"):
             self._drag = (key, event.pos)

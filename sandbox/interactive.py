@@ -7,7 +7,6 @@ simulation cannot keep up, the window stays at its frame rate and the HUD shows 
 from __future__ import annotations
 
 import collections
-import os
 import sys
 import time
 from pathlib import Path
@@ -15,7 +14,7 @@ from pathlib import Path
 import numpy as np
 
 from .controls import HELP, Controls, OrbitCamera, launch_velocity, ray_hit
-from .windows import NO_DISPLAY, GuiWindow, NoDisplay
+from .windows import GuiWindow, NoDisplay
 
 PLAY_ELEMENTS = 1024      # default resolution: the largest that plays at 20 fps or more here (sandbox bench)
 SHOTS = 32                # balls alive at once; the oldest is reused after that
@@ -78,7 +77,7 @@ class Player:
         self.frame_seconds: list[float] = []       # wall time of each frame, pacing excluded
         self.simulated_seconds: list[float] = []   # simulated time advanced in each frame
         self._history = collections.deque(maxlen=4 * fps)     # (wall time, simulated seconds) per frame
-        self.stats = {"frames": 0, "simulated_s": 0.0, "simulate_s": 0.0, "render_s": 0.0, "shots": 0}
+        self.stats = {"frames": 0, "simulate_s": 0.0, "render_s": 0.0, "shots": 0}
 
     # ------------------------------------------------------------------------------------ building
     def _build(self, elements: int) -> None:
@@ -147,10 +146,11 @@ class Player:
                 simulated, sim_at_start, sim_before = 0.0, self.sim, self.sim.time
                 if not self.controls.paused and self._failed is None:
                     simulated = self._simulate(1.0 / self.fps)
-                self._show(frame_start)
+                self._show()
                 spent = time.perf_counter() - frame_start
                 self.frame_seconds.append(spent)
                 self.simulated_seconds.append(self.sim.time - sim_before if self.sim is sim_at_start else 0.0)
+                self._history.append((time.perf_counter(), self.simulated_seconds[-1]))
                 # What the frame costs besides the simulation (input, render, HUD, display): the budget's rest.
                 other = spent - simulated
                 self._other_cost = other if self._other_cost is None else 0.7 * self._other_cost + 0.3 * other
@@ -167,8 +167,9 @@ class Player:
             self.window.close()
         wall = time.perf_counter() - start
         s = self.stats
-        s.update(wall_s=wall, fps=s["frames"] / wall if wall > 0 else 0.0,
-                 elements=self.sim.model.tet_count, sim_wall_ratio=s["simulated_s"] / wall if wall > 0 else 0.0)
+        simulated = float(sum(self.simulated_seconds))
+        s.update(wall_s=wall, fps=s["frames"] / wall if wall > 0 else 0.0, elements=self.sim.model.tet_count,
+                 simulated_s=simulated, sim_wall_ratio=simulated / wall if wall > 0 else 0.0)
         return s
 
     def _pace_share(self) -> None:
@@ -202,16 +203,14 @@ class Player:
         cost = spent / steps
         self._step_cost = cost if self._step_cost is None else 0.7 * self._step_cost + 0.3 * cost
         self.stats["simulate_s"] += spent
-        self.stats["simulated_s"] += steps * sim.dt
-        self._history.append((time.perf_counter(), steps * sim.dt))
         return spent
 
-    def _show(self, frame_start: float) -> None:
+    def _show(self) -> None:
         from .render.hud import draw_hud, text_panel
 
         t0 = time.perf_counter()
         self.drawer.color = self.controls.color
-        self._frame = self.drawer.frame(self.sim.snapshot())
+        self._frame = self.drawer.frame(self.sim.snapshot(stress=self.controls.color == "stress"))
         image = self.renderer.render(self._frame, self.controls.camera.view(self.size[0] / self.size[1]))
         draw_hud(image, self._hud_lines(), stress_range=self.drawer.stress_range
                  if self.controls.color == "stress" else None)
@@ -222,8 +221,6 @@ class Player:
         shown = text_panel(image.copy(), list(HELP)) if self.controls.show_help else image
         self.window.show(shown)
         self.stats["frames"] += 1
-        if not self._history or self._history[-1][0] < frame_start:
-            self._history.append((time.perf_counter(), 0.0))
 
     def _hud_lines(self) -> list[str]:
         sim, c = self.sim, self.controls
@@ -362,13 +359,10 @@ def play_command(args) -> int:
     """`sandbox play`: refuse without a display (exit 2), else play and print the session's figures."""
     from .cli import BadInput
 
-    if not os.environ.get("DISPLAY"):
-        raise BadInput(NO_DISPLAY)
     try:
         player = Player(args.scene, elements=args.elements, size=args.size, arch=args.arch, seed=args.seed,
                         frames=args.frames, fps=args.fps)
-        player.window = GuiWindow(f"sandbox play: {args.scene}", args.size)
-        s = player.run()          # a scene whose build fails raises before the first frame
+        s = player.run()          # opens the window first; a scene whose build fails raises before a frame
     except (ValueError, NoDisplay) as exc:
         raise BadInput(str(exc)) from None
     print(f"played {s['frames']} frames in {s['wall_s']:.1f} s ({s['fps']:.1f} fps) at {s['elements']} tets; "

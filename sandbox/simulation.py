@@ -160,11 +160,12 @@ class Simulation:
                 f"min tet quality {body.min_quality:.3f}. Try a smaller cfl or a coarser/better mesh.")
 
     # ------------------------------------------------------------------------------------- reading
-    def snapshot(self) -> dict[str, np.ndarray]:
-        """Numpy copies of the state (see DESIGN.md section 5)."""
-        stress, _ = self.stepper.stress_energy()
+    def snapshot(self, stress: bool = True) -> dict[str, np.ndarray]:
+        """Numpy copies of the state (see DESIGN.md section 5). `stress=False` leaves the per-tet stress
+        at zero and skips its kernel (the play window in the colour modes that do not show it)."""
         fr, ps = self.fracture, self.particles
         alive = fr.alive
+        tet_stress = self.stepper.stress_energy()[0][alive] if stress else np.zeros((int(alive.sum()), 3, 3))
         return {
             "time": self.time,
             "vertex_pos": self.arrays.positions(),
@@ -173,7 +174,7 @@ class Simulation:
             "vertex_origin": fr.origin.copy(),
             "tets": fr.tets[alive].copy(),
             "tet_body": self.model.tet_body[alive].copy(),
-            "tet_stress": stress[alive],
+            "tet_stress": tet_stress,
             "fragment_id": fr.labels.copy(),
             "particle_pos": ps.positions(),
             "particle_vel": ps.velocities(),

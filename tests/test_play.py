@@ -209,8 +209,8 @@ def test_space_pauses_and_r_resets(tmp_path, cpu):
     times = []
     orig = p._show
 
-    def show(frame_start):
-        orig(frame_start)
+    def show():
+        orig()
         times.append(p.sim.time)
 
     p._show = show
@@ -226,8 +226,8 @@ def test_brackets_rebuild_at_the_next_resolution(tmp_path, cpu):
     counts = []
     orig = p._show
 
-    def show(frame_start):
-        orig(frame_start)
+    def show():
+        orig()
         counts.append(p.sim.model.tet_count)
 
     p._show = show
@@ -330,3 +330,20 @@ def test_play_opens_a_window_under_xvfb_and_takes_input(tmp_path):
     if drove:
         assert "1 shots" in out
         assert len(list((tmp_path / "recordings").glob("play_wall_impact_*.png"))) == 1
+
+
+def test_the_simulation_share_falls_while_frames_run_late_and_recovers():
+    p = Player("wall_impact", window=OffscreenWindow(SIZE), fps=24)
+    p._share = 1.0
+    for _ in range(5):
+        p.frame_seconds.append(0.08)                # twice the 1/24 s period
+        p._pace_share()
+    assert p._share == pytest.approx(0.8 ** 5)
+    for _ in range(30):
+        p.frame_seconds.append(0.08)
+        p._pace_share()
+    assert p._share == 0.02                          # the floor: one substep a frame still runs
+    for _ in range(200):
+        p.frame_seconds.append(0.01)                 # on time (the player sleeps the rest)
+        p._pace_share()
+    assert p._share == 1.0

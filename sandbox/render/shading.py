@@ -15,7 +15,6 @@ GROUND = vec3(0.26, 0.25, 0.23)
 AMBIENT = 0.32
 DIFFUSE = 0.85
 SPECULAR = 0.22
-SHININESS = 48     # Blinn-Phong exponent, computed by squaring (pow is the costliest op per pixel)
 SRGB_LUT = 16384   # entries of the linear -> 8-bit sRGB table: under one level of error anywhere
 
 
@@ -27,6 +26,7 @@ def sky(d):
 
 @ti.func
 def power48(x):
+    """x^48, the Blinn-Phong exponent, by squaring: pow was the costliest operation per pixel."""
     x3 = x * x * x
     x6 = x3 * x3
     x12 = x6 * x6
