@@ -19,7 +19,8 @@ from .mesh import MeshError, TetMesh
 from .scene import LADDER, Body, Camera, Ground, Impactor, Scene, SceneParams
 from .scenes import check_broken, load_scene, scene_names
 from .run import RunResult, run
-from .simulation import Simulation, SimulationUnstable
+from .errors import SimulationUnstable
+from .simulation import Simulation
 
 __all__ = [
     "Criterion", "Debris", "Fracture", "StrengthScaling", "LADDER", "Body", "RunResult", "run", "Camera", "Ground", "Impactor", "Material", "MeshError", "Scene", "SceneParams", "Simulation",

@@ -1,15 +1,15 @@
 """The `sandbox` command line: render, compare, play, scenes, bench.
 
-Exit status: 0 on success, 2 on bad input (one line naming the bad value), 1 otherwise.
+Exit status: 0 on success, 2 on bad input (`errors.BadInput`: one line naming the bad value), 1 for a
+failed run, a failed check, an interrupt, or a failure inside sandbox (which keeps its traceback).
 """
 from __future__ import annotations
 
 import argparse
 import sys
+from pathlib import Path
 
-
-class BadInput(Exception):
-    """Bad command-line input: exit status 2."""
+from .errors import BadInput
 
 
 class _Parser(argparse.ArgumentParser):
@@ -144,22 +144,15 @@ def main(argv=None) -> int:
                       contact=not args.no_contact, play=not args.no_play)
             return 0
         if args.command == "render":
-            from .run import render_command
-
-            return render_command(args)
+            return _render(args)
         if args.command == "compare":
             from .compare import compare
 
-            try:
-                compare(args.scene, elements=args.elements, scalings=args.scaling, seeds=args.seeds,
-                        seconds=args.seconds, size=args.size, fps=args.fps, out=args.out, jobs=args.jobs)
-            except ValueError as exc:
-                raise BadInput(str(exc)) from None
+            compare(args.scene, elements=args.elements, scalings=args.scaling, seeds=args.seeds,
+                    seconds=args.seconds, size=args.size, fps=args.fps, out=args.out, jobs=args.jobs)
             return 0
         if args.command == "play":
-            from .interactive import play_command
-
-            return play_command(args)
+            return _play(args)
     except BadInput as exc:
         print(f"sandbox: error: {exc}", file=sys.stderr)
         return 2
@@ -167,6 +160,63 @@ def main(argv=None) -> int:
         print("sandbox: interrupted", file=sys.stderr)
         return 1
     return 1
+
+
+def _render(args) -> int:
+    """`sandbox render`: load the scene, run it, print where the outputs went."""
+    from .run import run
+    from .scene import SceneParams
+    from .scenes import build_scene, load_scene
+
+    module = load_scene(args.scene)
+    elements = args.elements or getattr(module, "DEFAULT_ELEMENTS", 4096)
+    try:
+        params = SceneParams(elements=elements, seed=args.seed)
+    except BadInput as exc:
+        raise BadInput(f"scene {args.scene}: {exc}") from None
+    scene = build_scene(module, params)
+    out = Path(args.out) if args.out else Path("recordings") / f"{scene.name}.mp4"
+    if out.suffix.lower() != ".mp4" and args.still is None:
+        raise BadInput(f"--out must end in .mp4, got {str(out)!r}")
+    if args.still is not None and args.still < 0:
+        raise BadInput(f"--still must be a time >= 0 s, got {args.still}")
+    result = run(scene, video=out, metrics=out.with_suffix(".json"), size=args.size, fps=args.fps,
+                 seconds=args.seconds, arch=args.arch, progress=True, color=args.color, frames_dir=args.frames,
+                 still=args.still, hud=not args.no_hud)
+    if result.still is not None:
+        print(f"still:   {result.still}")
+    else:
+        print(f"video:   {result.video}  ({result.frames} frames, {result.metrics.get('video_codec')})")
+    print(f"metrics: {result.metrics_path}")
+    if result.status != "ok":
+        print(f"status:  {result.status}", file=sys.stderr)
+        return 1
+    if args.check:
+        check = getattr(module, "check", None)
+        if check is None:
+            print(f"scene {args.scene} defines no check(result)", file=sys.stderr)
+            return 1
+        try:
+            check(result)
+        except AssertionError as exc:
+            print(f"check failed: {exc}", file=sys.stderr)
+            return 1
+        print("check:   passed")
+    return 0
+
+
+def _play(args) -> int:
+    """`sandbox play`: refuse without a display (exit 2), else play and print the session's figures."""
+    from .interactive import Player, speed_text
+
+    player = Player(args.scene, elements=args.elements, size=args.size, arch=args.arch, seed=args.seed,
+                    frames=args.frames, fps=args.fps)
+    s = player.run()          # opens the window first; a scene whose build fails raises before a frame
+    print(f"played {s['frames']} frames in {s['wall_s']:.1f} s ({s['fps']:.1f} fps) at {s['elements']} tets; "
+          f"simulated {s['simulated_s']:.3f} s ({speed_text(s['sim_wall_ratio'])}), {s['shots']} shots")
+    for path in player.saved:
+        print(f"saved:   {path}")
+    return 0
 
 
 def _scenes() -> int:
@@ -177,7 +227,7 @@ def _scenes() -> int:
     for name in names:
         try:
             text = describe(load_scene(name))
-        except ValueError as exc:
+        except BadInput as exc:
             text = f"(broken: {exc})"
         print(f"{name:<{width}}  {text}")
     return 0

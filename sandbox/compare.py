@@ -18,6 +18,7 @@ from dataclasses import dataclass, replace
 from pathlib import Path
 
 import numpy as np
+from .errors import BadInput
 
 SCALINGS = ("none", "crack_band")
 LABEL = {"none": "fixed strength", "crack_band": "crack band"}
@@ -224,7 +225,7 @@ def compare(scene: str, elements=(64, 256, 1024, 4096, 16384), scalings=SCALINGS
     law_m = next((b.debris.m for b in probe.bodies if b.fracture is not None and b.debris is not None), 0.8)
     for s in scalings:
         if s not in SCALINGS:
-            raise ValueError(f"scaling must be among {', '.join(SCALINGS)}, got {s!r}")
+            raise BadInput(f"scaling must be among {', '.join(SCALINGS)}, got {s!r}")
     out = Path(out) if out is not None else Path("recordings") / f"{name}_compare"
     out.mkdir(parents=True, exist_ok=True)
     jobs = jobs or os.cpu_count() or 1

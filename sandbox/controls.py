@@ -13,6 +13,7 @@ import numpy as np
 from .render.camera import View
 from .render.draw import COLOR_MODES
 from .scene import LADDER
+from .errors import BadInput
 
 BALL_SPEEDS = (1.0, 200.0)      # [m/s] range of the shot speed
 BALL_RADII = (0.005, 2.0)       # [m] range of the shot radius
@@ -60,7 +61,7 @@ class OrbitCamera:
         offset = np.asarray(eye, dtype=np.float64) - target
         distance = float(np.linalg.norm(offset))
         if distance <= 0:
-            raise ValueError("the camera's eye and target must differ")
+            raise BadInput("the camera's eye and target must differ")
         yaw = math.atan2(offset[1], offset[0])
         pitch = max(-PITCH_LIMIT, min(PITCH_LIMIT, math.asin(offset[2] / distance)))
         cam = cls(target.copy(), distance, yaw, pitch, float(fov))

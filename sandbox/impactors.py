@@ -7,6 +7,7 @@ import numpy as np
 
 from .fem import contact as C
 from .shapes import Box, Sphere
+from .errors import BadInput
 
 PATH_SLOTS = 256    # kinematic positions uploaded per launch (the serial chunk)
 
@@ -54,7 +55,7 @@ class ImpactorSet:
         import taichi as ti
 
         if not isinstance(spare, int) or not 0 <= spare <= 1024:
-            raise ValueError(f"spare must be an integer in [0, 1024], got {spare!r}")
+            raise BadInput(f"spare must be an integer in [0, 1024], got {spare!r}")
         self.specs = []
         self.count = 0
         self.fp = fp
@@ -109,11 +110,11 @@ class ImpactorSet:
         from .scene import Impactor
 
         if not isinstance(spec, Impactor):
-            raise ValueError(f"spawn takes a sandbox Impactor, got {spec!r}")
+            raise BadInput(f"spawn takes a sandbox Impactor, got {spec!r}")
         if spec.kinematic:
-            raise ValueError("only dynamic impactors can be spawned (kinematic paths are uploaded per chunk)")
+            raise BadInput("only dynamic impactors can be spawned (kinematic paths are uploaded per chunk)")
         if self.capacity == self.fixed:
-            raise ValueError("this impactor set has no spare rows: build the Simulation with spare_impactors > 0")
+            raise BadInput("this impactor set has no spare rows: build the Simulation with spare_impactors > 0")
         if self.count < self.capacity:
             k = self.count
             self.count += 1
@@ -140,7 +141,7 @@ class ImpactorSet:
     def state(self) -> dict[str, np.ndarray]:
         t = self.table.to_numpy().astype(np.float64)[: self.count]
         return {"pos": t[:, C.POS:C.POS + 3], "quat": t[:, C.QUAT:C.QUAT + 4], "vel": t[:, C.VEL:C.VEL + 3],
-                "omega": t[:, C.OMEGA:C.OMEGA + 3]}
+                "omega": t[:, C.OMEGA:C.OMEGA + 3], "size": t[:, C.SIZE:C.SIZE + 3]}
 
     def max_speed(self) -> float:
         """Fastest speed of any point of any impactor [m/s] (|v| + |omega| x its bounding radius)."""
@@ -160,7 +161,7 @@ class ImpactorSet:
         for k in range(self.count):
             if self.specs[k].kinematic:
                 continue
-            R = _rotation(s["quat"][k])
+            R = quaternion_matrix(s["quat"][k])
             I = R @ np.diag(self.inertia[k]) @ R.T
             w, v, c = s["omega"][k], s["vel"][k], s["pos"][k]
             kinetic += 0.5 * self.mass[k] * v @ v + 0.5 * w @ I @ w
@@ -172,70 +173,10 @@ class ImpactorSet:
     def sphere_radius(self) -> np.ndarray:
         return np.array([s.shape.radius if isinstance(s.shape, Sphere) else 0.0 for s in self.specs])
 
-    def triangles(self) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-        """World triangles (F, 3, 3), corner normals and colours of the non-sphere impactors."""
-        from .render.surface import srgb_to_linear
 
-        corners, normals, colors = [], [], []
-        s = self.state() if self.count else None
-        for k, spec in enumerate(self.specs):
-            if isinstance(spec.shape, Sphere):
-                continue
-            local, local_n = _box_mesh() if isinstance(spec.shape, Box) else _cylinder_mesh()
-            size = np.array(self.table.to_numpy()[k, C.SIZE:C.SIZE + 3], dtype=np.float64)
-            scale = size if isinstance(spec.shape, Box) else np.array([size[0], size[0], size[1]])
-            R = _rotation(s["quat"][k])
-            pts = (local * scale) @ R.T + s["pos"][k]
-            nrm = local_n / scale
-            nrm = nrm @ R.T
-            nrm /= np.linalg.norm(nrm, axis=-1, keepdims=True)
-            corners.append(pts)
-            normals.append(nrm)
-            colors.append(np.tile(srgb_to_linear(spec.material.color), (len(pts), 1)))
-        if not corners:
-            return np.zeros((0, 3, 3)), np.zeros((0, 3, 3)), np.zeros((0, 3))
-        return np.concatenate(corners), np.concatenate(normals), np.concatenate(colors)
-
-
-def _rotation(q) -> np.ndarray:
+def quaternion_matrix(q) -> np.ndarray:
+    """Rotation matrix of the unit quaternion q = (w, x, y, z)."""
     w, x, y, z = q
     return np.array([[1 - 2 * (y * y + z * z), 2 * (x * y - w * z), 2 * (x * z + w * y)],
                      [2 * (x * y + w * z), 1 - 2 * (x * x + z * z), 2 * (y * z - w * x)],
                      [2 * (x * z - w * y), 2 * (y * z + w * x), 1 - 2 * (x * x + y * y)]])
-
-
-def _box_mesh():
-    """Unit box [-1, 1]^3: 12 triangles with flat normals."""
-    tris, normals = [], []
-    for axis in range(3):
-        for sign in (-1.0, 1.0):
-            u, v = [a for a in range(3) if a != axis]
-            quad = []
-            for a, b in ((-1, -1), (1, -1), (1, 1), (-1, 1)):
-                p = np.zeros(3)
-                p[axis], p[u], p[v] = sign, a, b
-                quad.append(p)
-            n = np.zeros(3)
-            n[axis] = sign
-            for tri in ((0, 1, 2), (0, 2, 3)):
-                tris.append([quad[i] for i in tri])
-                normals.append([n, n, n])
-    return np.array(tris), np.array(normals)
-
-
-def _cylinder_mesh(segments: int = 32):
-    """Unit cylinder (radius 1, z in [-1, 1]): sides with smooth normals, flat caps."""
-    t = np.linspace(0, 2 * np.pi, segments + 1)
-    ring = np.stack([np.cos(t), np.sin(t), np.zeros_like(t)], axis=1)
-    tris, normals = [], []
-    for i in range(segments):
-        a, b = ring[i], ring[i + 1]
-        lo_a, lo_b, hi_a, hi_b = a - [0, 0, 1], b - [0, 0, 1], a + [0, 0, 1], b + [0, 0, 1]
-        tris += [[lo_a, lo_b, hi_b], [lo_a, hi_b, hi_a]]
-        normals += [[a, b, b], [a, b, a]]
-        for z in (-1.0, 1.0):
-            c = np.array([0, 0, z])
-            tri = [c, a + c, b + c] if z > 0 else [c, b + c, a + c]
-            tris.append(tri)
-            normals.append([[0, 0, z]] * 3)
-    return np.array(tris, dtype=float), np.array(normals, dtype=float)

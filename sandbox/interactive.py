@@ -15,6 +15,7 @@ import numpy as np
 
 from .controls import HELP, Controls, OrbitCamera, launch_velocity, ray_hit
 from .windows import GuiWindow, NoDisplay
+from .errors import BadInput
 
 PLAY_ELEMENTS = 1024      # default resolution: the largest that plays at 20 fps or more here (sandbox bench)
 SHOTS = 32                # balls alive at once; the oldest is reused after that
@@ -59,9 +60,9 @@ class Player:
         from .scenes import load_scene
 
         if frames is not None and (not isinstance(frames, int) or frames < 1):
-            raise ValueError(f"frames must be an integer >= 1, got {frames!r}")
+            raise BadInput(f"frames must be an integer >= 1, got {frames!r}")
         if not (isinstance(fps, int) and 1 <= fps <= 240):
-            raise ValueError(f"fps must be an integer in [1, 240], got {fps!r}")
+            raise BadInput(f"fps must be an integer in [1, 240], got {fps!r}")
         self.module = load_scene(scene)
         self.elements = elements or min(getattr(self.module, "DEFAULT_ELEMENTS", PLAY_ELEMENTS), PLAY_ELEMENTS)
         self.size, self.arch, self.seed, self.fps = tuple(size), arch, seed, fps
@@ -183,7 +184,7 @@ class Player:
     def _simulate(self, period: float) -> float:
         """Advance by the substeps that fit this frame's budget, at most real time; returns the wall
         seconds spent."""
-        from .simulation import SimulationUnstable
+        from .errors import SimulationUnstable
 
         sim = self.sim
         budget = self._share * max(MIN_SIMULATE_S, period - (self._other_cost or period))
@@ -231,7 +232,7 @@ class Player:
         recent = [(t, s) for t, s in self._history if now - t <= 1.0]
         fps = len(recent) / max(now - recent[0][0], 1e-9) if len(recent) > 1 else 0.0
         ratio = sum(s for _, s in recent[1:]) / max(now - recent[0][0], 1e-9) if len(recent) > 1 else 0.0
-        state = "PAUSED (space)" if c.paused else ("FAILED (r resets)" if self._failed else _speed(ratio))
+        state = "PAUSED (space)" if c.paused else ("FAILED (r resets)" if self._failed else speed_text(ratio))
         lines = [f"{self.scene.name}   {sim.model.tet_count} tets   [{c.color}]",
                  f"t = {sim.time:6.3f} s   {state}",
                  f"fragments {len(np.unique(sim.fracture.labels))}   debris {sim.particles.count}",
@@ -336,7 +337,7 @@ class Player:
         self.echo(f"sandbox play: {text}")
 
 
-def _speed(ratio: float) -> str:
+def speed_text(ratio: float) -> str:
     """Simulated over wall time, readable at any slowdown."""
     if ratio <= 0:
         return "starting"
@@ -353,20 +354,3 @@ def _ball_radius(sim) -> float:
     spacing = float(np.median(np.linalg.norm(rest[tets[:, 0]] - rest[tets[:, 1]], axis=1))) if len(tets) else 0.0
     r = max(0.05 * extent, spacing)
     return float(f"{r:.2g}")
-
-
-def play_command(args) -> int:
-    """`sandbox play`: refuse without a display (exit 2), else play and print the session's figures."""
-    from .cli import BadInput
-
-    try:
-        player = Player(args.scene, elements=args.elements, size=args.size, arch=args.arch, seed=args.seed,
-                        frames=args.frames, fps=args.fps)
-        s = player.run()          # opens the window first; a scene whose build fails raises before a frame
-    except (ValueError, NoDisplay) as exc:
-        raise BadInput(str(exc)) from None
-    print(f"played {s['frames']} frames in {s['wall_s']:.1f} s ({s['fps']:.1f} fps) at {s['elements']} tets; "
-          f"simulated {s['simulated_s']:.3f} s ({_speed(s['sim_wall_ratio'])}), {s['shots']} shots")
-    for path in player.saved:
-        print(f"saved:   {path}")
-    return 0

@@ -8,12 +8,15 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass
 
+import numpy as np
+from .errors import BadInput
+
 Color = tuple[float, float, float]
 
 
 def _check_color(name: str, value) -> None:
     if len(value) != 3 or not all(0.0 <= float(c) <= 1.0 for c in value):
-        raise ValueError(f"{name} must be three floats in [0, 1], got {value!r}")
+        raise BadInput(f"{name} must be three floats in [0, 1], got {value!r}")
 
 
 @dataclass(frozen=True, kw_only=True)
@@ -49,26 +52,26 @@ class Material:
     def __post_init__(self):
         def positive(field: str, value) -> None:
             if not (isinstance(value, (int, float)) and value > 0 and not math.isnan(value)):
-                raise ValueError(f"{field} must be > 0, got {value!r}")
+                raise BadInput(f"{field} must be > 0, got {value!r}")
 
         positive("E", self.E)
         if not math.isfinite(self.E):
-            raise ValueError(f"E must be finite, got {self.E!r}")
+            raise BadInput(f"E must be finite, got {self.E!r}")
         if not (isinstance(self.nu, (int, float)) and -1.0 < self.nu < 0.5):
-            raise ValueError(f"nu must be in (-1, 0.5), got {self.nu!r}")
+            raise BadInput(f"nu must be in (-1, 0.5), got {self.nu!r}")
         positive("density", self.density)
         if not math.isfinite(self.density):
-            raise ValueError(f"density must be finite, got {self.density!r}")
+            raise BadInput(f"density must be finite, got {self.density!r}")
         positive("tensile_strength", self.tensile_strength)
         positive("compressive_strength", self.compressive_strength)
         if self.fracture_energy is not None:
             positive("fracture_energy", self.fracture_energy)
         if not (isinstance(self.damping, (int, float)) and 0.0 <= self.damping < 1.0):
-            raise ValueError(f"damping must be in [0, 1) s, got {self.damping!r}")
+            raise BadInput(f"damping must be in [0, 1) s, got {self.damping!r}")
         if not (isinstance(self.restitution, (int, float)) and 0.0 <= self.restitution <= 1.0):
-            raise ValueError(f"restitution must be in [0, 1], got {self.restitution!r}")
+            raise BadInput(f"restitution must be in [0, 1], got {self.restitution!r}")
         if not (isinstance(self.friction, (int, float)) and 0.0 <= self.friction <= 10.0):
-            raise ValueError(f"friction must be in [0, 10], got {self.friction!r}")
+            raise BadInput(f"friction must be in [0, 10], got {self.friction!r}")
         _check_color("color", self.color)
         _check_color("interior_color", self.interior_color)
 
@@ -150,3 +153,9 @@ JELLY = Material(
 )
 
 PRESETS = {m.name: m for m in (CONCRETE, GLASS, GRANITE, CERAMIC, ICE, STEEL, RUBBER, JELLY)}
+
+
+def srgb_to_linear(c) -> np.ndarray:
+    """sRGB colour components in [0, 1] to linear light (IEC 61966-2-1): what shading and debris tints use."""
+    c = np.asarray(c, dtype=np.float64)
+    return np.where(c <= 0.04045, c / 12.92, ((c + 0.055) / 1.055) ** 2.4)

@@ -12,7 +12,9 @@ from pathlib import Path
 
 import numpy as np
 
-from .simulation import Simulation, SimulationUnstable
+from .errors import SimulationUnstable
+from .simulation import Simulation
+from .errors import BadInput
 
 
 @dataclass
@@ -113,9 +115,9 @@ def run(scene, *, video=None, metrics=None, size=(1280, 720), fps: int = 30, sec
 
     seconds = scene.duration if seconds is None else seconds
     if not (isinstance(seconds, (int, float)) and 0 < seconds <= 3600):
-        raise ValueError(f"seconds must be in (0, 3600], got {seconds!r}")
+        raise BadInput(f"seconds must be in (0, 3600], got {seconds!r}")
     if not (isinstance(fps, int) and 1 <= fps <= 240):
-        raise ValueError(f"fps must be an integer in [1, 240], got {fps!r}")
+        raise BadInput(f"fps must be an integer in [1, 240], got {fps!r}")
     width, height = size
     wall_start = time.perf_counter()
     sim = simulation or Simulation(scene, arch=arch)
@@ -134,7 +136,7 @@ def run(scene, *, video=None, metrics=None, size=(1280, 720), fps: int = 30, sec
 
     if still is not None:
         if not (isinstance(still, (int, float)) and 0 <= still <= 3600):
-            raise ValueError(f"still must be a time in [0, 3600] s, got {still!r}")
+            raise BadInput(f"still must be a time in [0, 3600] s, got {still!r}")
         path = Path(still_path(video, scene))
         status = "ok"
         try:
@@ -250,56 +252,3 @@ def _write_json(path, data: dict) -> None:
         return o
 
     path.write_text(json.dumps(clean(data), indent=2))
-
-
-def render_command(args) -> int:
-    """`sandbox render`: load the scene, run it, print where the outputs went."""
-    from .cli import BadInput
-    from .scene import SceneParams
-    from .scenes import build_scene, load_scene
-
-    try:
-        module = load_scene(args.scene)
-    except ValueError as exc:
-        raise BadInput(str(exc)) from None
-    elements = args.elements or getattr(module, "DEFAULT_ELEMENTS", 4096)
-    try:
-        params = SceneParams(elements=elements, seed=args.seed)
-    except ValueError as exc:
-        raise BadInput(f"scene {args.scene}: {exc}") from None
-    try:
-        scene = build_scene(module, params)
-    except ValueError as exc:
-        raise BadInput(str(exc)) from None
-    out = Path(args.out) if args.out else Path("recordings") / f"{scene.name}.mp4"
-    if out.suffix.lower() != ".mp4" and args.still is None:
-        raise BadInput(f"--out must end in .mp4, got {str(out)!r}")
-    if args.still is not None and args.still < 0:
-        raise BadInput(f"--still must be a time >= 0 s, got {args.still}")
-    metrics_path = out.with_suffix(".json")
-    try:
-        result = run(scene, video=out, metrics=metrics_path, size=args.size, fps=args.fps, seconds=args.seconds,
-                     arch=args.arch, progress=True, color=args.color, frames_dir=args.frames, still=args.still,
-                     hud=not args.no_hud)
-    except ValueError as exc:
-        raise BadInput(str(exc)) from None
-    if result.still is not None:
-        print(f"still:   {result.still}")
-    else:
-        print(f"video:   {result.video}  ({result.frames} frames, {result.metrics.get('video_codec')})")
-    print(f"metrics: {result.metrics_path}")
-    if result.status != "ok":
-        print(f"status:  {result.status}", file=sys.stderr)
-        return 1
-    if args.check:
-        check = getattr(module, "check", None)
-        if check is None:
-            print(f"scene {args.scene} defines no check(result)", file=sys.stderr)
-            return 1
-        try:
-            check(result)
-        except AssertionError as exc:
-            print(f"check failed: {exc}", file=sys.stderr)
-            return 1
-        print("check:   passed")
-    return 0

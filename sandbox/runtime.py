@@ -7,6 +7,7 @@ array made before is invalidated, so do that only between Simulations).
 from __future__ import annotations
 
 from dataclasses import dataclass
+from .errors import BadInput
 
 ARCHES = ("cpu", "cuda", "vulkan", "auto")
 PRECISIONS = ("f32", "f64")
@@ -30,9 +31,9 @@ def ensure(arch: str = "cpu", precision: str | None = None) -> Runtime:
     """Start (or reuse) the Taichi runtime. `precision` defaults to f64 on the CPU, f32 on a GPU."""
     global _current
     if arch not in ARCHES:
-        raise ValueError(f"arch must be one of {', '.join(ARCHES)}, got {arch!r}")
+        raise BadInput(f"arch must be one of {', '.join(ARCHES)}, got {arch!r}")
     if precision is not None and precision not in PRECISIONS:
-        raise ValueError(f"precision must be one of {', '.join(PRECISIONS)}, got {precision!r}")
+        raise BadInput(f"precision must be one of {', '.join(PRECISIONS)}, got {precision!r}")
     if _current is not None and _current.arch == arch and precision in (None, _current.precision):
         return _current
     import taichi as ti

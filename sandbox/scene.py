@@ -12,6 +12,7 @@ from .fracture import Fracture
 from .materials import Material
 from .mesh.tetmesh import TetMesh
 from .shapes import Box, Cylinder, MeshFile, Sphere, TetFile, _vec3
+from .errors import BadInput
 
 SHAPES = (Box, Sphere, Cylinder, MeshFile, TetFile, TetMesh)
 LADDER = (64, 256, 1024, 4096, 16384)
@@ -26,9 +27,9 @@ class SceneParams:
 
     def __post_init__(self):
         if not isinstance(self.elements, int) or not 5 <= self.elements <= 2_000_000:
-            raise ValueError(f"elements must be an integer in [5, 2000000], got {self.elements!r}")
+            raise BadInput(f"elements must be an integer in [5, 2000000], got {self.elements!r}")
         if not isinstance(self.seed, int) or self.seed < 0:
-            raise ValueError(f"seed must be an integer >= 0, got {self.seed!r}")
+            raise BadInput(f"seed must be an integer >= 0, got {self.seed!r}")
 
 
 @dataclass(frozen=True, kw_only=True)
@@ -51,31 +52,31 @@ class Body:
 
     def __post_init__(self):
         if not isinstance(self.shape, SHAPES):
-            raise ValueError(f"shape must be one of {', '.join(s.__name__ for s in SHAPES)}, got {self.shape!r}")
+            raise BadInput(f"shape must be one of {', '.join(s.__name__ for s in SHAPES)}, got {self.shape!r}")
         if not isinstance(self.material, Material):
-            raise ValueError(f"material must be a sandbox Material, got {self.material!r}")
+            raise BadInput(f"material must be a sandbox Material, got {self.material!r}")
         if self.elements is None and not isinstance(self.shape, (TetFile, TetMesh)):
-            raise ValueError(f"elements is required for a {type(self.shape).__name__}")
+            raise BadInput(f"elements is required for a {type(self.shape).__name__}")
         if self.elements is not None and (not isinstance(self.elements, (int, np.integer))
                                           or not 5 <= self.elements <= 2_000_000):
-            raise ValueError(f"elements must be an integer in [5, 2000000], got {self.elements!r}")
+            raise BadInput(f"elements must be an integer in [5, 2000000], got {self.elements!r}")
         if self.fracture is not None and not isinstance(self.fracture, Fracture):
-            raise ValueError(f"fracture must be a sandbox.Fracture or None, got {self.fracture!r}")
+            raise BadInput(f"fracture must be a sandbox.Fracture or None, got {self.fracture!r}")
         if self.debris is not None and not isinstance(self.debris, Debris):
-            raise ValueError(f"debris must be a sandbox.Debris or None, got {self.debris!r}")
+            raise BadInput(f"debris must be a sandbox.Debris or None, got {self.debris!r}")
         if self.pinned is not None and not callable(self.pinned):
-            raise ValueError(f"pinned must be a function of rest positions (N, 3) -> bool (N,), got {self.pinned!r}")
+            raise BadInput(f"pinned must be a function of rest positions (N, 3) -> bool (N,), got {self.pinned!r}")
         object.__setattr__(self, "velocity", _vec3("velocity", self.velocity))
         object.__setattr__(self, "angular_velocity", _vec3("angular_velocity", self.angular_velocity))
         if self.support_motion is not None:
             if not callable(self.support_motion):
-                raise ValueError(f"support_motion must be a function t -> (dx, dy, dz), got {self.support_motion!r}")
+                raise BadInput(f"support_motion must be a function t -> (dx, dy, dz), got {self.support_motion!r}")
             if self.pinned is None:
-                raise ValueError("support_motion moves the pinned vertices: give the body a pinned predicate too")
+                raise BadInput("support_motion moves the pinned vertices: give the body a pinned predicate too")
             try:
                 _vec3("support_motion(0)", self.support_motion(0.0))
             except Exception as exc:
-                raise ValueError(f"support_motion(0.0) must return three finite numbers [m]: {exc}") from None
+                raise BadInput(f"support_motion(0.0) must return three finite numbers [m]: {exc}") from None
 
     def pinned_mask(self, rest_pos: np.ndarray) -> np.ndarray:
         """Evaluate the `pinned` predicate on the rest positions: a boolean (N,) mask."""
@@ -83,7 +84,7 @@ class Body:
             return np.zeros(len(rest_pos), dtype=bool)
         mask = np.asarray(self.pinned(rest_pos.copy()))
         if mask.shape != (len(rest_pos),) or mask.dtype != bool:
-            raise ValueError(f"pinned of body {self.name or '?'} must return a boolean array of shape "
+            raise BadInput(f"pinned of body {self.name or '?'} must return a boolean array of shape "
                              f"({len(rest_pos)},), got {mask.dtype} {mask.shape}")
         return mask
 
@@ -116,23 +117,23 @@ class Impactor:
 
     def __post_init__(self):
         if not isinstance(self.shape, (Sphere, Box, Cylinder)):
-            raise ValueError(f"impactor shape must be a Sphere, Box or Cylinder, got {self.shape!r}")
+            raise BadInput(f"impactor shape must be a Sphere, Box or Cylinder, got {self.shape!r}")
         if not isinstance(self.material, Material):
-            raise ValueError(f"impactor material must be a sandbox Material, got {self.material!r}")
+            raise BadInput(f"impactor material must be a sandbox Material, got {self.material!r}")
         if self.position is not None:
             object.__setattr__(self, "position", _vec3("position", self.position))
         object.__setattr__(self, "velocity", _vec3("velocity", self.velocity))
         object.__setattr__(self, "angular_velocity", _vec3("angular_velocity", self.angular_velocity))
         if self.kinematic and not callable(self.path):
-            raise ValueError("a kinematic impactor needs path=lambda t: (x, y, z)")
+            raise BadInput("a kinematic impactor needs path=lambda t: (x, y, z)")
         if self.path is not None and not self.kinematic:
-            raise ValueError("path is only for kinematic=True impactors")
+            raise BadInput("path is only for kinematic=True impactors")
         if self.pivot is not None:
             if self.kinematic:
-                raise ValueError("pivot is only for dynamic impactors")
+                raise BadInput("pivot is only for dynamic impactors")
             object.__setattr__(self, "pivot", _vec3("pivot", self.pivot))
             if np.allclose(self.pivot, self.start):
-                raise ValueError("pivot must differ from the impactor's position (the rod needs a length)")
+                raise BadInput("pivot must differ from the impactor's position (the rod needs a length)")
 
     @property
     def start(self) -> tuple[float, float, float]:
@@ -151,11 +152,11 @@ class Ground:
 
     def __post_init__(self):
         if not math.isfinite(self.height):
-            raise ValueError(f"ground height must be finite [m], got {self.height!r}")
+            raise BadInput(f"ground height must be finite [m], got {self.height!r}")
         if not (0.0 <= self.friction <= 10.0):
-            raise ValueError(f"ground friction must be in [0, 10], got {self.friction!r}")
+            raise BadInput(f"ground friction must be in [0, 10], got {self.friction!r}")
         if not (0.0 <= self.restitution <= 1.0):
-            raise ValueError(f"ground restitution must be in [0, 1], got {self.restitution!r}")
+            raise BadInput(f"ground restitution must be in [0, 1], got {self.restitution!r}")
 
 
 @dataclass(frozen=True, kw_only=True)
@@ -171,9 +172,9 @@ class Camera:
         for name in ("eye", "target", "up"):
             object.__setattr__(self, name, _vec3(name, getattr(self, name)))
         if not (1.0 <= self.fov <= 170.0):
-            raise ValueError(f"fov must be in [1, 170] degrees, got {self.fov!r}")
+            raise BadInput(f"fov must be in [1, 170] degrees, got {self.fov!r}")
         if np.allclose(self.eye, self.target):
-            raise ValueError("camera eye and target must differ")
+            raise BadInput("camera eye and target must differ")
 
 
 @dataclass
@@ -204,16 +205,16 @@ class Scene:
 
     def __post_init__(self):
         if not isinstance(self.name, str) or not self.name:
-            raise ValueError(f"name must be a non-empty string, got {self.name!r}")
+            raise BadInput(f"name must be a non-empty string, got {self.name!r}")
         if not (isinstance(self.duration, (int, float)) and 0 < self.duration <= 3600):
-            raise ValueError(f"duration must be in (0, 3600] s, got {self.duration!r}")
+            raise BadInput(f"duration must be in (0, 3600] s, got {self.duration!r}")
         self.gravity = _vec3("gravity", self.gravity)
         if not isinstance(self.seed, (int, np.integer)) or self.seed < 0:
-            raise ValueError(f"seed must be an integer >= 0, got {self.seed!r}")
+            raise BadInput(f"seed must be an integer >= 0, got {self.seed!r}")
         if not (isinstance(self.particle_budget, int) and 0 <= self.particle_budget <= 50_000_000):
-            raise ValueError(f"particle_budget must be an integer in [0, 50000000], got {self.particle_budget!r}")
+            raise BadInput(f"particle_budget must be an integer in [0, 50000000], got {self.particle_budget!r}")
         if self.gravity_mode not in ("all", "detached"):
-            raise ValueError(f"gravity_mode must be 'all' or 'detached', got {self.gravity_mode!r}")
+            raise BadInput(f"gravity_mode must be 'all' or 'detached', got {self.gravity_mode!r}")
 
     def add_body(self, shape, *, material: Material, elements: int | None, pinned=None,
                  velocity=(0.0, 0.0, 0.0), angular_velocity=(0.0, 0.0, 0.0), name: str | None = None,

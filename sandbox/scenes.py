@@ -1,62 +1,80 @@
-"""Finding and loading scene scripts: a path to a .py file, or a name under the scenes/ folder."""
+"""Finding and loading scene scripts: a path to a .py file, or the name of a scene shipped with sandbox.
+
+The repository's scenes/ folder is installed as the package `sandbox.scene_scripts` (see pyproject.toml),
+so a wheel or a non-editable install lists and renders the same scenes as a source checkout.
+"""
 from __future__ import annotations
 
 import importlib.util
 from pathlib import Path
 from types import ModuleType
 
+from .errors import BadInput, SceneError
+
 DEFAULT_SCENE = "wall_impact"
+PACKAGE = "sandbox.scene_scripts"
 
 
 def scenes_dir() -> Path:
-    """The scenes/ folder beside the package (a source checkout or an editable install)."""
+    """The folder of the shipped scene scripts: the installed package, else scenes/ beside the package."""
+    try:
+        spec = importlib.util.find_spec(PACKAGE)
+    except ImportError:
+        spec = None
+    if spec is not None and spec.submodule_search_locations:
+        return Path(list(spec.submodule_search_locations)[0])
     return Path(__file__).resolve().parent.parent / "scenes"
 
 
 def scene_names() -> list[str]:
-    """Names of the scene scripts in scenes/, sorted."""
+    """Names of the shipped scene scripts, sorted."""
     folder = scenes_dir()
     return sorted(p.stem for p in folder.glob("*.py") if not p.stem.startswith("_")) if folder.is_dir() else []
 
 
 def resolve_scene(path_or_name) -> Path:
     p = Path(path_or_name)
-    if p.suffix == ".py" or p.is_file():
+    if p.suffix == ".py" or p.exists():
         if not p.is_file():
-            raise ValueError(f"scene file not found: {p}")
+            raise SceneError(f"scene file not found: {p}")
+        if p.suffix != ".py":
+            raise SceneError(f"scene {p}: not a Python file (a scene is a .py script defining build(params))")
         return p
     candidate = scenes_dir() / f"{path_or_name}.py"
     if not candidate.is_file():
         known = ", ".join(scene_names()) or "none"
-        raise ValueError(f"unknown scene {str(path_or_name)!r} (known: {known})")
+        raise SceneError(f"unknown scene {str(path_or_name)!r} (known: {known})")
     return candidate
 
 
 def load_scene(path_or_name) -> ModuleType:
-    """Import a scene script; it must define `build(params) -> Scene` (and may define `check(result)`)."""
+    """Import a scene script; it must define `build(params) -> Scene` (and may define `check(result)`).
+
+    A script that cannot be found or imported raises `SceneError` (the CLI's exit 2) naming the file."""
     path = resolve_scene(path_or_name)
     spec = importlib.util.spec_from_file_location(f"sandbox_scene_{path.stem}", path)
     module = importlib.util.module_from_spec(spec)
     try:
         spec.loader.exec_module(module)
     except Exception as exc:
-        raise ValueError(f"scene {path}: failed to import: {type(exc).__name__}: {exc}") from exc
+        raise SceneError(f"scene {path}: failed to import: {type(exc).__name__}: {exc}") from exc
     if not callable(getattr(module, "build", None)):
-        raise ValueError(f"scene {path}: defines no build(params) function")
+        raise SceneError(f"scene {path}: defines no build(params) function")
     return module
 
 
 def build_scene(module: ModuleType, params):
-    """Call the scene's build(params); any error it raises becomes a ValueError naming the file."""
+    """Call the scene's build(params). Invalid input it passes to sandbox (a `BadInput`) becomes a
+    `SceneError` naming the file; any other exception is a bug and propagates with its traceback."""
     from .scene import Scene
 
     path = getattr(module, "__file__", module.__name__)
     try:
         scene = module.build(params)
-    except Exception as exc:
-        raise ValueError(f"scene {path}: build failed: {type(exc).__name__}: {exc}") from exc
+    except BadInput as exc:
+        raise SceneError(f"scene {path}: {exc}") from exc
     if not isinstance(scene, Scene):
-        raise ValueError(f"scene {path}: build returned {type(scene).__name__}, not a Scene")
+        raise SceneError(f"scene {path}: build returned {type(scene).__name__}, not a Scene")
     return scene
 
 

@@ -9,6 +9,7 @@ from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
+from .errors import BadInput
 
 Vec3 = tuple[float, float, float]
 _AXES = {"x": (1.0, 0.0, 0.0), "y": (0.0, 1.0, 0.0), "z": (0.0, 0.0, 1.0)}
@@ -18,15 +19,15 @@ def _vec3(name: str, value) -> Vec3:
     try:
         v = tuple(float(c) for c in value)
     except TypeError:
-        raise ValueError(f"{name} must be three numbers, got {value!r}") from None
+        raise BadInput(f"{name} must be three numbers, got {value!r}") from None
     if len(v) != 3 or not all(math.isfinite(c) for c in v):
-        raise ValueError(f"{name} must be three finite numbers, got {value!r}")
+        raise BadInput(f"{name} must be three finite numbers, got {value!r}")
     return v
 
 
 def _positive(name: str, value) -> float:
     if not (isinstance(value, (int, float)) and math.isfinite(value) and value > 0):
-        raise ValueError(f"{name} must be a finite number > 0 [m], got {value!r}")
+        raise BadInput(f"{name} must be a finite number > 0 [m], got {value!r}")
     return float(value)
 
 
@@ -95,13 +96,13 @@ class Cylinder:
         object.__setattr__(self, "center", _vec3("Cylinder.center", self.center))
         if isinstance(self.axis, str):
             if self.axis not in _AXES:
-                raise ValueError(f"Cylinder.axis must be 'x', 'y', 'z' or a 3-vector, got {self.axis!r}")
+                raise BadInput(f"Cylinder.axis must be 'x', 'y', 'z' or a 3-vector, got {self.axis!r}")
             axis = _AXES[self.axis]
         else:
             axis = _vec3("Cylinder.axis", self.axis)
             n = math.sqrt(sum(c * c for c in axis))
             if n == 0:
-                raise ValueError("Cylinder.axis must be a non-zero vector, got (0, 0, 0)")
+                raise BadInput("Cylinder.axis must be a non-zero vector, got (0, 0, 0)")
             axis = tuple(c / n for c in axis)
         object.__setattr__(self, "axis", axis)
 
@@ -173,7 +174,7 @@ class MeshFile:
         if self.center is not None:
             object.__setattr__(self, "center", _vec3("MeshFile.center", self.center))
         if not self.path.is_file():
-            raise ValueError(f"MeshFile.path: no such file: {self.path}")
+            raise BadInput(f"MeshFile.path: no such file: {self.path}")
 
 
 @dataclass(frozen=True)
@@ -187,7 +188,7 @@ class TetFile:
         object.__setattr__(self, "path", Path(self.path))
         _positive("TetFile.scale", self.scale)
         if not self.path.is_file():
-            raise ValueError(f"TetFile.path: no such file: {self.path}")
+            raise BadInput(f"TetFile.path: no such file: {self.path}")
 
 
 Shape = Box | Sphere | Cylinder | MeshFile | TetFile

@@ -7,10 +7,7 @@ import numpy as np
 
 from . import runtime
 from .fem.model import Model
-
-
-class SimulationUnstable(RuntimeError):
-    """The explicit integration blew up; the message says when, where and what to try."""
+from .errors import BadInput, SimulationUnstable
 
 
 class Simulation:
@@ -33,7 +30,7 @@ class Simulation:
     def __init__(self, scene, arch: str = "cpu", *, cfl: float = 0.5, policy: str = "auto",
                  precision: str | None = None, spare_impactors: int = 0):
         if not (isinstance(cfl, (int, float)) and 0.0 < cfl <= 1.0):
-            raise ValueError(f"cfl must be in (0, 1], got {cfl!r}")
+            raise BadInput(f"cfl must be in (0, 1], got {cfl!r}")
         self.scene = scene
         self.runtime = runtime.ensure(arch, precision)
         from .fem.explicit import ExplicitStepper
@@ -74,7 +71,7 @@ class Simulation:
         and step when they fall due, in one step up to 5% longer than PARTICLE_DT rather than two halves.
         """
         if not (isinstance(seconds, (int, float)) and seconds >= 0 and math.isfinite(seconds)):
-            raise ValueError(f"seconds must be a finite number >= 0, got {seconds!r}")
+            raise BadInput(f"seconds must be a finite number >= 0, got {seconds!r}")
         if seconds == 0:
             return
         substeps = max(1, math.ceil(seconds / self.dt - 1e-9))

@@ -7,10 +7,12 @@ import numpy as np
 
 from .controls import Event
 
+from .errors import BadInput
+
 NO_DISPLAY = "no display: use `sandbox render`, or run under xvfb-run"
 
 
-class NoDisplay(RuntimeError):
+class NoDisplay(BadInput):
     """No X11 display to open a window on."""
 
 

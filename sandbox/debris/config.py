@@ -2,6 +2,7 @@
 from __future__ import annotations
 
 from dataclasses import dataclass
+from ..errors import BadInput
 
 
 @dataclass(frozen=True, kw_only=True)
@@ -25,14 +26,14 @@ class Debris:
 
     def __post_init__(self):
         if not (isinstance(self.m, (int, float)) and 0.0 < self.m <= 3.0):
-            raise ValueError(f"m must be in (0, 3], got {self.m!r}")
+            raise BadInput(f"m must be in (0, 3], got {self.m!r}")
         if not (isinstance(self.dust_ratio, (int, float)) and 0.0 < self.dust_ratio < 1.0):
-            raise ValueError(f"dust_ratio must be in (0, 1), got {self.dust_ratio!r}")
+            raise BadInput(f"dust_ratio must be in (0, 1), got {self.dust_ratio!r}")
         if not (isinstance(self.threshold, (int, float)) and self.threshold >= 1.0):
-            raise ValueError(f"threshold must be >= 1, got {self.threshold!r}")
+            raise BadInput(f"threshold must be >= 1, got {self.threshold!r}")
         if not (isinstance(self.max_per_element, int) and 1 <= self.max_per_element <= 4096):
-            raise ValueError(f"max_per_element must be an integer in [1, 4096], got {self.max_per_element!r}")
+            raise BadInput(f"max_per_element must be an integer in [1, 4096], got {self.max_per_element!r}")
         if not (isinstance(self.min_fragment_tets, int) and 0 <= self.min_fragment_tets <= 1000):
-            raise ValueError(f"min_fragment_tets must be an integer in [0, 1000], got {self.min_fragment_tets!r}")
+            raise BadInput(f"min_fragment_tets must be an integer in [0, 1000], got {self.min_fragment_tets!r}")
         if not (isinstance(self.spread, (int, float)) and 0.0 <= self.spread <= 1.0):
-            raise ValueError(f"spread must be in [0, 1], got {self.spread!r}")
+            raise BadInput(f"spread must be in [0, 1], got {self.spread!r}")

@@ -7,6 +7,7 @@ import warnings
 import numpy as np
 
 from ..fem.state import read_rows
+from ..errors import BadInput
 
 PARTICLE_DT = 1e-3      # s; particles have no stiffness limit, contacts are projected
 RESTITUTION = 0.3       # between particles, and against bodies
@@ -58,7 +59,7 @@ class ParticleSystem:
         if n == 0:
             return
         if n > self.room():
-            raise ValueError("particle budget exceeded")  # callers check room() first
+            raise BadInput("particle budget exceeded")  # callers check room() first
         arrays = []
         for data, dtype in ((pos, ti.math.vec3), (vel, ti.math.vec3), (radius, None), (mass, None)):
             a = ti.ndarray(dtype or (ti.f64 if self.fp is np.float64 else ti.f32), n)

@@ -10,6 +10,7 @@ import numpy as np
 
 from . import body_contact, kernels
 from .state import DeviceArrays
+from ..errors import BadInput
 
 SERIAL_BELOW = 40000       # tets; below this one fused serial launch beats two parallel ones (sandbox bench)
 SERIAL_CHUNK = 256         # substeps per serial launch, so Ctrl-C is seen between launches
@@ -22,7 +23,7 @@ class ExplicitStepper:
     def __init__(self, arrays: DeviceArrays, *, gravity, ground, impactors, policy: str = "auto",
                  is_gpu: bool = False, check_every: int = 1, contact: bool = True):
         if policy not in POLICIES:
-            raise ValueError(f"policy must be one of {', '.join(POLICIES)}, got {policy!r}")
+            raise BadInput(f"policy must be one of {', '.join(POLICIES)}, got {policy!r}")
         if policy == "auto":
             policy = "serial" if (arrays.tet_count < SERIAL_BELOW and not is_gpu) else "parallel"
         self.policy = policy

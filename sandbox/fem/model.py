@@ -12,6 +12,7 @@ import numpy as np
 from ..fracture.criteria import Fracture, tet_strengths
 from ..mesh.generate import tetrahedralize
 from ..mesh.tetmesh import TET_FACES, TetMesh
+from ..errors import BadInput
 
 
 def lumped_mass(tets: np.ndarray, tet_mass: np.ndarray, vertex_count: int) -> np.ndarray:
@@ -94,7 +95,7 @@ class Model:
             v0 += mesh.vertex_count
             e0 += mesh.tet_count
         if not bodies:
-            raise ValueError(f"scene {scene.name!r} has no bodies: add one with scene.add_body(...)")
+            raise BadInput(f"scene {scene.name!r} has no bodies: add one with scene.add_body(...)")
         rest_pos = np.concatenate(positions)
         tets = np.concatenate(tets).astype(np.int32)
         tet_body = np.concatenate([np.full(b.tet_stop - b.tet_start, i, np.int32) for i, b in enumerate(bodies)])

@@ -5,6 +5,7 @@ import numpy as np
 import taichi as ti
 
 from ..impactors import PATH_SLOTS   # displacements uploaded per launch, like kinematic impactor paths
+from ..errors import BadInput
 
 
 class SupportMotion:
@@ -24,7 +25,7 @@ class SupportMotion:
             for s in range(min(n, PATH_SLOTS)):
                 d = np.asarray(motion(t0 + (s + 1) * dt), dtype=np.float64)
                 if d.shape != (3,) or not np.isfinite(d).all():
-                    raise ValueError(f"support_motion({t0 + (s + 1) * dt:.6g}) must return three finite numbers [m], "
+                    raise BadInput(f"support_motion({t0 + (s + 1) * dt:.6g}) must return three finite numbers [m], "
                                      f"got {d!r}")
                 self._host[s, k] = d
         self.path.from_numpy(self._host)

@@ -14,6 +14,7 @@ import math
 from dataclasses import dataclass
 
 import numpy as np
+from ..errors import BadInput
 
 
 class Criterion(enum.Enum):
@@ -51,15 +52,15 @@ class Fracture:
 
     def __post_init__(self):
         if not isinstance(self.criterion, Criterion):
-            raise ValueError(f"criterion must be a sandbox.Criterion, got {self.criterion!r}")
+            raise BadInput(f"criterion must be a sandbox.Criterion, got {self.criterion!r}")
         if not isinstance(self.scaling, StrengthScaling):
-            raise ValueError(f"scaling must be a sandbox.StrengthScaling, got {self.scaling!r}")
+            raise BadInput(f"scaling must be a sandbox.StrengthScaling, got {self.scaling!r}")
         if not (isinstance(self.direction_jitter, (int, float)) and 0.0 <= self.direction_jitter <= 90.0):
-            raise ValueError(f"direction_jitter must be in [0, 90] degrees, got {self.direction_jitter!r}")
+            raise BadInput(f"direction_jitter must be in [0, 90] degrees, got {self.direction_jitter!r}")
         if not (isinstance(self.strength_spread, (int, float)) and 0.0 <= self.strength_spread < 1.0):
-            raise ValueError(f"strength_spread must be in [0, 1), got {self.strength_spread!r}")
+            raise BadInput(f"strength_spread must be in [0, 1), got {self.strength_spread!r}")
         if not (isinstance(self.check_every, int) and 1 <= self.check_every <= 10_000):
-            raise ValueError(f"check_every must be an integer in [1, 10000], got {self.check_every!r}")
+            raise BadInput(f"check_every must be an integer in [1, 10000], got {self.check_every!r}")
 
 
 def element_size(volume: np.ndarray) -> np.ndarray:
@@ -70,7 +71,7 @@ def element_size(volume: np.ndarray) -> np.ndarray:
 def crack_band_strength(material, volume: np.ndarray) -> np.ndarray:
     """sigma_c(h) = sqrt(2 E G_f / h) [Pa] per tet."""
     if material.fracture_energy is None:
-        raise ValueError(f"StrengthScaling.CRACK_BAND needs the material's fracture_energy "
+        raise BadInput(f"StrengthScaling.CRACK_BAND needs the material's fracture_energy "
                          f"(material {material.name!r} has None)")
     return np.sqrt(2.0 * material.E * material.fracture_energy / element_size(volume))
 

@@ -11,6 +11,7 @@ import math
 import numpy as np
 
 from ..debris.convert import debris_from_tet
+from ..materials import srgb_to_linear
 from ..fem.model import lumped_mass
 from .criteria import Criterion
 from .islands import CrackCounter, fragment_labels
@@ -51,8 +52,6 @@ class Fracturing:
                               for b in bodies)
         self.debris = [b.debris if b.fracture is not None else None for b in bodies]
         self.crush = np.array([d.threshold if d is not None else np.inf for d in self.debris])[model.tet_body]
-        from ..render.surface import srgb_to_linear
-
         self.debris_color = srgb_to_linear(np.array([b.material.interior_color for b in bodies]))
         fp = arrays.fp
         cap, e = model.vertex_capacity, model.tet_count

@@ -15,6 +15,7 @@ import numpy as np
 
 from ..shapes import Box, Cylinder, MeshFile, Sphere, TetFile
 from .tetmesh import MeshError, TetMesh, boundary_faces, keep_largest_piece, tet_quality, tet_signed_volumes
+from ..errors import BadInput
 
 # Kuhn (Freudenthal) split of the unit cube: one tet per axis order, each a path 000 -> 111.
 _KUHN = []
@@ -42,9 +43,9 @@ def tetrahedralize(shape, elements: int | None) -> TetMesh:
 
         return read_tet_file(shape.path, scale=shape.scale)
     if elements is None:
-        raise ValueError(f"elements is required for {type(shape).__name__}")
+        raise BadInput(f"elements is required for {type(shape).__name__}")
     if not isinstance(elements, (int, np.integer)) or not 5 <= elements <= 2_000_000:
-        raise ValueError(f"elements must be an integer in [5, 2000000], got {elements!r}")
+        raise BadInput(f"elements must be an integer in [5, 2000000], got {elements!r}")
     if isinstance(shape, Box):
         return box_mesh(shape, int(elements))
     if isinstance(shape, (Sphere, Cylinder)):

@@ -5,12 +5,12 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from ..errors import MeshError  # noqa: F401  (raised here; part of the mesh API)
+
 # Faces of a positively oriented tet (a, b, c, d), each wound so that its normal points outward.
 TET_FACES = np.array([[0, 2, 1], [0, 1, 3], [0, 3, 2], [1, 2, 3]], dtype=np.int64)
 
 
-class MeshError(ValueError):
-    """A mesh that cannot be simulated: says what is wrong and where."""
 
 
 def tet_signed_volumes(vertices: np.ndarray, tets: np.ndarray) -> np.ndarray:

@@ -5,7 +5,10 @@ import numpy as np
 
 from .camera import View, default_camera
 from .renderer import Frame
-from .surface import Surface, heat, palette, srgb_to_linear, von_mises
+from ..errors import BadInput
+from ..materials import srgb_to_linear
+from .impactor_mesh import impactor_triangles
+from .surface import Surface, heat, palette, von_mises
 
 COLOR_MODES = ("material", "stress", "fragments")
 
@@ -15,7 +18,7 @@ class SceneDrawer:
 
     def __init__(self, sim, color: str = "material"):
         if color not in COLOR_MODES:
-            raise ValueError(f"color must be one of {', '.join(COLOR_MODES)}, got {color!r}")
+            raise BadInput(f"color must be one of {', '.join(COLOR_MODES)}, got {color!r}")
         self.sim = sim
         self.color = color
         self.surface = Surface(sim.model.tets)
@@ -57,7 +60,7 @@ class SceneDrawer:
         ball_color = [srgb_to_linear(spec.material.color) for spec, b in zip(im.specs, balls) if b]
         sphere_color = np.concatenate([particle_color.reshape(-1, 3), np.array(ball_color).reshape(-1, 3)])
         normals = s.corner_normals(corners)
-        imp_corners, imp_normals, imp_colors = im.triangles()
+        imp_corners, imp_normals, imp_colors = impactor_triangles(im)
         if len(imp_corners):
             corners = np.concatenate([corners, imp_corners])
             normals = np.concatenate([normals, imp_normals])

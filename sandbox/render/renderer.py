@@ -10,6 +10,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from .camera import View
+from ..errors import BadInput
 
 LIGHT_DIR = np.array([-0.45, -0.35, 1.0]) / np.linalg.norm([-0.45, -0.35, 1.0])   # towards the light
 
@@ -33,9 +34,9 @@ class Renderer:
         import taichi as ti
 
         if not (16 <= width <= 7680 and 16 <= height <= 4320):
-            raise ValueError(f"image size must be within 16x16 and 7680x4320, got {width}x{height}")
+            raise BadInput(f"image size must be within 16x16 and 7680x4320, got {width}x{height}")
         if supersample not in (1, 2, 3, 4):
-            raise ValueError(f"supersample must be 1, 2, 3 or 4, got {supersample!r}")
+            raise BadInput(f"supersample must be 1, 2, 3 or 4, got {supersample!r}")
         self.width, self.height, self.ss = width, height, supersample
         hs, ws = height * supersample, width * supersample
         self.depth = ti.ndarray(ti.i32, (hs, ws))

@@ -10,6 +10,7 @@ import math
 
 import numpy as np
 
+from ..materials import srgb_to_linear
 from ..mesh.tetmesh import boundary_with_owner, face_keys
 
 CREASE_DEGREES = 40.0
@@ -88,11 +89,6 @@ def heat(values: np.ndarray, lo: float, hi: float) -> np.ndarray:
     u = np.clip((values - lo) / max(hi - lo, 1e-30), 0.0, 1.0)
     srgb = colormaps["inferno"](0.08 + 0.9 * u)[:, :3]
     return srgb_to_linear(srgb)
-
-
-def srgb_to_linear(c: np.ndarray) -> np.ndarray:
-    c = np.asarray(c, dtype=np.float64)
-    return np.where(c <= 0.04045, c / 12.92, ((c + 0.055) / 1.055) ** 2.4)
 
 
 def palette(ids: np.ndarray) -> np.ndarray:

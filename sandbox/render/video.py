@@ -9,6 +9,7 @@ import warnings
 from pathlib import Path
 
 import numpy as np
+from ..errors import BadInput
 
 
 class VideoWriter:
@@ -47,7 +48,7 @@ class VideoWriter:
     def write(self, image: np.ndarray) -> None:
         """Append one (height, width, 3) uint8 RGB frame."""
         if image.shape != (self.height, self.width, 3) or image.dtype != np.uint8:
-            raise ValueError(f"frame must be ({self.height}, {self.width}, 3) uint8, got {image.shape} {image.dtype}")
+            raise BadInput(f"frame must be ({self.height}, {self.width}, 3) uint8, got {image.shape} {image.dtype}")
         if self._enc_size != (self.width, self.height):
             image = np.pad(image, ((0, self._enc_size[1] - self.height), (0, self._enc_size[0] - self.width), (0, 0)),
                            mode="edge")
