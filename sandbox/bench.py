@@ -39,7 +39,7 @@ def bench_fracture(elements: int = 16384, arch: str = "cpu", seconds: float = 1.
     wall, steps = _time_steps(sim, seconds)
     plain = 1e3 * wall / steps
     sim = Simulation(_wall_scene(elements), arch=arch)
-    sim.stepper.step(sim.dt, 50)
+    sim.stepper.step(sim.state, 50)
     sim.fracture.detect()
     ti.sync()
     start, n = time.perf_counter(), 0
@@ -52,7 +52,7 @@ def bench_fracture(elements: int = 16384, arch: str = "cpu", seconds: float = 1.
     # the kernels a pass needs (debris upload, energies); the second one is timed.
     for attempt in range(2):
         weak = Simulation(_wall_scene(elements), arch=arch)
-        weak.stepper.step(weak.dt, 50)
+        weak.stepper.step(weak.state, 50)
         weak.fracture.detect()
         severity, _ = weak.fracture.severities()
         weak.model.tet_strength[:] = np.quantile(severity[severity > 0], 0.9) * 2.9e6
@@ -70,13 +70,13 @@ def _time_steps(sim, seconds: float) -> tuple[float, int]:
     """Wall seconds and substeps of stepping `sim` for about `seconds` (fracture passes included)."""
     import taichi as ti
 
-    sim._step(sim.dt, 4)   # compile and warm up, the fracture detection kernel included
+    sim._step(4)   # compile and warm up, the fracture detection kernel included
     sim.fracture.detect()
-    sim.arrays.clear_flag()
+    sim.fracture.screen.clear()
     ti.sync()
     steps, start, batch = 0, time.perf_counter(), 8
     while time.perf_counter() - start < seconds:
-        steps += sim._step(sim.dt, batch)
+        steps += sim._step(batch)
         ti.sync()
         batch = min(batch * 2, 4096)
     return time.perf_counter() - start, steps
@@ -124,12 +124,13 @@ def bench_contact(elements: int = 16384, arch: str = "cpu", seconds: float = 1.0
     for contact in (False, True):
         sim = Simulation(_stack_scene(elements, contact), arch=arch)
         sim.advance(20 * sim.dt)        # settle into contact, list the pairs
-        c = sim.stepper.contact
+        c = sim.contact
         rebuilds = c.rebuilds
         wall, steps = _time_steps(sim, seconds)
         timing[contact] = 1e3 * wall / steps
     steps_per_rebuild = steps / max(c.rebuilds - rebuilds, 1)
-    x, v = sim.arrays.positions(), sim.arrays.velocities()
+    n_v = sim.topology.vertex_count
+    x, v = sim.state.positions(n_v), sim.state.velocities(n_v)
     ti.sync()
     start, n = time.perf_counter(), 0
     while time.perf_counter() - start < seconds / 4 or n < 3:

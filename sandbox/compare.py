@@ -41,13 +41,12 @@ class RunSpec:
 
 
 def with_scaling(scene, scaling: str):
-    """The scene with every breakable body's strength scaling set to `scaling`."""
+    """A copy of the scene with every breakable body's strength scaling set to `scaling`."""
     from .fracture.criteria import StrengthScaling
 
     mode = StrengthScaling(scaling)
-    scene.bodies = [replace(b, fracture=replace(b.fracture, scaling=mode)) if b.fracture is not None else b
-                    for b in scene.bodies]
-    return scene
+    return replace(scene, bodies=[replace(b, fracture=replace(b.fracture, scaling=mode)) if b.fracture is not None
+                                  else b for b in scene.bodies])
 
 
 def run_one(spec: RunSpec) -> dict:

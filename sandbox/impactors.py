@@ -9,7 +9,6 @@ from .fem import contact as C
 from .shapes import Box, Sphere
 from .errors import BadInput
 
-PATH_SLOTS = 256    # kinematic positions uploaded per launch (the serial chunk)
 
 
 def _quat_from_z(axis) -> np.ndarray:
@@ -51,14 +50,13 @@ class ImpactorSet:
     the kernels read the first `count` rows, so adding one needs no recompilation.
     """
 
-    def __init__(self, impactors, fp, spare: int = 0):
-        import taichi as ti
+    def __init__(self, impactors, spare: int = 0):
+        from .fem import arrays as A
 
         if not isinstance(spare, int) or not 0 <= spare <= 1024:
             raise BadInput(f"spare must be an integer in [0, 1024], got {spare!r}")
         self.specs = []
         self.count = 0
-        self.fp = fp
         self.capacity = max(len(impactors) + spare, 1)
         self.fixed = len(impactors)          # rows of the scene's own impactors; spawned ones follow
         self._next_recycled = self.fixed
@@ -69,14 +67,12 @@ class ImpactorSet:
             table[self.count] = self._row(spec, self.count)
             self.specs.append(spec)
             self.count += 1
-        real = ti.f64 if fp is np.float64 else ti.f32
-        self.table = ti.ndarray(real, (self.capacity, C.COLUMNS))
-        self.table.from_numpy(table.astype(fp))
-        self.impulse = ti.ndarray(real, (self.capacity, 6))
-        self.impulse.from_numpy(np.zeros((self.capacity, 6), dtype=fp))
-        self.path = ti.ndarray(ti.math.vec3, (PATH_SLOTS, self.capacity))
+        self.table = A.new(None, (self.capacity, C.COLUMNS))
+        A.upload(self.table, table)
+        self.impulse = A.new(None, (self.capacity, 6), fill=0.0)
+        self.path = A.new(A.vec3, (A.PATH_SLOTS, self.capacity), fill=0.0)
         self.kinematic = [k for k, s in enumerate(self.specs) if s.kinematic]
-        self._path_host = np.zeros((PATH_SLOTS, self.capacity, 3), dtype=fp)
+        self._path_host = np.zeros((A.PATH_SLOTS, self.capacity, 3))
 
     def _row(self, spec, k: int) -> np.ndarray:
         """The table row of `spec` at its start; records its mass and inertia as row k."""
@@ -123,20 +119,24 @@ class ImpactorSet:
             k = self._next_recycled
             self._next_recycled = self.fixed + (k + 1 - self.fixed) % (self.capacity - self.fixed)
             self.specs[k] = spec
-        table = self.table.to_numpy()
-        table[k] = self._row(spec, k).astype(self.fp)
-        self.table.from_numpy(table)
+        from .fem import arrays as A
+
+        table = A.read(self.table)
+        table[k] = self._row(spec, k)
+        A.upload(self.table, table)
         return k
 
     def prepare_path(self, t0: float, dt: float, n: int) -> None:
         """Positions of the kinematic impactors after each of the next n substeps."""
         if not self.kinematic:
             return
+        from .fem import arrays as A
+
         for k in self.kinematic:
             path = self.specs[k].path
-            for s in range(min(n, PATH_SLOTS)):
+            for s in range(min(n, A.PATH_SLOTS)):
                 self._path_host[s, k] = path(t0 + (s + 1) * dt)
-        self.path.from_numpy(self._path_host)
+        A.upload(self.path, self._path_host)
 
     def state(self) -> dict[str, np.ndarray]:
         t = self.table.to_numpy().astype(np.float64)[: self.count]

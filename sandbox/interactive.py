@@ -46,7 +46,7 @@ def warm_up(arch: str) -> None:
     sim = Simulation(scene, arch=arch, spare_impactors=1)
     sim.add_impactor(Impactor(shape=shapes.Sphere(radius=0.05), material=materials.STEEL,
                               position=(0.0, 0.0, 0.3), velocity=(0.0, 0.0, -5.0)))
-    sim.advance(0.004, sync_particles=False)
+    sim.advance(0.004)
     sim.advance(0.002)
     _warm.add(arch)
 
@@ -194,7 +194,7 @@ class Player:
             steps = min(steps, 16)      # the first call compiles: measure on a few substeps
         t0 = time.perf_counter()
         try:
-            sim.advance(steps * sim.dt, sync_particles=False)
+            sim.advance(steps * sim.dt)
         except SimulationUnstable as exc:
             self._failed = str(exc)
             print(f"sandbox: {exc}", file=sys.stderr)
@@ -278,14 +278,14 @@ class Player:
         origin, direction = c.camera.ray(pos, c.aspect)
         r = c.ball_radius
         corners = self._frame.corners if self._frame is not None else np.zeros((0, 3, 3))
-        ground = self.scene.ground
+        ground = self.sim.model.ground
         hit = ray_hit(origin, direction, corners, None if ground is None else ground.height)
         enter = max(1.5 * r, r / (0.25 * c.camera.view(c.aspect).tan_half_fov))
         if hit is not None:
             enter = min(enter, 0.5 * hit)
         start = origin + enter * direction
         if hit is not None and hit - enter > r:
-            velocity = launch_velocity(start, origin + hit * direction, c.ball_speed, self.scene.gravity)
+            velocity = launch_velocity(start, origin + hit * direction, c.ball_speed, self.sim.model.gravity)
         else:
             velocity = c.ball_speed * direction
         self.stats["shots"] += 1

@@ -31,91 +31,111 @@ class Simulation:
                  precision: str | None = None, spare_impactors: int = 0):
         if not (isinstance(cfl, (int, float)) and 0.0 < cfl <= 1.0):
             raise BadInput(f"cfl must be in (0, 1], got {cfl!r}")
-        self.scene = scene
+        self.scene = scene            # as given; after build the simulation reads only the model
         self.runtime = runtime.ensure(arch, precision)
+        from .debris.system import ParticleSystem
+        from .fem.body_contact import BodyContact
         from .fem.explicit import ExplicitStepper
-        from .fem.state import DeviceArrays
-        from .debris.system import PARTICLE_DT, ParticleSystem
+        from .fem.model import ModelArrays
+        from .fem.state import State
+        from .fem.supports import SupportMotion
+        from .fem.topology import Topology
         from .fracture.process import Fracturing
-
-        self.model = Model.build(scene)
-        self.arrays = DeviceArrays(self.model)
         from .impactors import ImpactorSet
 
-        self.impactors = ImpactorSet(scene.impactors, self.arrays.fp, spare=spare_impactors)
-        self.stepper = ExplicitStepper(self.arrays, gravity=scene.gravity, ground=scene.ground,
-                                       impactors=self.impactors, policy=policy, is_gpu=self.runtime.is_gpu,
-                                       check_every=self.model.check_every, contact=scene.body_contact)
-        self.particles = ParticleSystem(scene.particle_budget, self.arrays.fp)
-        self._particle_dt = PARTICLE_DT
-        self._particle_lag = 0.0      # simulated time the particles are behind the bodies [s]
-        self.fracture = Fracturing(self.model, self.arrays, scene, self.particles,
-                                   energy=lambda: self.stepper.stress_energy()[1], contact=self.stepper.contact)
+        model = self.model = Model.build(scene)
+        self.tets = ModelArrays(model)                 # static per-tet data on the device
+        self.topology = Topology(model)                # what fracture rewrites
+        self.state = State(model, model.stable_dt(cfl))
+        self.impactors = ImpactorSet(model.impactors, spare=spare_impactors)
+        self.supports = SupportMotion(model.support_motions)
+        self.contact = BodyContact(model.vertex_capacity, enabled=model.body_contact)
+        self.particles = ParticleSystem(model.particle_budget, model.tet_count)
+        self.fracture = Fracturing(model, self.tets, self.topology, self.state, self.particles,
+                                   stress_energy=self._readout, contact=self.contact)
+        self.stepper = ExplicitStepper(model, self.tets, self.topology, self.impactors, self.supports, self.contact,
+                                       self.fracture.screen, policy=policy, is_gpu=self.runtime.is_gpu)
         # Detection does ~10x a step's work per tet: parallel pays off on far smaller meshes.
-        self.fracture.serial = self.stepper.policy == "serial" and self.model.tet_count < 4000
-        if self.fracture.gravity_mode_active:
-            self.arrays.set_gravity_scale(self.fracture.gravity_scale)
-        self.dt = self.model.stable_dt(cfl)
-        self.time = 0.0
-        self.steps = 0
+        self.fracture.serial = self.stepper.policy == "serial" and model.tet_count < 4000
+        self.steps = 0                     # substeps taken, pseudo-time (settle) included
         self.interrupt_requested = False   # set by run()'s signal handler; honoured between chunks
-        self._speed_limit = max(1e3, 20.0 * float(self.model.tet_wave_speed.max()),
-                                20.0 * float(np.abs(self.model.vertex_vel0).max(initial=0.0)))
+        self._target = 0.0                 # the time advance() was last asked to reach [s]
+        self._cache_key, self._cache = None, None
+        self._speed_limit = max(1e3, 20.0 * float(model.tet_wave_speed.max()),
+                                20.0 * float(np.abs(model.vertex_vel0).max(initial=0.0)))
+
+    @property
+    def dt(self) -> float:
+        """The substep [s]: the stable step of the mesh times `cfl`. Fixed for a run, whatever the frame
+        rate, so the state at a given time does not depend on how often it is looked at."""
+        return self.state.dt
+
+    @dt.setter
+    def dt(self, value: float) -> None:
+        self.state.dt = value
+
+    @property
+    def time(self) -> float:
+        """Simulated time of the state [s]: a whole number of substeps."""
+        return self.state.time
+
+    @property
+    def particle_every(self) -> int:
+        """Body substeps per debris-particle step (particles step every ~PARTICLE_DT, on the same clock)."""
+        from .debris.system import PARTICLE_DT
+
+        return max(1, int(round(PARTICLE_DT / self.dt)))
 
     # ------------------------------------------------------------------------------------ stepping
-    def advance(self, seconds: float, *, sync_particles: bool = True) -> None:
-        """Advance the simulated time by `seconds`, in equal substeps no longer than `dt`.
+    def advance(self, seconds: float) -> None:
+        """Advance the simulated time by `seconds`: to the substep nearest to the time asked for so far.
 
-        The debris particles step every PARTICLE_DT; `sync_particles` brings them up to the bodies' time
-        at the end. Without it (the play window's short advances) they may stay up to PARTICLE_DT behind,
-        and step when they fall due, in one step up to 5% longer than PARTICLE_DT rather than two halves.
+        Substeps are always `dt` long, and the debris particles step every `particle_every` substeps
+        counted from the start, so the state after a given time is the same however it was reached.
         """
         if not (isinstance(seconds, (int, float)) and seconds >= 0 and math.isfinite(seconds)):
             raise BadInput(f"seconds must be a finite number >= 0, got {seconds!r}")
-        if seconds == 0:
-            return
-        substeps = max(1, math.ceil(seconds / self.dt - 1e-9))
-        h = seconds / substeps
-        start = self.time
-        done = 0
-        while done < substeps:
+        self.advance_to(self._target + seconds)
+
+    def advance_to(self, t: float) -> None:
+        """Advance to the substep nearest to simulated time `t` [s] (nothing if that is not ahead)."""
+        if not (isinstance(t, (int, float)) and math.isfinite(t)):
+            raise BadInput(f"t must be a finite time [s], got {t!r}")
+        from .fem.explicit import SERIAL_CHUNK
+
+        self._target = max(self._target, float(t))
+        remaining = self.state.steps_until(self._target)
+        while remaining > 0:
             if self.interrupt_requested:
-                self.time = start + done * h
+                self._target = self.time
                 raise KeyboardInterrupt("interrupted")
-            n = substeps - done
-            if not sync_particles and self.particles.count:
-                # Stop where the particles fall due, so that they take one step of PARTICLE_DT, not two halves.
-                n = min(n, max(1, math.ceil((self._particle_dt - self._particle_lag) / h - 1e-9)))
-            k = self._step(h, n)
-            done += k
-            self.time = start + done * h
-            self._particle_lag += k * h
-            if self._particle_lag >= self._particle_dt:
-                self._step_particles(overshoot=0.0 if sync_particles else 0.05)
-        self.time = start + seconds
-        if sync_particles:
-            self._step_particles()
+            n = min(remaining, SERIAL_CHUNK)
+            every = self.particle_every
+            if self.particles.count:
+                n = min(n, every - self.state.step % every)    # stop where the particles fall due
+            done = self._step(n)
+            remaining -= done
+            if self.particles.count and self.state.step % every == 0:
+                self._step_particles(every * self.dt)
         self._check_stable()
 
     def add_impactor(self, impactor) -> int:
         """Add a dynamic `Impactor` at the current time (a shot); returns its row in the impactor table.
         Needs `spare_impactors`; once they are used up, the oldest added impactor is replaced."""
         k = self.impactors.spawn(impactor)
-        self.stepper.contact.stale = True     # a new fast body: the contact lists' safe window changes
+        self.contact.stale = True     # a new fast body: the contact lists' safe window changes
         return k
 
-    def _step_particles(self, overshoot: float = 0.0) -> None:
-        """Bring the debris particles up to the bodies' time."""
-        self.particles.step(self._particle_lag, self.scene.gravity, self.scene.ground, self.scene.air_drag,
-                            self.impactors, self.arrays, overshoot=overshoot)
-        self._particle_lag = 0.0
+    def _step_particles(self, dt: float) -> None:
+        m = self.model
+        self.particles.step(dt, m.gravity, m.ground, m.air_drag, self.impactors, self.topology, self.state)
 
-    def _step(self, h: float, substeps: int) -> int:
-        """Up to `substeps` substeps; a fracture pass when the screen flag went up. Returns substeps done."""
-        done, flagged = self.stepper.step(h, substeps)
+    def _step(self, substeps: int) -> int:
+        """Up to `substeps` substeps; a fracture pass when the screen flag is up at a check."""
+        done, flagged = self.stepper.step(self.state, substeps)
         self.steps += done
-        if flagged and self.arrays.screening:
-            self.fracture.process(self.time + done * h)   # its kernel lowers the flag
+        if flagged and self.fracture.screen.active:
+            self.fracture.process(self.time)   # its kernel lowers the flag
         return done
 
     def settle(self, max_seconds: float = 5.0, tolerance: float = 1e-10, chunk: int = 10) -> float:
@@ -124,57 +144,80 @@ class Simulation:
         Steps without advancing `time`, zeroing every velocity each time the kinetic energy peaks,
         until it falls below `tolerance` x the elastic energy. Returns the pseudo-time spent [s].
         """
+        start = self.state.step
         previous, spent = 0.0, 0.0
         while spent < max_seconds:
-            spent += self._step(self.dt, chunk) * self.dt
+            spent += self._step(chunk) * self.dt
             kinetic = self._kinetic()
             if kinetic < previous:
-                self.arrays.set_velocities(np.zeros((self.arrays.vertex_count, 3)))
-                elastic = float(self.stepper.stress_energy()[1].sum())
+                self.state.set_velocities(np.zeros((self.topology.vertex_count, 3)))
+                elastic = float(self.stress_energy()[1].sum())
                 if kinetic <= tolerance * max(elastic, 1e-300):
                     break
                 kinetic = 0.0
             previous = kinetic
-        self.stepper.set_time(self.time)   # pseudo-time does not move kinematic impactors
+        self.state.rewind_clock(start)     # pseudo-time does not move kinematic impactors
+        self.contact.stale = True
         self._check_stable()
         return spent
 
     def _kinetic(self) -> float:
-        v = self.arrays.velocities()
-        return float(0.5 * np.sum(self.fracture.mass * np.sum(v * v, axis=1)))
+        v = self.state.velocities(self.topology.vertex_count)
+        return float(0.5 * np.sum(self.topology.mass * np.sum(v * v, axis=1)))
 
     def _check_stable(self) -> None:
-        x, v = self.arrays.positions(), self.arrays.velocities()
+        n = self.topology.vertex_count
+        x, v = self.state.positions(n), self.state.velocities(n)
         speed = np.sqrt(np.sum(v * v, axis=1))
         bad = ~np.isfinite(speed) | ~np.all(np.isfinite(x), axis=1) | (speed > self._speed_limit)
         if bad.any():
             i = int(np.flatnonzero(bad)[0])
-            rest = self.fracture.origin[i]
+            rest = self.topology.origin[i]
             body = next(b for b in self.model.bodies if b.vertex_start <= rest < b.vertex_stop)
             raise SimulationUnstable(
                 f"unstable at t={self.time:.6g} s: vertex {i} of body {body.name!r} ({body.material.name}) "
                 f"reached speed {speed[i]:.3g} m/s (limit {self._speed_limit:.3g}); dt={self.dt:.3g} s, "
                 f"min tet quality {body.min_quality:.3f}. Try a smaller cfl or a coarser/better mesh.")
 
+    # ---------------------------------------------------------------------------------- read-outs
+    # Read-outs never change the state. One stress pass serves everything read at one state.
+    def stress_energy(self) -> tuple[np.ndarray, np.ndarray]:
+        """Cauchy stress (E, 3, 3) [Pa] and elastic energy (E,) [J] per tet (dead tets included), now."""
+        return self.stepper.stress_energy(self.state)
+
+    def corner_forces(self) -> np.ndarray:
+        """Elastic + damping forces per tet corner [N], (E, 4, 3), now."""
+        return self.stepper.corner_forces(self.state, self.fracture.screen_off)
+
+    def _readout(self) -> tuple[np.ndarray, np.ndarray]:
+        """`stress_energy()`, computed once per state (snapshot, metrics and debris share it)."""
+        key = (self.state.step, self.state.version, self.topology.version)
+        if key != self._cache_key:
+            self._cache_key, self._cache = key, self.stress_energy()
+        return self._cache
+
     # ------------------------------------------------------------------------------------- reading
     def snapshot(self, stress: bool = True) -> dict[str, np.ndarray]:
         """Numpy copies of the state (see DESIGN.md section 5). `stress=False` leaves the per-tet stress
         at zero and skips its kernel (the play window in the colour modes that do not show it)."""
-        fr, ps = self.fracture, self.particles
-        alive = fr.alive
-        tet_stress = self.stepper.stress_energy()[0][alive] if stress else np.zeros((int(alive.sum()), 3, 3))
+        fr, ps, topo = self.fracture, self.particles, self.topology
+        alive, n = topo.alive, topo.vertex_count
+        tet_stress = self._readout()[0][alive] if stress else np.zeros((int(alive.sum()), 3, 3))
+        # Particles step every particle_every substeps: drawn where they have drifted to by now.
+        lag = (self.state.step % self.particle_every) * self.dt if ps.count else 0.0
+        particle_vel = ps.velocities()
         return {
             "time": self.time,
-            "vertex_pos": self.arrays.positions(),
-            "vertex_vel": self.arrays.velocities(),
-            "vertex_mass": fr.mass.copy(),
-            "vertex_origin": fr.origin.copy(),
-            "tets": fr.tets[alive].copy(),
+            "vertex_pos": self.state.positions(n),
+            "vertex_vel": self.state.velocities(n),
+            "vertex_mass": topo.mass.copy(),
+            "vertex_origin": topo.origin.copy(),
+            "tets": topo.tets[alive].copy(),
             "tet_body": self.model.tet_body[alive].copy(),
             "tet_stress": tet_stress,
             "fragment_id": fr.labels.copy(),
-            "particle_pos": ps.positions(),
-            "particle_vel": ps.velocities(),
+            "particle_pos": ps.positions() + lag * particle_vel,
+            "particle_vel": particle_vel,
             "particle_radius": ps.host_radius.copy(),
             "particle_mass": ps.host_mass.copy(),
             "particle_color": ps.host_color.copy(),
@@ -190,23 +233,23 @@ class Simulation:
 
     def metrics(self) -> dict:
         """Summary numbers of the current state: counts, energies [J], momenta, mass [kg]."""
-        fr, ps = self.fracture, self.particles
-        x, v, m = self.arrays.positions(), self.arrays.velocities(), fr.mass
-        _, energy = self.stepper.stress_energy()
-        energy = energy[fr.alive]
-        fragment_masses = np.bincount(fr.labels, weights=self.model.tet_mass[fr.alive]) if len(fr.labels) \
+        fr, ps, topo = self.fracture, self.particles, self.topology
+        n = topo.vertex_count
+        x, v, m = self.state.positions(n), self.state.velocities(n), topo.mass
+        energy = self._readout()[1][topo.alive]
+        fragment_masses = np.bincount(fr.labels, weights=self.model.tet_mass[topo.alive]) if len(fr.labels) \
             else np.zeros(0)
-        g = np.array(self.scene.gravity)
+        g = self.model.gravity
         px, pv, pm = ps.positions(), ps.velocities(), ps.host_mass
         ik, ig, ip, il = self.impactors.energy_momentum(g)
         # Total mass: what the bodies still hold, the particles, and the dust.
         total_mass = float(m.sum() + pm.sum() + fr.dust_mass)
         expected = self.model.total_mass
         return {
-            "scene": self.scene.name,
+            "scene": self.model.name,
             "elements": self.model.tet_count,
             "vertices": self.model.vertex_count,
-            "seed": int(self.scene.seed),
+            "seed": self.model.seed,
             "arch": self.runtime.actual,
             "time": self.time,
             "dt": self.dt,

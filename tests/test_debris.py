@@ -170,7 +170,7 @@ def particle_system(cpu, n, z, vz, seed=0):
     from sandbox.debris.system import ParticleSystem
 
     rng = np.random.default_rng(seed)
-    ps = ParticleSystem(n, np.float64)
+    ps = ParticleSystem(n, tet_count=0)
     radius = rng.uniform(0.005, 0.02, n)
     pos = np.column_stack([rng.uniform(-0.3, 0.3, n), rng.uniform(-0.3, 0.3, n), z + rng.uniform(0, 0.5, n)])
     vel = np.column_stack([rng.normal(0, 0.5, n), rng.normal(0, 0.5, n), np.full(n, vz)])
@@ -181,7 +181,7 @@ def particle_system(cpu, n, z, vz, seed=0):
 def test_particles_come_to_rest_on_the_ground(cpu):
     ps = particle_system(cpu, 400, 0.2, 0.0)
     ground = sb.Ground(friction=0.8, restitution=0.2)
-    ps.step(2.0, (0, 0, -9.81), ground, drag=False)
+    ps.advance(2.0, (0, 0, -9.81), ground, drag=False)
     x, v, r = ps.positions(), ps.velocities(), ps.host_radius
     assert np.all(x[:, 2] - r >= -1e-9)
     # Piled up, not sunk, and nearly still (speed below 5 cm/s: projection contacts jitter a little).
@@ -191,7 +191,7 @@ def test_particles_come_to_rest_on_the_ground(cpu):
 
 def test_no_particle_tunnels_through_the_ground_at_50_m_per_s(cpu):
     ps = particle_system(cpu, 200, 0.05, -50.0)
-    ps.step(0.05, (0, 0, -9.81), sb.Ground(), drag=False)
+    ps.advance(0.05, (0, 0, -9.81), sb.Ground(), drag=False)
     assert np.all(ps.positions()[:, 2] - ps.host_radius >= -1e-9)
 
 
@@ -199,10 +199,10 @@ def test_particles_collide_with_each_other(cpu):
     """Two particles flying at each other bounce back instead of passing through."""
     from sandbox.debris.system import ParticleSystem
 
-    ps = ParticleSystem(2, np.float64)
+    ps = ParticleSystem(2, tet_count=0)
     ps.add(np.array([[-0.1, 0, 1], [0.1, 0, 1]]), np.array([[1.0, 0, 0], [-1.0, 0, 0]]), np.array([0.02, 0.02]),
            np.array([1.0, 1.0]), np.ones((2, 3)))
-    ps.step(0.2, (0, 0, 0), None, drag=False)
+    ps.advance(0.2, (0, 0, 0), None, drag=False)
     x, v = ps.positions(), ps.velocities()
     assert x[0, 0] < x[1, 0] and v[0, 0] < 0 < v[1, 0]
     assert np.allclose(v.sum(axis=0), 0.0, atol=1e-12)     # momentum conserved
@@ -211,11 +211,11 @@ def test_particles_collide_with_each_other(cpu):
 def test_air_drag_slows_small_particles_more(cpu):
     from sandbox.debris.system import ParticleSystem
 
-    ps = ParticleSystem(2, np.float64)
+    ps = ParticleSystem(2, tet_count=0)
     r = np.array([0.001, 0.02])
     ps.add(np.array([[0, 0, 100.0], [1.0, 0, 100.0]]), np.array([[20.0, 0, 0], [20.0, 0, 0]]), r,
            2500 * 4 / 3 * np.pi * r**3, np.ones((2, 3)))
-    ps.step(0.5, (0, 0, 0), None, drag=True)
+    ps.advance(0.5, (0, 0, 0), None, drag=True)
     v = ps.velocities()[:, 0]
     assert v[0] < v[1] < 20.0
 

@@ -20,19 +20,17 @@ def tet_sim(cpu):
 
 
 def set_positions(sim, x):
-    full = sim.arrays.x.to_numpy()
-    full[:4] = x
-    sim.arrays.x.from_numpy(full)
+    sim.state.set_positions(x)
 
 
 def forces(sim, x):
     set_positions(sim, x)
-    return sim.stepper.corner_forces()[0]
+    return sim.corner_forces()[0]
 
 
 def energy(sim, x):
     set_positions(sim, x)
-    return float(sim.stepper.stress_energy()[1].sum())
+    return float(sim.stress_energy()[1].sum())
 
 
 def test_zero_force_at_rest(cpu):
@@ -58,7 +56,7 @@ def test_stretch_force_matches_hooke(cpu):
     eps = 1e-3
     x = REST * np.array([1.0 + eps, 1.0, 1.0])
     set_positions(sim, x)
-    sigma = sim.stepper.stress_energy()[0][0]
+    sigma = sim.stress_energy()[0][0]
     expected = (MAT.lame_lambda + 2 * MAT.mu) * eps
     # Cauchy stress divides by J = 1 + eps: relative difference of order eps.
     assert sigma[0, 0] == pytest.approx(expected, rel=2 * eps)

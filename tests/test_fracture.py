@@ -8,7 +8,8 @@ import sandbox as sb
 from conftest import box_scene
 from sandbox.fracture import Criterion, Fracture, StrengthScaling
 from sandbox.fracture.criteria import element_size, weibull_shape
-from sandbox.fracture.split import Topology
+from sandbox.fracture.split import NodeSplitter
+from sandbox.mesh.tetmesh import boundary_faces
 
 G = 9.81
 
@@ -37,9 +38,7 @@ def cube_sim(criterion, stretch):
         E=1e6, nu=0.25, density=1000.0, tensile_strength=1.0), fracture=Fracture(criterion=criterion))
     sim = sb.Simulation(scene)
     x = sim.model.rest_pos * stretch
-    full = sim.arrays.x.to_numpy()
-    full[: len(x)] = x
-    sim.arrays.x.from_numpy(full)
+    sim.state.set_positions(x)
     sim.fracture.detect()
     severity, _ = sim.fracture.severities()
     interior = np.all(np.abs(sim.model.rest_pos) < 0.49, axis=1)
@@ -89,7 +88,7 @@ def test_two_tet_splits(kind, split, vertices, fragments):
     from sandbox.mesh.tetmesh import boundary_faces
 
     x, tets = two_tets(kind)
-    topo = Topology(tets, len(x), 4 * len(tets))
+    topo = NodeSplitter(tets, len(x), 4 * len(tets))
     pos = np.zeros((topo.capacity, 3))
     pos[: len(x)] = x
     touched = set(range(len(x)))
@@ -108,7 +107,7 @@ def test_two_tet_splits(kind, split, vertices, fragments):
 
 def test_split_with_all_tets_on_one_side_does_nothing():
     x, tets = two_tets("face")
-    topo = Topology(tets, len(x), 8)
+    topo = NodeSplitter(tets, len(x), 8)
     pos = np.vstack([x, np.zeros((3, 3))])
     assert topo.split_node(0, np.array([-1.0, -1.0, -1.0]), pos) is None   # only tet 0 touches vertex 0
     assert topo.split_node(1, np.array([1.0, 0.0, 0.0]), pos) is None      # both centroids on one side
@@ -136,7 +135,8 @@ def test_weak_cantilever_breaks_near_its_support(cpu, criterion):
     m = sim.metrics()
     assert m["broken_faces"] > 0 and m["crack_area"] > 0
     snap = sim.snapshot()
-    crack, faces = sim.fracture.cracks.crack_faces(snap["tets"], snap["vertex_origin"])
+    faces = boundary_faces(snap["tets"])
+    crack = sim.fracture.cracks.crack_mask(faces, snap["vertex_origin"])
     x_crack = sim.model.rest_pos[snap["vertex_origin"][faces[crack]]].mean(axis=1)[:, 0]
     # The first crack opens at the root, where the bending moment is largest.
     assert np.median(x_crack) < 0.35

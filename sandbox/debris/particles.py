@@ -1,7 +1,8 @@
 """Debris particle dynamics in Taichi kernels: gravity, air drag, ground, collisions among particles.
 
 Particles are rigid spheres moved with symplectic Euler at their own time step (they have no stiffness
-limit). Collisions are resolved by projection: overlapping pairs, found on a spatial hash (cell size
+limit). Everything whose result depends on the order of a parallel loop (filling hash buckets, summing
+impulses into body vertices and impactors) runs serialized on the CPU (`serial`), so runs repeat bitwise. Collisions are resolved by projection: overlapping pairs, found on a spatial hash (cell size
 the largest diameter), are pushed apart in proportion to the other's mass and their approaching normal
 velocity is reflected with the restitution; both sides of a pair use the same pre-step state, so
 momentum is conserved. The ground projects particles onto z = height + r with Coulomb friction.
@@ -10,6 +11,7 @@ import taichi as ti
 
 from ..fem import contact
 from ..fem.kernels import F1, I1, I3, T2, V3
+from ..fem.tetmath import coulomb_friction
 
 vec3 = ti.math.vec3
 AIR_DENSITY = 1.2     # kg/m^3, sea level
@@ -63,6 +65,7 @@ def build_hash(n: ti.i32, table_size: ti.i32, cell_size: float, pos: V3, cell_co
     for i in range(n):
         ti.atomic_add(cell_count[cell_hash(cell_of(pos[i], cell_size), table_size)], 1)
     bucket_starts(table_size, cell_count, cell_start, cell_fill)
+    ti.loop_config(serialize=True)      # each bucket lists its particles in index order
     for i in range(n):
         h = cell_hash(cell_of(pos[i], cell_size), table_size)
         slot = ti.atomic_add(cell_fill[h], 1)
@@ -107,16 +110,28 @@ def collide_particles(n: ti.i32, table_size: ti.i32, cell_size: float, restituti
 
 
 @ti.kernel
-def apply_corrections(n: ti.i32, pos: V3, vel: V3, radius: F1, mass: F1, restitution: float, friction: float,
-                      dpos: V3, dvel: V3, imp_count: ti.i32, imp: T2, acc: T2):
-    """Apply the collision corrections, then impactor contacts (impulses exchanged)."""
+def apply_corrections(serial: ti.template(), n: ti.i32, pos: V3, vel: V3, radius: F1, mass: F1, restitution: float,
+                      friction: float, dpos: V3, dvel: V3, imp_count: ti.i32, imp: T2, acc: T2, touched: I1):
+    """Apply the collision corrections, then impactor contacts (impulses exchanged): the particles that
+    touch an impactor are found in parallel and resolved in index order on the CPU (`serial`)."""
     for i in range(n):
         x = pos[i] + dpos[i]
-        v = vel[i] + dvel[i]
-        for k in range(imp_count):
-            x, v = contact.contact_impulse(imp, acc, k, x, v, 1.0 / mass[i], restitution, friction, radius[i])
         pos[i] = x
-        vel[i] = v
+        vel[i] = vel[i] + dvel[i]
+        hit = 0
+        for k in range(imp_count):
+            phi, _normal, _rotation = contact.impactor_sdf(imp, k, x)
+            if phi < radius[i]:
+                hit = 1
+        touched[i] = hit
+    ti.loop_config(serialize=serial)
+    for i in range(n):
+        if touched[i] != 0:
+            x, v = pos[i], vel[i]
+            for k in range(imp_count):
+                x, v = contact.contact_impulse(imp, acc, k, x, v, 1.0 / mass[i], restitution, friction, radius[i])
+            pos[i] = x
+            vel[i] = v
 
 
 @ti.kernel
@@ -159,6 +174,7 @@ def build_face_hash(face_count: ti.i32, table_size: ti.i32, cell: float, margin:
             for i, j, k in ti.ndrange((a[0], b[0] + 1), (a[1], b[1] + 1), (a[2], b[2] + 1)):
                 ti.atomic_add(cell_count[cell_hash(ti.Vector([i, j, k]), table_size)], 1)
     bucket_starts(table_size, cell_count, cell_start, cell_fill)
+    ti.loop_config(serialize=True)      # each bucket lists its triangles in index order
     for f in range(face_count):
         a, b = face_cells(x, face[f], margin, cell)
         if valid_span(a, b):
@@ -170,14 +186,18 @@ def build_face_hash(face_count: ti.i32, table_size: ti.i32, cell: float, margin:
 
 
 @ti.kernel
-def collide_with_surfaces(n: ti.i32, table_size: ti.i32, cell: float, thickness: float, restitution: float,
-                          friction: float, pos: V3, vel: V3, radius: F1, mass: F1, x: V3, v: V3, vertex_mass: F1, pinned: I1,
-                          face: I3, cell_count: I1, cell_start: I1, entries: I1):
+def collide_with_surfaces(serial: ti.template(), n: ti.i32, table_size: ti.i32, cell: float, thickness: float,
+                          restitution: float, friction: float, pos: V3, vel: V3, radius: F1, mass: F1, x: V3, v: V3,
+                          vertex_mass: F1, pinned: I1, face: I3, cell_count: I1, cell_start: I1, entries: I1,
+                          hit_face: I1, hit_impulse: V3, hit_weight: V3):
     """Particles against body surfaces: a particle closer than its radius to the front of a boundary
     triangle (or up to `thickness` behind it) is moved out to touching, and the approaching normal
     velocity is exchanged with the triangle's corners by their barycentric weights (momentum exact;
-    only the particle is moved, so the body gains no energy from the projection)."""
+    only the particle is moved, so the body gains no energy from the projection). Every particle sees
+    the bodies' velocities before the pass; the reactions are then summed into the corners, in
+    particle order on the CPU (`serial`)."""
     for i in range(n):
+        hit_face[i] = -1
         p = pos[i]
         r = radius[i]
         h = cell_hash(cell_of(p, cell), table_size)
@@ -207,14 +227,17 @@ def collide_with_surfaces(n: ti.i32, table_size: ti.i32, cell: float, thickness:
             if vn < 0.0:
                 w = wp + (best_b * best_b * wt).sum()
                 jn = -(1.0 + restitution) * vn / w
-                P = jn * best_n
-                tang = rel - vn * best_n
-                speed = tang.norm()
-                if speed > 1e-12:
-                    P -= ti.min(speed / w, friction * jn) * tang / speed   # Coulomb
+                P = jn * best_n - coulomb_friction(rel - vn * best_n, w, friction, jn)
                 vel[i] += wp * P
-                for k in ti.static(range(3)):
-                    ti.atomic_add(v[t[k]], -best_b[k] * wt[k] * P)
+                hit_face[i] = best
+                hit_impulse[i] = P
+                hit_weight[i] = best_b * wt
+    ti.loop_config(serialize=serial)
+    for i in range(n):
+        if hit_face[i] >= 0:
+            t = face[hit_face[i]]
+            for k in ti.static(range(3)):
+                v[t[k]] -= hit_weight[i][k] * hit_impulse[i]
 
 
 @ti.kernel

@@ -1,4 +1,12 @@
-"""ParticleSystem: the debris of one Simulation, on the device, with host mirrors for what is static."""
+"""ParticleSystem: the debris of one Simulation, on the device, with host mirrors for what is static.
+
+Device arrays (P = the particle budget):
+    pos, vel (P,) vec3 [m], [m/s];  radius (P,) [m];  mass (P,) [kg]
+    dpos, dvel, touched, hit_face, hit_impulse, hit_weight: per-step scratch of the collision passes
+    cell_count, cell_start, cell_fill, sorted_index: the particle hash (cells of the largest diameter)
+    face_cell_count, face_cell_start, face_cell_fill, face_entries: the hash of the bodies' boundary
+        triangles (`Topology.face`), for particles against body surfaces
+"""
 from __future__ import annotations
 
 import math
@@ -6,34 +14,43 @@ import warnings
 
 import numpy as np
 
-from ..fem.state import read_rows
+from .. import runtime
 from ..errors import BadInput
+from ..fem import arrays as A
 
 PARTICLE_DT = 1e-3      # s; particles have no stiffness limit, contacts are projected
 RESTITUTION = 0.3       # between particles, and against bodies
 FRICTION = 0.5          # particles against bodies
 
 
+def _table(entries: int) -> int:
+    """Hash table size: a power of two, at least twice the entries."""
+    return 1 << max(4, int(math.ceil(math.log2(2 * max(entries, 1)))))
+
+
 class ParticleSystem:
-    def __init__(self, capacity: int, fp):
+    def __init__(self, capacity: int, tet_count: int):
         import taichi as ti
 
         self.capacity = int(capacity)
         self.count = 0
-        self.fp = fp
+        self.serial = not runtime.current().is_gpu      # order-dependent sums serialized on the CPU
         cap = max(self.capacity, 1)
-        real = ti.f64 if fp is np.float64 else ti.f32
-        self.pos = ti.ndarray(ti.math.vec3, cap)
-        self.vel = ti.ndarray(ti.math.vec3, cap)
-        self.radius = ti.ndarray(real, cap)
-        self.mass = ti.ndarray(real, cap)
-        self.dpos = ti.ndarray(ti.math.vec3, cap)
-        self.dvel = ti.ndarray(ti.math.vec3, cap)
-        self.table_size = 1 << max(4, int(math.ceil(math.log2(2 * cap))))
-        self.cell_count = ti.ndarray(ti.i32, self.table_size)
-        self.cell_start = ti.ndarray(ti.i32, self.table_size)
-        self.cell_fill = ti.ndarray(ti.i32, self.table_size)
-        self.sorted_index = ti.ndarray(ti.i32, cap)
+        vec3, i32 = A.vec3, ti.i32
+        self.pos, self.vel = A.new(vec3, cap), A.new(vec3, cap)
+        self.radius, self.mass = A.new(None, cap), A.new(None, cap)
+        self.dpos, self.dvel = A.new(vec3, cap), A.new(vec3, cap)
+        self.touched, self.hit_face = A.new(i32, cap), A.new(i32, cap)
+        self.hit_impulse, self.hit_weight = A.new(vec3, cap), A.new(vec3, cap)
+        self.table_size = _table(cap)
+        self.cell_count, self.cell_start = A.new(i32, self.table_size), A.new(i32, self.table_size)
+        self.cell_fill, self.sorted_index = A.new(i32, self.table_size), A.new(i32, cap)
+        faces = 4 * tet_count
+        self.face_table = _table(faces)
+        self.face_cell_count, self.face_cell_start = A.new(i32, self.face_table), A.new(i32, self.face_table)
+        self.face_cell_fill, self.face_entries = A.new(i32, self.face_table), A.new(i32, 8 * faces)
+        self.face_cell = 1.0            # [m] the surface hash's cell, from the median triangle (set_faces)
+        self.face_thickness = 0.0       # [m] deepest a particle may be behind a surface and still be pushed out
         self.host_radius = np.zeros(0)
         self.host_mass = np.zeros(0)
         self.host_color = np.zeros((0, 3))
@@ -50,9 +67,17 @@ class ParticleSystem:
                           "(raise Scene(particle_budget=...))", RuntimeWarning, stacklevel=4)
             self._warned = True
 
-    def add(self, pos, vel, radius, mass, color) -> None:
-        import taichi as ti
+    def set_faces(self, rest_corners: np.ndarray) -> None:
+        """Size the surface hash from the boundary triangles' rest corners (F, 3, 3). The cell is 1.5x the
+        median triangle, so a particle tests only the triangles near it (a cell sized for the largest
+        triangle plus the margins held hundreds on coarse meshes); the contact thickness is half of it."""
+        if not len(rest_corners):
+            return
+        extent = np.ptp(rest_corners, axis=1).max(axis=1)
+        self.face_cell = float(1.5 * np.median(extent))
+        self.face_thickness = float(0.5 * np.median(extent))
 
+    def add(self, pos, vel, radius, mass, color) -> None:
         from . import particles
 
         n = len(radius)
@@ -60,71 +85,67 @@ class ParticleSystem:
             return
         if n > self.room():
             raise BadInput("particle budget exceeded")  # callers check room() first
-        arrays = []
-        for data, dtype in ((pos, ti.math.vec3), (vel, ti.math.vec3), (radius, None), (mass, None)):
-            a = ti.ndarray(dtype or (ti.f64 if self.fp is np.float64 else ti.f32), n)
-            a.from_numpy(np.asarray(data, dtype=self.fp))
-            arrays.append(a)
-        particles.write_particles(self.count, n, *arrays, self.pos, self.vel, self.radius, self.mass)
+        new = [A.from_numpy(dtype, data) for data, dtype in ((pos, A.vec3), (vel, A.vec3), (radius, None),
+                                                               (mass, None))]
+        particles.write_particles(self.count, n, *new, self.pos, self.vel, self.radius, self.mass)
         self.count += n
         self.host_radius = np.concatenate([self.host_radius, radius])
         self.host_mass = np.concatenate([self.host_mass, mass])
         self.host_color = np.concatenate([self.host_color, color])
 
-    def step(self, seconds: float, gravity, ground, drag: bool, impactors=None, bodies=None,
-             overshoot: float = 0.0) -> None:
-        """Advance the particles by `seconds` in equal steps of at most PARTICLE_DT (1 + overshoot).
-        `bodies`: the Simulation's DeviceArrays, for collisions with body surfaces."""
-        if self.count == 0 or seconds <= 0:
+    def advance(self, seconds: float, gravity, ground, drag: bool) -> None:
+        """Particles on their own (no bodies, no impactors): `seconds` in equal steps of at most PARTICLE_DT."""
+        steps = max(1, math.ceil(seconds / PARTICLE_DT - 1e-9))
+        for _ in range(steps):
+            self.step(seconds / steps, gravity, ground, drag)
+
+    def step(self, dt: float, gravity, ground, drag: bool, impactors=None, topology=None, state=None) -> None:
+        """One step of `dt` seconds: gravity and drag, collisions among particles, impactors, body surfaces
+        (the `topology`'s boundary triangles at the `state`'s positions), the ground last."""
+        if self.count == 0 or dt <= 0:
             return
-        from ..fem.kernels import vec3
         from . import particles as k
 
-        steps = max(1, math.ceil(seconds / PARTICLE_DT - overshoot - 1e-9))
-        dt = seconds / steps
         n = self.count
         cell = 2.0 * float(self.host_radius.max())
-        has, gh, gf, gr = (0, 0.0, 0.0, 0.0) if ground is None else (1, ground.height, ground.friction,
-                                                                     ground.restitution)
-        g = vec3(*gravity)
-        imp = impactors if impactors is not None else self._no_impactors()
-        for _ in range(steps):
-            k.integrate_particles(n, dt, g, int(drag), self.pos, self.vel, self.radius, self.mass)
-            k.build_hash(n, self.table_size, cell, self.pos, self.cell_count, self.cell_start, self.cell_fill,
-                         self.sorted_index)
-            k.collide_particles(n, self.table_size, cell, RESTITUTION, self.pos, self.vel, self.radius, self.mass,
-                                self.cell_count, self.cell_start, self.sorted_index, self.dpos, self.dvel)
-            k.apply_corrections(n, self.pos, self.vel, self.radius, self.mass, RESTITUTION, FRICTION, self.dpos, self.dvel,
-                                imp.count, imp.table, imp.impulse)
-            if bodies is not None and bodies.face_count:
-                b = bodies
-                margin = float(self.host_radius.max()) + b.face_thickness
-                # Cells of a typical triangle's size: each triangle goes into every cell its box plus the
-                # margin overlaps (27 or so), and a particle tests only the triangles near it.
-                cell_b = max(b.face_cell, cell, margin)
-                args = (b.face_count, b.face_table, cell_b, margin, b.x, b.face, b.face_cell_count,
-                        b.face_cell_start, b.face_cell_fill)
-                needed = k.build_face_hash(*args, b.face_entries)
-                if needed > b.face_entries.shape[0]:
-                    b.grow_face_entries(needed)
-                    k.build_face_hash(*args, b.face_entries)
-                k.collide_with_surfaces(n, b.face_table, cell_b, b.face_thickness, RESTITUTION, FRICTION, self.pos,
-                                        self.vel,
-                                        self.radius, self.mass, b.x, b.v, b.mass, b.pinned, b.face,
-                                        b.face_cell_count, b.face_cell_start, b.face_entries)
-            if has:
-                # Ground last: nothing ends below it, whatever pushed the particle.
-                k.ground_particles(n, gh, gf, gr, self.pos, self.vel, self.radius)
+        impactors = impactors if impactors is not None else self._no_impactors()
+        k.integrate_particles(n, dt, A.vec3(*gravity), int(drag), self.pos, self.vel, self.radius, self.mass)
+        k.build_hash(n, self.table_size, cell, self.pos, self.cell_count, self.cell_start, self.cell_fill,
+                     self.sorted_index)
+        k.collide_particles(n, self.table_size, cell, RESTITUTION, self.pos, self.vel, self.radius, self.mass,
+                            self.cell_count, self.cell_start, self.sorted_index, self.dpos, self.dvel)
+        k.apply_corrections(self.serial, n, self.pos, self.vel, self.radius, self.mass, RESTITUTION, FRICTION,
+                            self.dpos, self.dvel, impactors.count, impactors.table, impactors.impulse, self.touched)
+        if topology is not None and topology.face_count:
+            margin = float(self.host_radius.max()) + self.face_thickness
+            # Cells of a typical triangle's size: each triangle goes into every cell its box plus the
+            # margin overlaps (27 or so), and a particle tests only the triangles near it.
+            cell_b = max(self.face_cell, cell, margin)
+            args = (topology.face_count, self.face_table, cell_b, margin, state.x, topology.face,
+                    self.face_cell_count, self.face_cell_start, self.face_cell_fill)
+            needed = k.build_face_hash(*args, self.face_entries)
+            if needed > self.face_entries.shape[0]:
+                self.face_entries = A.new(A.ti.i32, int(1.25 * needed) + 16)
+                k.build_face_hash(*args, self.face_entries)
+            k.collide_with_surfaces(self.serial, n, self.face_table, cell_b, self.face_thickness, RESTITUTION,
+                                    FRICTION, self.pos, self.vel, self.radius, self.mass, state.x, state.v,
+                                    topology.vertex_mass, topology.vertex_pinned, topology.face,
+                                    self.face_cell_count, self.face_cell_start, self.face_entries,
+                                    self.hit_face, self.hit_impulse, self.hit_weight)
+        if ground is not None:
+            # Ground last: nothing ends below it, whatever pushed the particle.
+            k.ground_particles(n, ground.height, ground.friction, ground.restitution, self.pos, self.vel,
+                               self.radius)
 
     def _no_impactors(self):
         if getattr(self, "_empty", None) is None:
             from ..impactors import ImpactorSet
 
-            self._empty = ImpactorSet([], self.fp)
+            self._empty = ImpactorSet([])
         return self._empty
 
     def positions(self) -> np.ndarray:
-        return read_rows(self.pos, self.count, self.fp)
+        return A.read_rows(self.pos, self.count)
 
     def velocities(self) -> np.ndarray:
-        return read_rows(self.vel, self.count, self.fp)
+        return A.read_rows(self.vel, self.count)

@@ -25,6 +25,7 @@ import numpy as np
 import taichi as ti
 
 from ..mesh.tetmesh import face_keys
+from . import arrays as A
 from . import contact
 
 vec3 = ti.math.vec3
@@ -128,9 +129,11 @@ def vertex_contact_force(c, dt, thickness, cv_vertex: ti.template(), cv_normal: 
 
 
 @ti.kernel
-def compute_contact_forces(count: ti.i32, dt: float, thickness: float, cv_vertex: I1, cv_normal: V3, cv_offset: I1,
+def compute_contact_forces(serial: ti.template(), count: ti.i32, dt: float, thickness: float, cv_vertex: I1, cv_normal: V3, cv_offset: I1,
                            cand_face: I1, face: I3, x: V3, v: V3, mass: F1, pinned: I1, vertex_contact: L2,
                            vertex_omega: F1, depth_state: L2, slip: V3, contact_force: V3):
+    # The reactions sum into shared vertices: in index order on the CPU (`serial`), so runs repeat.
+    ti.loop_config(serialize=serial)
     for c in range(count):
         vertex_contact_force(c, dt, thickness, cv_vertex, cv_normal, cv_offset, cand_face, face, x, v, mass, pinned,
                              vertex_contact, vertex_omega, depth_state, slip, contact_force)
@@ -144,25 +147,22 @@ def _rows_in(a: np.ndarray, b: np.ndarray) -> np.ndarray:
     return np.isin(np.ascontiguousarray(a).view(view).ravel(), np.ascontiguousarray(b).view(view).ravel())
 
 
-def _array(dtype, data: np.ndarray, minimum: int):
-    arr = ti.ndarray(dtype, max(minimum, len(data)))
-    full = np.zeros(arr.shape[0], dtype=np.int32)
-    full[: len(data)] = data
-    arr.from_numpy(full)
-    return arr
-
-
 class BodyContact:
     """Pairs of boundary vertices and other pieces' boundary triangles, rebuilt between chunks."""
 
-    def __init__(self, arrays, enabled: bool = True):
-        self.a = arrays
+    """Device arrays (C = vertex capacity; N listed vertices, P pairs, grown as needed):
+        contact_force (C,) vec3 [N]  penalty force of this substep, zeroed by the vertex update
+        depth_state   (C,) vec2 [m]  penetration last substep and absorbed depth (see vertex_contact_force)
+        slip          (C,) vec3 [m]  the tangential spring's stretch
+        cv_vertex (N,) i32, cv_normal (N,) vec3, cv_offset (N+1,) i32, cand_face (P,) i32: the pair lists,
+        indexing the boundary triangles `Topology.face`
+    """
+
+    def __init__(self, vertex_capacity: int, enabled: bool = True):
         self.enabled = enabled
-        self.contact_force = ti.ndarray(vec3, arrays.x.shape[0])   # zeroed by the vertex update
-        self.depth_state = ti.ndarray(ti.math.vec2, arrays.x.shape[0])   # see vertex_contact_force
-        self.depth_state.fill(0.0)
-        self.slip = ti.ndarray(vec3, arrays.x.shape[0])                  # see vertex_contact_force
-        self.slip.fill(0.0)
+        self.contact_force = A.new(vec3, vertex_capacity, fill=0.0)
+        self.depth_state = A.new(ti.math.vec2, vertex_capacity, fill=0.0)
+        self.slip = A.new(vec3, vertex_capacity, fill=0.0)
         self.count = 0                   # contact vertices listed now
         self.pairs = 0                   # vertex-triangle pairs listed now
         self.active = False              # are there two pieces at all?
@@ -171,10 +171,10 @@ class BodyContact:
         self.margin = 0.0
         self.rebuilds = 0
         self.listed = np.zeros((0, 2), dtype=np.int64)   # (vertex, face key) of the pairs listed now
-        self.cv_vertex = _array(ti.i32, np.zeros(0, np.int32), 1)
-        self.cv_normal = ti.ndarray(vec3, 1)
-        self.cv_offset = _array(ti.i32, np.zeros(1, np.int32), 2)
-        self.cand_face = _array(ti.i32, np.zeros(0, np.int32), 1)
+        self.cv_vertex = A.new(ti.i32, 1, fill=0)
+        self.cv_normal = A.new(vec3, 1, fill=0.0)
+        self.cv_offset = A.new(ti.i32, 2, fill=0)
+        self.cand_face = A.new(ti.i32, 1, fill=0)
 
     def set_surfaces(self, faces: np.ndarray, face_label: np.ndarray, vertex_label: np.ndarray,
                      rest_corners: np.ndarray) -> None:
@@ -250,21 +250,13 @@ class BodyContact:
 
     def _upload(self, vertex: np.ndarray, normal: np.ndarray, offset: np.ndarray, face: np.ndarray) -> None:
         self.count, self.pairs = len(vertex), len(face)
-        if len(vertex) > self.cv_vertex.shape[0]:
-            self.cv_vertex = _array(ti.i32, vertex, 2 * len(vertex))
-            self.cv_offset = _array(ti.i32, offset, 2 * len(vertex) + 1)
-            self.cv_normal = ti.ndarray(vec3, 2 * len(vertex))
-        else:
-            for arr, data in ((self.cv_vertex, vertex), (self.cv_offset, offset)):
-                full = np.zeros(arr.shape[0], dtype=np.int32)
-                full[: len(data)] = data
-                arr.from_numpy(full)
-        full = np.zeros((self.cv_normal.shape[0], 3), dtype=self.a.fp)
-        full[: len(normal)] = normal
-        self.cv_normal.from_numpy(full)
+        if len(vertex) > self.cv_vertex.shape[0]:       # grown with room to spare
+            self.cv_vertex = A.new(ti.i32, 2 * len(vertex))
+            self.cv_offset = A.new(ti.i32, 2 * len(vertex) + 1)
+            self.cv_normal = A.new(vec3, 2 * len(vertex))
         if len(face) > self.cand_face.shape[0]:
-            self.cand_face = _array(ti.i32, face, 2 * len(face))
-        else:
-            full = np.zeros(self.cand_face.shape[0], dtype=np.int32)
-            full[: len(face)] = face
-            self.cand_face.from_numpy(full)
+            self.cand_face = A.new(ti.i32, 2 * len(face))
+        A.upload(self.cv_vertex, vertex)
+        A.upload(self.cv_offset, offset)
+        A.upload(self.cv_normal, normal)
+        A.upload(self.cand_face, face)

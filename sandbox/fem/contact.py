@@ -9,6 +9,8 @@ masses of the vertex and the rigid body (Mirtich & Canny 1995). Sphere, box and 
 """
 import taichi as ti
 
+from .tetmath import coulomb_friction, quat_to_matrix
+
 vec3 = ti.math.vec3
 mat3 = ti.math.mat3
 
@@ -71,10 +73,7 @@ def set3(imp: ti.template(), k, c, v):
 
 @ti.func
 def rotation(imp: ti.template(), k):
-    w, x, y, z = imp[k, QUAT], imp[k, QUAT + 1], imp[k, QUAT + 2], imp[k, QUAT + 3]
-    return mat3([[1 - 2 * (y * y + z * z), 2 * (x * y - w * z), 2 * (x * z + w * y)],
-                 [2 * (x * y + w * z), 1 - 2 * (x * x + z * z), 2 * (y * z - w * x)],
-                 [2 * (x * z - w * y), 2 * (y * z + w * x), 1 - 2 * (x * x + y * y)]])
+    return quat_to_matrix(ti.math.vec4(imp[k, QUAT], imp[k, QUAT + 1], imp[k, QUAT + 2], imp[k, QUAT + 3]))
 
 
 @ti.func
@@ -158,15 +157,10 @@ def contact_impulse(imp: ti.template(), acc: ti.template(), k, x, v, inv_m, e_ot
                 e = ti.sqrt(imp[k, RESTITUTION] * e_other)
                 mu = ti.sqrt(imp[k, FRICTION] * mu_other)
                 jn = -(1.0 + e) * vn / w
-                P = jn * n
                 vt = rel - vn * n
-                speed = vt.norm()
-                if speed > 1e-12:
-                    # Tangential impulse to stop the sliding, at most mu jn (Coulomb).
-                    rt = r.cross(vt / speed)
-                    wt = inv_m + dynamic * (imp[k, INV_MASS] + rt.dot(Iw @ rt))
-                    jt = ti.min(speed / wt, mu * jn)
-                    P -= jt * vt / speed
+                rt = r.cross(vt / ti.max(vt.norm(), 1e-30))
+                wt = inv_m + dynamic * (imp[k, INV_MASS] + rt.dot(Iw @ rt))
+                P = jn * n - coulomb_friction(vt, wt, mu, jn)
                 v = v + inv_m * P
                 if dynamic > 0.0:
                     for a in ti.static(range(3)):
@@ -221,13 +215,9 @@ def integrate_impactor(imp: ti.template(), acc: ti.template(), k, dt, gravity, h
                     n = vec3(0.0, 0.0, 1.0)
                     rn = r.cross(n)
                     jn = -(1.0 + ground_restitution) * vc[2] / (imp[k, INV_MASS] + rn.dot(Iw @ rn))
-                    P = jn * n
                     vt = vc - vc[2] * n
-                    speed = vt.norm()
-                    if speed > 1e-12:
-                        rt = r.cross(vt / speed)
-                        jt = ti.min(speed / (imp[k, INV_MASS] + rt.dot(Iw @ rt)), ground_friction * jn)
-                        P -= jt * vt / speed
+                    rt = r.cross(vt / ti.max(vt.norm(), 1e-30))
+                    P = jn * n - coulomb_friction(vt, imp[k, INV_MASS] + rt.dot(Iw @ rt), ground_friction, jn)
                     v += imp[k, INV_MASS] * P
                     w += Iw @ r.cross(P)
         c = c + dt * v

@@ -1,131 +1,132 @@
-"""Explicit symplectic Euler stepper: thin launchers of the kernels in kernels.py.
+"""Explicit symplectic Euler stepper: one thin launcher per kernel of kernels.py, each owning its
+argument list once, fed from the bundles (model, topology, state, contact, impactors, supports, screen).
 
 Policy by mesh size (measured by `sandbox bench`): meshes below SERIAL_BELOW run many whole substeps in one
-serial kernel launch (launch and thread-pool wake-up cost dominate); large meshes run two parallel
-kernels per substep.
+serial kernel launch (launch and thread-pool wake-up cost dominate); large meshes run parallel kernels
+per substep. Either way the result does not depend on how substeps are grouped into launches: checks,
+paths and the contact lists' windows all count substeps from the run's start.
 """
 from __future__ import annotations
 
 import numpy as np
 
-from . import body_contact, kernels
-from .state import DeviceArrays
 from ..errors import BadInput
+from . import arrays as A
+from . import body_contact, kernels
 
 SERIAL_BELOW = 40000       # tets; below this one fused serial launch beats two parallel ones (sandbox bench)
-SERIAL_CHUNK = 256         # substeps per serial launch, so Ctrl-C is seen between launches
+SERIAL_CHUNK = A.PATH_SLOTS  # substeps per serial launch (so Ctrl-C is seen between launches); paths fit
 STEP_ITERATIONS = 8        # most Newton iterations of the rotation per substep (warm-started: one or two)
 EXACT_ITERATIONS = 64      # for stress, energy and force read-outs: converged rotation
 POLICIES = ("auto", "serial", "parallel")
 
 
 class ExplicitStepper:
-    def __init__(self, arrays: DeviceArrays, *, gravity, ground, impactors, policy: str = "auto",
-                 is_gpu: bool = False, check_every: int = 1, contact: bool = True):
+    def __init__(self, model, tets, topology, impactors, supports, contact, screen, *, policy: str = "auto",
+                 is_gpu: bool = False):
         if policy not in POLICIES:
             raise BadInput(f"policy must be one of {', '.join(POLICIES)}, got {policy!r}")
         if policy == "auto":
-            policy = "serial" if (arrays.tet_count < SERIAL_BELOW and not is_gpu) else "parallel"
+            policy = "serial" if (model.tet_count < SERIAL_BELOW and not is_gpu) else "parallel"
         self.policy = policy
-        self.a = arrays
-        self.gravity = np.asarray(gravity, dtype=np.float64)
-        self.ground = ground
-        self.check_every = int(check_every)
-        self.impactors = impactors
-        self.time = 0.0      # simulated time of the state, for kinematic impactor paths
-        self.contact = body_contact.BodyContact(arrays, enabled=contact)
-        self._contact_until = -np.inf   # the contact pair lists hold until this time [s]
+        self.serial_sums = not is_gpu          # order-dependent sums serialized on the CPU
+        self.model, self.tets, self.topology = model, tets, topology
+        self.impactors, self.supports, self.contact, self.screen = impactors, supports, contact, screen
+        self.gravity = A.vec3(*model.gravity)
+        g = model.ground
+        self.ground = (0.0, 0.0, 0.0, 0) if g is None else (float(g.height), float(g.friction),
+                                                            float(g.restitution), 1)
+        self.check_every = int(model.check_every)
+        self.corner_force = A.new(A.vec3, 4 * model.tet_count)    # (4E,) [N] per tet corner, per substep
+        self.touched = A.new(A.ti.i32, model.vertex_capacity)    # (C,) vertices touching an impactor
+        self.stress = A.new(A.mat3, model.tet_count)             # (E,) [Pa] read-out
+        self.energy = A.new(None, model.tet_count)               # (E,) [J] read-out
+        self._contact_until = -1          # substep up to which the contact pair lists hold
 
-    def set_time(self, t: float) -> None:
-        self.time = float(t)
-        self.contact.stale = True
-
-    def _window(self, dt: float, n: int) -> int:
+    def _window(self, state, n: int) -> int:
         """Substeps (at most n) the next launch may run: the contact pair lists must stay valid."""
         c = self.contact
         if not c.active:
             return n
-        if c.stale or self._contact_until - self.time < dt:
+        if c.stale or self._contact_until <= state.step:
             # Rebuilt at least every chunk; within one, gravity and impactors can speed a point up.
-            bound = float(np.linalg.norm(self.gravity)) * SERIAL_CHUNK * dt + self.impactors.max_speed()
-            self._contact_until = self.time + min(c.refresh(self.a.positions(), self.a.velocities(), bound),
-                                                  SERIAL_CHUNK * dt)
-        return max(1, min(n, int((self._contact_until - self.time) / dt + 1e-9)))
+            dt = state.dt
+            bound = float(np.linalg.norm(self.model.gravity)) * SERIAL_CHUNK * dt + self.impactors.max_speed()
+            v = self.topology.vertex_count
+            window = min(c.refresh(state.positions(v), state.velocities(v), bound), SERIAL_CHUNK * dt)
+            self._contact_until = state.step + max(1, int(window / dt + 1e-9))
+        return max(1, min(n, self._contact_until - state.step))
 
-    def _contact_args(self):
-        c, a = self.contact, self.a
-        return (c.count, c.thickness, c.cv_vertex, c.cv_normal, c.cv_offset, c.cand_face, a.face, a.vertex_omega,
-                c.depth_state, c.slip, c.contact_force)
+    def _prepare_paths(self, state, n: int) -> None:
+        self.impactors.prepare_path(state.time, state.dt, n)
+        self.supports.prepare(state.time, state.dt, n)
 
-    def _ground_args(self):
-        g = self.ground
-        if g is None:
-            return 0.0, 0.0, 0.0, 0
-        return float(g.height), float(g.friction), float(g.restitution), 1
-
-    def step(self, dt: float, substeps: int) -> tuple[int, bool]:
-        """Advance up to `substeps` substeps of `dt` seconds. Returns how many were done (fewer when the
-        fracture screen raised its flag, checked every `check_every` substeps) and whether it is up."""
-        a = self.a
-        gh, gf, gr, has = self._ground_args()
-        gravity = kernels.vec3(*self.gravity)
+    def step(self, state, substeps: int) -> tuple[int, bool]:
+        """Advance `state` by up to `substeps` substeps of state.dt. Returns how many were done (fewer when
+        the fracture screen's flag was up at a check, every `check_every` substeps) and whether it was."""
         done = 0
-        im = self.impactors
-        if self.policy == "serial":
-            while done < substeps:
-                n = self._window(dt, min(SERIAL_CHUNK, substeps - done))
-                im.prepare_path(self.time, dt, n)
-                a.supports.prepare(self.time, dt, n)
-                k = kernels.step_serial(n, self.check_every, a.tet_count, a.vertex_count, dt, gravity, gh, gf, gr,
-                                        has, a.x, a.v, a.tet, a.Dm_inv, a.rest_volume, a.lame, a.beta, a.rotation,
-                                        STEP_ITERATIONS, a.mass, a.gravity_scale, a.pinned, a.adj_offset,
-                                        a.adj_corner, a.corner_force, a.tet_criterion, a.screen, a.flag, im.count,
-                                        im.table, im.impulse, im.path, a.vertex_contact, *self._contact_args(),
-                                        a.support, a.rest, a.supports.path)
-                done += abs(k)
-                self.time += abs(k) * dt
-                if k < 0:
-                    return done, True
-            return done, False
-        c = self.contact
-        chunk_end = 0
         while done < substeps:
-            if done == chunk_end:
-                n = self._window(dt, min(SERIAL_CHUNK, substeps - done))
-                im.prepare_path(self.time, dt, n)
-                a.supports.prepare(self.time, dt, n)
-                chunk_start, chunk_end = done, done + n
-            if c.count:
-                body_contact.compute_contact_forces(c.count, dt, c.thickness, c.cv_vertex, c.cv_normal, c.cv_offset, c.cand_face,
-                                                    a.face, a.x, a.v, a.mass, a.pinned, a.vertex_contact,
-                                                    a.vertex_omega, c.depth_state, c.slip, c.contact_force)
-            kernels.compute_corner_forces(a.tet_count, a.x, a.v, a.tet, a.Dm_inv, a.rest_volume, a.lame,
-                                          a.beta, a.rotation, STEP_ITERATIONS, a.corner_force, a.tet_criterion, a.screen,
-                                          a.flag)
-            kernels.integrate_vertices(a.vertex_count, dt, gravity, gh, gf, gr, has, a.x, a.v, a.mass,
-                                       a.gravity_scale, a.pinned, a.adj_offset, a.adj_corner, a.corner_force,
-                                       im.count, im.table, im.impulse, a.vertex_contact, c.contact_force,
-                                       a.support, a.rest, a.supports.path, done - chunk_start)
-            if im.count:
-                kernels.integrate_impactors(im.count, dt, gravity, has, gh, gf, gr, im.table, im.impulse, im.path,
-                                            done - chunk_start)
-            done += 1
-            self.time += dt
-            if a.screening and done % self.check_every == 0 and a.flag_raised():
+            n = self._window(state, min(SERIAL_CHUNK, substeps - done))
+            self._prepare_paths(state, n)
+            k = self._launch_serial(state, n) if self.policy == "serial" else self._launch_parallel(state, n)
+            done += abs(k)
+            state.step += abs(k)
+            if k < 0:
                 return done, True
         return done, False
 
-    def corner_forces(self) -> np.ndarray:
-        """Elastic + damping forces per tet corner [N], (E, 4, 3), at the current state."""
-        a = self.a
-        kernels.compute_corner_forces(a.tet_count, a.x, a.v, a.tet, a.Dm_inv, a.rest_volume, a.lame,
-                                      a.beta, a.rotation, EXACT_ITERATIONS, a.corner_force, a.tet_criterion,
-                                      a.no_screen, a.scratch_flag)
-        return a.corner_force.to_numpy().reshape(-1, 4, 3).astype(np.float64)
+    def _launch_serial(self, state, n: int) -> int:
+        m, t, c, im, sc = self.tets, self.topology, self.contact, self.impactors, self.screen
+        gh, gf, gr, has = self.ground
+        return kernels.step_serial(
+            n, state.step, self.check_every, m.tet_count, t.vertex_count, state.dt, self.gravity, gh, gf, gr, has,
+            state.x, state.v, t.tet, m.Dm_inv, t.tet_rest_volume, m.lame, m.beta, state.rotation, STEP_ITERATIONS,
+            t.vertex_mass, t.vertex_gravity, t.vertex_pinned, t.adj_offset, t.adj_corner, self.corner_force,
+            m.criterion, sc.threshold, sc.flag, im.count, im.table, im.impulse, im.path, t.vertex_contact, c.count,
+            c.thickness, c.cv_vertex, c.cv_normal, c.cv_offset, c.cand_face, t.face, t.vertex_omega, c.depth_state,
+            c.slip, c.contact_force, t.vertex_support, t.vertex_rest, self.supports.path)
 
-    def stress_energy(self) -> tuple[np.ndarray, np.ndarray]:
-        """Cauchy stress (E, 3, 3) [Pa] and elastic energy (E,) [J] per tet."""
-        a = self.a
-        kernels.compute_stress_energy(a.tet_count, a.x, a.tet, a.Dm_inv, a.rest_volume, a.lame, a.rotation,
-                                      EXACT_ITERATIONS, a.stress, a.energy)
-        return a.stress.to_numpy().astype(np.float64), a.energy.to_numpy().astype(np.float64)
+    def _launch_parallel(self, state, n: int) -> int:
+        """n substeps, four kernels each; stops after a check that finds the flag up (negated count)."""
+        m, t, c, im, sc = self.tets, self.topology, self.contact, self.impactors, self.screen
+        gh, gf, gr, has = self.ground
+        for s in range(n):
+            if c.count:
+                body_contact.compute_contact_forces(
+                    self.serial_sums, c.count, state.dt, c.thickness, c.cv_vertex, c.cv_normal, c.cv_offset,
+                    c.cand_face, t.face, state.x, state.v, t.vertex_mass, t.vertex_pinned, t.vertex_contact,
+                    t.vertex_omega, c.depth_state, c.slip, c.contact_force)
+            self.compute_corner_forces(state, STEP_ITERATIONS, sc, store=True)
+            kernels.integrate_vertices(
+                t.vertex_count, state.dt, self.gravity, gh, gf, gr, has, state.x, state.v, t.vertex_mass,
+                t.vertex_gravity, t.vertex_pinned, t.adj_offset, t.adj_corner, self.corner_force, c.contact_force,
+                t.vertex_support, t.vertex_rest, self.supports.path, s)
+            if im.count:
+                kernels.collide_vertices_impactors(self.serial_sums, t.vertex_count, state.x, state.v, t.vertex_mass,
+                                                   t.vertex_pinned, im.count, im.table, im.impulse,
+                                                   t.vertex_contact, self.touched)
+                kernels.integrate_impactors(im.count, state.dt, self.gravity, has, gh, gf, gr, im.table, im.impulse,
+                                            im.path, s)
+            if sc.active and (state.step + s + 1) % self.check_every == 0 and sc.raised():
+                return -(s + 1)
+        return n
+
+    def compute_corner_forces(self, state, iterations: int, screen, store: bool) -> None:
+        m, t = self.tets, self.topology
+        kernels.compute_corner_forces(m.tet_count, state.x, state.v, t.tet, m.Dm_inv, t.tet_rest_volume, m.lame,
+                                      m.beta, state.rotation, iterations, self.corner_force, m.criterion,
+                                      screen.threshold, screen.flag, store)
+
+    # ------------------------------------------------------------------------------------ read-outs
+    # None of these changes the state: the rotation is converged from the warm start, not stored.
+    def corner_forces(self, state, screen_off) -> np.ndarray:
+        """Elastic + damping forces per tet corner [N], (E, 4, 3), at `state`."""
+        self.compute_corner_forces(state, EXACT_ITERATIONS, screen_off, store=False)
+        return A.read(self.corner_force).reshape(-1, 4, 3)
+
+    def stress_energy(self, state) -> tuple[np.ndarray, np.ndarray]:
+        """Cauchy stress (E, 3, 3) [Pa] and elastic energy (E,) [J] per tet, at `state`."""
+        m, t = self.tets, self.topology
+        kernels.compute_stress_energy(m.tet_count, state.x, t.tet, m.Dm_inv, t.tet_rest_volume, m.lame,
+                                      state.rotation, EXACT_ITERATIONS, self.stress, self.energy)
+        return A.read(self.stress), A.read(self.energy)

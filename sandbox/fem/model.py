@@ -1,6 +1,6 @@
-"""Model: the static data of a run (rest shape, masses, Lame constants, pinning), built from a Scene.
-
-Numpy arrays are the source of truth on the host; `upload()` mirrors them into Taichi ndarrays.
+"""Model: the static data of a run, everything resolved from the Scene at build (rest shape, masses,
+Lame constants, strengths, pinning, the world: gravity, ground, impactors), so nothing reads the Scene
+afterwards. Numpy on the host; `ModelArrays` mirrors the per-tet part on the device, read-only.
 Capacities are fixed here: fracture may add vertices (at most 4 per tet) but never tets.
 """
 from __future__ import annotations
@@ -59,6 +59,19 @@ class Model:
     vertex_support: np.ndarray  # (V,) index into support_motions of a pinned vertex's body, -1: fixed
     support_motions: list       # callables t -> (dx, dy, dz) [m] of the bodies with support_motion
     vertex_omega: np.ndarray    # (V,) mean 2 c / h of the vertex's tets [rad/s]: its material's own frequency
+    tet_criterion: np.ndarray   # (E,) Criterion value of the tet's body
+    body_fracture: tuple        # per body: its Fracture settings, or None (unbreakable)
+    body_debris: tuple          # per body: its Debris settings, or None
+    name: str                   # the scene's name
+    seed: int                   # the scene's seed
+    gravity: np.ndarray         # (3,) [m/s^2]
+    ground: object              # Ground or None
+    impactors: tuple            # the scene's Impactor specs
+    air_drag: bool              # quadratic drag on debris particles
+    gravity_mode: str           # "all" or "detached"
+    body_contact: bool          # contact between bodies and fragments
+    particle_budget: int        # most debris particles alive at once
+    camera: object              # the scene's Camera or None (for the renderer)
 
     @property
     def tet_mass(self) -> np.ndarray:
@@ -141,7 +154,13 @@ class Model:
             vertex_contact=np.concatenate([np.tile([b.material.restitution, b.material.friction],
                                                    (b.vertex_stop - b.vertex_start, 1)) for b in bodies]),
             vertex_support=np.concatenate(support), support_motions=motions,
-            vertex_omega=vertex_omega,
+            vertex_omega=vertex_omega, tet_criterion=criterion[tets[:, 0]].astype(np.int32),
+            body_fracture=tuple(b.fracture for b in scene.bodies), body_debris=tuple(
+                b.debris if b.fracture is not None else None for b in scene.bodies),
+            name=scene.name, seed=int(scene.seed), gravity=np.array(scene.gravity, dtype=np.float64),
+            ground=scene.ground, impactors=tuple(scene.impactors), air_drag=bool(scene.air_drag),
+            gravity_mode=scene.gravity_mode, body_contact=bool(scene.body_contact),
+            particle_budget=int(scene.particle_budget), camera=scene.camera,
         )
 
     def stable_dt(self, cfl: float) -> float:
@@ -154,3 +173,21 @@ class Model:
         omega = 2.0 * self.tet_wave_speed / self.tet_altitude
         zeta = 0.5 * self.tet_beta * omega
         return float(cfl * np.min(2.0 / omega * (np.sqrt(1.0 + zeta**2) - zeta)))
+
+
+class ModelArrays:
+    """The per-tet static data on the device (E tets), read-only during a run:
+        Dm_inv     (E,) mat3 [1/m]  inverse rest edge matrix
+        lame       (E,) vec2 [Pa]   lambda, mu
+        beta       (E,)      [s]    Rayleigh stiffness damping
+        criterion  (E,) i32         Criterion value of the tet's body
+    """
+
+    def __init__(self, model: Model):
+        from . import arrays as A
+
+        self.tet_count = model.tet_count
+        self.Dm_inv = A.from_numpy(A.mat3, model.tet_Dm_inv)
+        self.lame = A.from_numpy(A.vec2, model.tet_lame)
+        self.beta = A.from_numpy(None, model.tet_beta)
+        self.criterion = A.from_numpy(A.ti.i32, model.tet_criterion)

@@ -3,7 +3,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from ..mesh.tetmesh import TET_FACES, boundary_faces, face_components, face_keys
+from ..mesh.tetmesh import boundary_faces, face_components, face_keys
 
 
 def fragment_labels(tets: np.ndarray) -> np.ndarray:
@@ -18,22 +18,20 @@ def fragment_labels(tets: np.ndarray) -> np.ndarray:
 class CrackCounter:
     """Broken faces: faces interior at rest that are now on the boundary (counted once per pair)."""
 
-    def __init__(self, rest_tets: np.ndarray, rest_pos: np.ndarray):
-        faces = rest_tets[:, TET_FACES].reshape(-1, 3)
-        keys, counts = np.unique(face_keys(faces), return_counts=True)
-        self.rest_boundary = keys[counts == 1]
+    def __init__(self, rest_tets: np.ndarray, rest_pos: np.ndarray | None = None):
+        self.rest_boundary = np.sort(face_keys(boundary_faces(rest_tets)))
         self.rest_pos = rest_pos
 
-    def crack_faces(self, tets: np.ndarray, origin: np.ndarray) -> np.ndarray:
-        """Boolean per current boundary face (as from `boundary_faces`): is it a crack face?"""
-        faces = boundary_faces(tets)
-        keys = face_keys(origin[faces])
-        return ~np.isin(keys, self.rest_boundary), faces
+    def crack_mask(self, faces: np.ndarray, origin: np.ndarray | None = None) -> np.ndarray:
+        """Per boundary face (F, 3) of the current topology: is it a crack face? `origin` maps split
+        vertices to the rest vertex they came from."""
+        keys = face_keys(faces if origin is None else origin[faces])
+        pos = np.minimum(np.searchsorted(self.rest_boundary, keys), len(self.rest_boundary) - 1)
+        return self.rest_boundary[pos] != keys
 
-    def stats(self, tets: np.ndarray, origin: np.ndarray) -> tuple[int, float]:
-        """(broken faces, crack area [m^2] at rest) of the current topology."""
-        crack, faces = self.crack_faces(tets, origin)
-        rest_faces = origin[faces[crack]]
+    def stats(self, faces: np.ndarray, origin: np.ndarray) -> tuple[int, float]:
+        """(broken faces, crack area [m^2] at rest) of the current boundary faces."""
+        rest_faces = origin[faces[self.crack_mask(faces, origin)]]
         keys, first = np.unique(face_keys(rest_faces), return_index=True)
         f = self.rest_pos[rest_faces[first]]
         area = 0.5 * np.linalg.norm(np.cross(f[:, 1] - f[:, 0], f[:, 2] - f[:, 0]), axis=1).sum()

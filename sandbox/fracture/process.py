@@ -11,184 +11,200 @@ import math
 import numpy as np
 
 from ..debris.convert import debris_from_tet
+from ..fem import arrays as A
 from ..materials import srgb_to_linear
-from ..fem.model import lumped_mass
 from .criteria import Criterion
 from .islands import CrackCounter, fragment_labels
-from .split import Topology
+from .split import NodeSplitter
+
+
+class Screen:
+    """The fracture screen inside the step: a per-tet threshold of the invariant stress bound [Pa] (inf:
+    the tet cannot trigger a check) and the flag the step raises when one may be passed.
+        threshold (E,) [Pa];  flag (1,) i32
+    """
+
+    def __init__(self, tet_count: int):
+        self.threshold = A.new(None, tet_count, fill=np.inf)
+        self.flag = A.new(A.ti.i32, 1, fill=0)
+        self.active = False          # is any threshold finite?
+
+    def set(self, threshold: np.ndarray) -> None:
+        A.upload(self.threshold, threshold)
+        self.active = bool((threshold < np.inf).any())
+
+    def read(self) -> np.ndarray:
+        return A.read(self.threshold)
+
+    def clear(self) -> None:
+        self.flag.fill(0)
+
+    def raised(self) -> bool:
+        return bool(self.flag.to_numpy()[0])
 
 
 class Fracturing:
-    """Fracture state of a Simulation: current topology on the host, thresholds, crack statistics."""
+    """Fracture of a Simulation: thresholds, the detection pass, splitting and debris conversion on the
+    host `Topology`, crack statistics. Owns the screen and the detection arrays:
+        tet_sigma (E,) mat3 [Pa], tet_bound (E,) [Pa]: corotated stress and equivalent stress per tet
+        corner_plus, corner_minus (4E,) vec3 [N]: tensile / compressive corner forces (separation tensor)
+        node_sigma (C,) mat3 [Pa], severity (C,), normal (C,) vec3, node_criterion (C,) i32,
+        node_strength (C,) [Pa], node_floor (C,): per vertex, as of the last detection
+    """
 
-    def __init__(self, model, arrays, scene, particles, energy, contact=None):
-        import taichi as ti
-
-        self.model, self.arrays, self.scene = model, arrays, scene
+    def __init__(self, model, tets, topology, state, particles, stress_energy, contact=None):
+        self.model, self.tets, self.topology, self.state = model, tets, topology, state
         self.particles = particles            # ParticleSystem receiving debris
-        self.energy = energy                  # () -> per-tet elastic energy [J], for the debris spread
+        self.stress_energy = stress_energy    # () -> (stress, energy) per tet at the current state (a read-out)
         self.contact = contact                # BodyContact: told of every new surface
-        self.tets = model.tets.copy()
-        self.alive = np.ones(model.tet_count, dtype=bool)
-        self.vertex_count = model.vertex_count
-        self.origin = np.arange(model.vertex_count)                 # rest vertex each vertex came from
-        self.pinned = model.vertex_pinned.copy()
-        self.mass = model.vertex_mass.copy()
-        self.labels = fragment_labels(self.tets)                    # per alive tet
+        self.labels = fragment_labels(topology.tets)                  # per alive tet
         self.cracks = CrackCounter(model.tets, model.rest_pos)
         self.broken_faces, self.crack_area = 0, 0.0
-        self.version = 0                                            # bumped at every topology change
         self.first_fracture_time = None
         self.splits = 0
         self.converted = 0
         self.debris_mass = 0.0
         self.dust_mass = 0.0
         self.dust_momentum = np.zeros(3)
-        self.topology: Topology | None = None                        # built at the first split
-        self.rng = np.random.default_rng([int(scene.seed), 104729])
-        bodies = scene.bodies
-        self.jitter = np.array([math.radians((b.fracture.direction_jitter if b.fracture else 0.0)) for b in bodies])
-        self.separation = any(b.fracture is not None and b.fracture.criterion is Criterion.SEPARATION_TENSOR
-                              for b in bodies)
-        self.debris = [b.debris if b.fracture is not None else None for b in bodies]
+        self.splitter: NodeSplitter | None = None                    # built at the first split
+        self.rng = np.random.default_rng([int(model.seed), 104729])
+        fractures = model.body_fracture
+        self.jitter = np.array([math.radians(f.direction_jitter if f is not None else 0.0) for f in fractures])
+        self.separation = any(f is not None and f.criterion is Criterion.SEPARATION_TENSOR for f in fractures)
+        self.debris = list(model.body_debris)
         self.crush = np.array([d.threshold if d is not None else np.inf for d in self.debris])[model.tet_body]
-        self.debris_color = srgb_to_linear(np.array([b.material.interior_color for b in bodies]))
-        fp = arrays.fp
+        self.debris_color = srgb_to_linear(np.array([b.material.interior_color for b in model.bodies]))
         cap, e = model.vertex_capacity, model.tet_count
-        real = ti.f64 if fp is np.float64 else ti.f32
-        self.tet_sigma = ti.ndarray(ti.math.mat3, e)
-        self.tet_bound = ti.ndarray(real, e)
+        self.screen = Screen(e)
+        self.screen_off = Screen(e)                     # for read-outs: never raises
+        self.tet_sigma = A.new(A.mat3, e)
+        self.tet_bound = A.new(None, e)
         corners = 4 * e if self.separation else 1
-        self.corner_plus = ti.ndarray(ti.math.vec3, corners)
-        self.corner_minus = ti.ndarray(ti.math.vec3, corners)
-        self.node_sigma = ti.ndarray(ti.math.mat3, cap)
-        self.severity = ti.ndarray(real, cap)
-        self.normal = ti.ndarray(ti.math.vec3, cap)
-        self.criterion = ti.ndarray(ti.i32, cap)
-        self.node_strength_arr = ti.ndarray(real, cap)
+        self.corner_plus = A.new(A.vec3, corners)
+        self.corner_minus = A.new(A.vec3, corners)
+        self.node_sigma = A.new(A.mat3, cap)
+        self.severity = A.new(None, cap)
+        self.normal = A.new(A.vec3, cap)
+        self.node_criterion = A.new(A.ti.i32, cap)
+        self.node_strength = A.new(None, cap)
         self.floor = np.zeros(cap)                       # severity floor of nodes that failed unsplit
-        self.floor_arr = ti.ndarray(real, cap)
-        self.floor_arr.from_numpy(self.floor.astype(arrays.fp))
+        self.node_floor = A.from_numpy(None, self.floor)
         self.vertex_body = np.repeat(np.arange(len(model.bodies)),
                                      [b.vertex_stop - b.vertex_start for b in model.bodies])
         self.serial = False
-        self.screen = None
+        self._threshold = None
         self._refresh()
-        self._update_faces()
+        topology.upload()
+        self._update_surfaces()
 
     @property
-    def alive_tets(self) -> np.ndarray:
-        return self.tets[self.alive]
+    def vertex_count(self) -> int:
+        return self.topology.vertex_count
 
     @property
-    def gravity_mode_active(self) -> bool:
-        return self.scene.gravity_mode == "detached"
+    def alive(self) -> np.ndarray:
+        return self.topology.alive
 
     # ------------------------------------------------------------------------------------- thresholds
     def _refresh(self) -> None:
-        """Node strengths (weakest incident tet), the per-tet screen, gravity, device copies."""
-        v = self.vertex_count
-        tets, alive = self.tets, self.alive
+        """Node strengths (weakest incident tet), the per-tet screen, gravity scales (host)."""
+        topo, model = self.topology, self.model
+        v, tets, alive = topo.vertex_count, topo.tets, topo.alive
         strength = np.full(v, np.inf)
-        np.minimum.at(strength, tets[alive].ravel(), np.repeat(self.model.tet_strength[alive], 4))
-        self.node_strength = strength
-        screen = strength[tets].min(axis=1)
-        screen[~alive] = np.inf
-        tet_body = self.model.tet_body
-        for index, body in enumerate(self.scene.bodies):
-            if body.fracture is not None and body.fracture.criterion is Criterion.SEPARATION_TENSOR:
+        np.minimum.at(strength, tets[alive].ravel(), np.repeat(model.tet_strength[alive], 4))
+        self.node_strength_host = strength
+        threshold = strength[tets].min(axis=1)
+        threshold[~alive] = np.inf
+        for index, f in enumerate(model.body_fracture):
+            if f is not None and f.criterion is Criterion.SEPARATION_TENSOR:
                 # No per-tet bound of the separation tensor: check at every check interval.
-                screen[(tet_body == index) & np.isfinite(screen)] = -np.inf
-        if self.screen is not None:
-            # Keep the levels the detection kernel re-armed (see compute_tet_fracture_stress).
-            screen = np.where(alive, np.maximum(screen, self.arrays.screen.to_numpy().astype(np.float64)), np.inf)
-        self.screen = screen
-        self.arrays.set_screen(screen)
-        cap = self.model.vertex_capacity
-        full = np.full(cap, 1e300)
-        full[:v] = np.minimum(strength, 1e300)
-        self.node_strength_arr.from_numpy(full.astype(self.arrays.fp))
-        crit = np.zeros(cap, dtype=np.int32)
-        crit[:v] = self.model.vertex_criterion[self.origin]
-        self.criterion.from_numpy(crit)
-        self.gravity_scale = self._gravity_scale()
+                threshold[(model.tet_body == index) & np.isfinite(threshold)] = -np.inf
+        if self._threshold is not None:
+            # Keep the levels the detection kernel re-armed (see tet_fracture_stress).
+            threshold = np.where(alive, np.maximum(threshold, self.screen.read()), np.inf)
+        self._threshold = threshold
+        self.screen.set(threshold)
+        A.upload(self.node_strength, np.minimum(strength, 1e300), fill=1e300)
+        A.upload(self.node_criterion, model.vertex_criterion[topo.origin[:v]])
+        topo.gravity_scale = self._gravity_scale()
 
     def _gravity_scale(self) -> np.ndarray:
         """1 per vertex, or with gravity_mode "detached", 0 on fragments that hold a pinned vertex."""
-        scale = np.ones(self.vertex_count)
-        if self.scene.gravity_mode == "detached" and len(self.labels):
+        topo = self.topology
+        scale = np.ones(topo.vertex_count)
+        if self.model.gravity_mode == "detached" and len(self.labels):
             held = np.zeros(self.labels.max() + 1, dtype=bool)
-            vertex_label = np.zeros(self.vertex_count, dtype=np.int64)
-            vertex_label[self.alive_tets.ravel()] = np.repeat(self.labels, 4)
-            held[vertex_label[self.pinned[: self.vertex_count]]] = True
+            vertex_label = np.zeros(topo.vertex_count, dtype=np.int64)
+            vertex_label[topo.alive_tets.ravel()] = np.repeat(self.labels, 4)
+            held[vertex_label[topo.pinned[: topo.vertex_count]]] = True
             scale = np.where(held[vertex_label], 0.0, 1.0)
         return scale
 
     # ------------------------------------------------------------------------------------------- pass
     def detect(self) -> int:
-        """Run the detection kernel; returns the number of failing vertices."""
+        """Run the detection kernel; returns the number of failing vertices. Lowers the screen's flag."""
         from . import stress
 
-        a = self.arrays
+        m, t, st = self.tets, self.topology, self.state
         return stress.detect_fractures(
-            self.serial, a.tet_count, self.vertex_count, int(self.separation), a.x, a.tet, a.Dm_inv, a.rest_volume,
-            a.lame, a.rotation, self.tet_sigma, self.tet_bound, a.tet_criterion, a.screen, self.corner_plus,
-            self.corner_minus, a.adj_offset, a.adj_corner, self.criterion, self.node_strength_arr, self.floor_arr,
-            self.node_sigma, self.severity, self.normal, a.flag)
+            self.serial, m.tet_count, t.vertex_count, int(self.separation), st.x, t.tet, m.Dm_inv, t.tet_rest_volume,
+            m.lame, st.rotation, self.tet_sigma, self.tet_bound, m.criterion, self.screen.threshold,
+            self.corner_plus, self.corner_minus, t.adj_offset, t.adj_corner, self.node_criterion, self.node_strength,
+            self.node_floor, self.node_sigma, self.severity, self.normal, self.screen.flag)
 
     def severities(self) -> tuple[np.ndarray, np.ndarray]:
         """Severity (equivalent stress / strength) and crack normal per vertex, as of the last detect."""
         v = self.vertex_count
-        return self.severity.to_numpy()[:v].astype(np.float64), self.normal.to_numpy()[:v].astype(np.float64)
+        return A.read(self.severity, v), A.read(self.normal, v)
 
     def process(self, time: float) -> int:
         """Crush, split and clean up; returns the number of vertices created plus tets converted."""
         failing_count = self.detect()
+        topo = self.topology
         crushed = np.zeros(0, dtype=np.int64)
         if np.isfinite(self.crush).any():
-            bound = self.tet_bound.to_numpy().astype(np.float64)
-            crushed = np.flatnonzero(self.alive & (bound >= self.crush * self.model.tet_strength))
+            bound = A.read(self.tet_bound)
+            crushed = np.flatnonzero(topo.alive & (bound >= self.crush * self.model.tet_strength))
         if failing_count == 0 and len(crushed) == 0:
             return 0
-        a = self.arrays
-        if self.topology is None:
-            self.topology = Topology(self.tets, self.vertex_count, self.model.vertex_capacity)
-        topo = self.topology
-        start = topo.vertex_count
-        x = np.zeros((self.model.vertex_capacity, 3))
-        x[: self.vertex_count] = a.positions()[: self.vertex_count]
-        vel = np.zeros((self.model.vertex_capacity, 3))
-        vel[: self.vertex_count] = a.velocities()[: self.vertex_count]
+        cap = self.model.vertex_capacity
+        if self.splitter is None:
+            self.splitter = NodeSplitter(topo.tets, topo.vertex_count, cap)
+        splitter = self.splitter
+        start = splitter.vertex_count
+        x, vel = np.zeros((cap, 3)), np.zeros((cap, 3))
+        x[: topo.vertex_count] = self.state.positions(topo.vertex_count)
+        vel[: topo.vertex_count] = self.state.velocities(topo.vertex_count)
         converted = self._convert(crushed, x, vel)
         touched = set()
         if failing_count:
             severity, normal = self.severities()
-            failing = np.flatnonzero((severity >= 1.0) & (severity > self.floor[: self.vertex_count]))
+            failing = np.flatnonzero((severity >= 1.0) & (severity > self.floor[: topo.vertex_count]))
             failing = failing[np.argsort(-severity[failing], kind="stable")]
             unsplit = []
             for i in failing:
                 if int(i) in touched:
                     continue   # a split next to it changed its stress: judge it again at the next check
-                n = self._jittered(normal[i], self.jitter[self.vertex_body[self.origin[i]]])
-                j = topo.split_node(int(i), n, x)
+                n = self._jittered(normal[i], self.jitter[self.vertex_body[topo.origin[i]]])
+                j = splitter.split_node(int(i), n, x)
                 if j is None:
                     unsplit.append(int(i))
                     continue
                 x[j], vel[j] = x[i], vel[i]
-                touched |= topo.neighbourhood([int(i), j])
+                touched |= splitter.neighbourhood([int(i), j])
             if unsplit:
                 # Failed but cannot split (all its tets on one side, e.g. on a support): look again only
                 # once its severity has grown by 5%.
                 self.floor[unsplit] = 1.05 * severity[unsplit]
-                self.floor_arr.from_numpy(self.floor.astype(a.fp))
-        for j in topo.separate_thin_joins(sorted(touched)):
-            x[j], vel[j] = x[topo.parent[j]], vel[topo.parent[j]]
-        created = topo.vertex_count - start
+                A.upload(self.node_floor, self.floor)
+        for j in splitter.separate_thin_joins(sorted(touched)):
+            x[j], vel[j] = x[splitter.parent[j]], vel[splitter.parent[j]]
+        created = splitter.vertex_count - start
         if created or converted:
-            self.tets = topo.tets.copy()
-            self.labels = fragment_labels(self.alive_tets)
+            topo.tets = splitter.tets.copy()
+            self.labels = fragment_labels(topo.alive_tets)
             converted += self._convert(self._small_fragments(), x, vel)
-            self._apply(topo, start, x, vel, time)
+            self._apply(start, x, vel, time)
         return created + converted
 
     def _small_fragments(self) -> np.ndarray:
@@ -201,19 +217,20 @@ class Fracturing:
 
     def _convert(self, tets: np.ndarray, x: np.ndarray, vel: np.ndarray) -> int:
         """Turn the given alive tets into debris particles and dust."""
-        tets = [int(t) for t in tets if self.alive[t] and self.debris[self.model.tet_body[t]] is not None]
+        topo, model = self.topology, self.model
+        tets = [int(t) for t in tets if topo.alive[t] and self.debris[model.tet_body[t]] is not None]
         if not tets:
             return 0
-        energy = self.energy() if any(self.debris[self.model.tet_body[t]].spread > 0 for t in tets) else None
+        spread = any(self.debris[model.tet_body[t]].spread > 0 for t in tets)
+        energy = self.stress_energy()[1] if spread else None
         ps = self.particles
-        topo = self.topology
         batch = []      # one upload for the whole pass: a launch per tet would dominate
         room = ps.room()
         for t in tets:
-            body = self.model.tet_body[t]
-            corners = self.tets[t]
-            mass = float(self.model.tet_mass[t])
-            volume = float(self.model.tet_rest_volume[t])
+            body = model.tet_body[t]
+            corners = topo.tets[t]
+            mass = float(model.tet_mass[t])
+            volume = float(model.tet_rest_volume[t])
             pieces = debris_from_tet(self.debris[body], tet_mass=mass, rest_volume=volume, x=x[corners],
                                      v=vel[corners], rng=self.rng,
                                      strain_energy=0.0 if energy is None else float(energy[t]))
@@ -227,8 +244,8 @@ class Fracturing:
             self.debris_mass += float(pieces.mass.sum())
             self.dust_mass += pieces.dust_mass
             self.dust_momentum += pieces.dust_momentum
-            self.alive[t] = False
-            topo.remove_tet(t)
+            topo.alive[t] = False
+            self.splitter.remove_tet(t)
         if batch:
             ps.add(np.concatenate([p.pos for p, _ in batch]), np.concatenate([p.vel for p, _ in batch]),
                    np.concatenate([p.radius for p, _ in batch]), np.concatenate([p.mass for p, _ in batch]),
@@ -236,20 +253,17 @@ class Fracturing:
         self.converted += len(tets)
         return len(tets)
 
-    def _update_faces(self) -> None:
+    def _update_surfaces(self) -> None:
         """Boundary triangles of the alive tets, for debris against body surfaces and for contact between
         pieces (each triangle and vertex labelled with its fragment)."""
-        from ..mesh.tetmesh import boundary_with_owner
-
-        alive_tets = self.alive_tets
-        faces, owner = boundary_with_owner(alive_tets) if len(alive_tets) else (np.zeros((0, 3), np.int32),
-                                                                                 np.zeros(0, np.int32))
-        rest_corners = self.model.rest_pos[self.origin][faces]
-        self.arrays.set_faces(faces, rest_corners)
+        topo = self.topology
+        topo.update_faces()
+        rest_corners = self.model.rest_pos[topo.origin][topo.faces]
+        self.particles.set_faces(rest_corners)
         if self.contact is not None:
-            vertex_label = np.full(self.vertex_count, -1, dtype=np.int32)
-            vertex_label[alive_tets.ravel()] = np.repeat(self.labels, 4)
-            self.contact.set_surfaces(faces, self.labels[owner], vertex_label, rest_corners)
+            vertex_label = np.full(topo.vertex_count, -1, dtype=np.int32)
+            vertex_label[topo.alive_tets.ravel()] = np.repeat(self.labels, 4)
+            self.contact.set_surfaces(topo.faces, self.labels[topo.face_owner], vertex_label, rest_corners)
 
     def _jittered(self, n: np.ndarray, max_angle: float) -> np.ndarray:
         if max_angle <= 0.0:
@@ -260,31 +274,28 @@ class Fracturing:
         # Rodrigues' rotation of n about an axis perpendicular to it.
         return n * math.cos(angle) + np.cross(axis, n) * math.sin(angle)
 
-    def _apply(self, topo: Topology, start: int, x: np.ndarray, vel: np.ndarray, time: float) -> None:
-        a = self.arrays
-        new = [(j, topo.parent[j]) for j in range(start, topo.vertex_count)]
-        v_old = self.vertex_count
-        # A copy inherits position, velocity, pinning and origin from its source (itself maybe new).
-        origin = np.concatenate([self.origin, np.zeros(len(new), dtype=np.int64)])
-        pinned = np.concatenate([self.pinned[:v_old], np.zeros(len(new), dtype=bool)])
+    def _apply(self, start: int, x: np.ndarray, vel: np.ndarray, time: float) -> None:
+        """The host topology after a pass: new vertices inherit origin and pinning from their source
+        (itself maybe new); masses re-lumped (converted tets' mass went to debris); then one upload."""
+        topo, splitter = self.topology, self.splitter
+        new = [(j, splitter.parent[j]) for j in range(start, splitter.vertex_count)]
+        v_old = topo.vertex_count
+        origin = np.concatenate([topo.origin, np.zeros(len(new), dtype=np.int64)])
+        pinned = np.concatenate([topo.pinned[:v_old], np.zeros(len(new), dtype=bool)])
         for (j, s) in new:
             origin[j] = origin[s]
             pinned[j] = pinned[s]
-        self.tets = topo.tets.copy()
-        self.vertex_count = topo.vertex_count
-        self.origin, self.pinned = origin, pinned
-        alive = self.alive
-        # Vertices of converted tets keep their place but lose the mass that went to debris.
-        self.mass = lumped_mass(self.tets[alive], self.model.tet_mass[alive], self.vertex_count)
-        self.labels = fragment_labels(self.alive_tets)
-        self.broken_faces, self.crack_area = self.cracks.stats(self.alive_tets, self.origin)
-        volume = np.where(alive, self.model.tet_rest_volume, 0.0)   # dead tets exert no force
-        a.rest_volume.from_numpy(volume.astype(a.fp))
+        topo.tets = splitter.tets.copy()
+        topo.vertex_count = splitter.vertex_count
+        topo.origin, topo.pinned = origin, pinned
+        topo.relump()
+        self.labels = fragment_labels(topo.alive_tets)
         self._refresh()
-        a.set_topology(self.tets, self.vertex_count, self.mass, pinned, x[: self.vertex_count],
-                       vel[: self.vertex_count], self.gravity_scale, self.origin)
-        self._update_faces()
+        self._update_surfaces()
+        self.broken_faces, self.crack_area = self.cracks.stats(topo.faces, topo.origin)
+        topo.upload()
+        self.state.set_positions(x[: topo.vertex_count])
+        self.state.set_velocities(vel[: topo.vertex_count])
         self.splits += len(new)
-        self.version += 1
         if self.first_fracture_time is None:
             self.first_fracture_time = time

@@ -10,7 +10,7 @@ from __future__ import annotations
 import numpy as np
 
 
-class Topology:
+class NodeSplitter:
     """Tet -> vertex indices, with vertex -> incident tets kept up to date as nodes split."""
 
     def __init__(self, tets: np.ndarray, vertex_count: int, capacity: int):

@@ -9,8 +9,9 @@ equivalent / strength with the crack normal.
 """
 import taichi as ti
 
-from ..fem.kernels import (F1, I1, I4, L2, M3, Q4, V3, deformation, local_stress, quat_to_matrix,
-                           tet_equivalent_stress)
+from ..fem.kernels import F1, I1, I4, L2, M3, Q4, V3
+from ..fem.tetmath import (SEPARATION_TENSOR, TRESCA, VON_MISES, corner_forces_of, corotated_strain_stress,
+                           deformation, quat_to_matrix, tet_equivalent_stress, von_mises)
 
 vec3 = ti.math.vec3
 mat3 = ti.math.mat3
@@ -64,9 +65,7 @@ def tet_fracture_stress(e, separation, x: ti.template(), tet: ti.template(), Dm_
     it raised to 5% above: they raise the flag again only once their stress has grown by that much."""
     F = deformation(e, x, tet, Dm_inv)
     R = quat_to_matrix(rotation[e])
-    S = R.transpose() @ F
-    eps = 0.5 * (S + S.transpose()) - ti.Matrix.identity(float, 3)
-    sigma = local_stress(eps, lame[e][0], lame[e][1])
+    _, sigma = corotated_strain_stress(F, R, lame[e][0], lame[e][1])
     tet_sigma[e] = R @ sigma @ R.transpose()
     bound = tet_equivalent_stress(sigma, tet_criterion[e])
     tet_bound[e] = bound
@@ -79,8 +78,8 @@ def tet_fracture_stress(e, separation, x: ti.template(), tet: ti.template(), Dm_
             if ev[k] > 0.0:
                 q = vec3(vec[0, k], vec[1, k], vec[2, k])
                 plus += ev[k] * q.outer_product(q)
-        Hp = -rest_volume[e] * (R @ plus) @ Dm_inv[e].transpose()
-        H = -rest_volume[e] * (R @ sigma) @ Dm_inv[e].transpose()
+        Hp = corner_forces_of(rest_volume[e], R @ plus, Dm_inv[e])
+        H = corner_forces_of(rest_volume[e], R @ sigma, Dm_inv[e])
         fp0 = vec3(0.0)
         fm0 = vec3(0.0)
         for j in ti.static(range(3)):
@@ -125,7 +124,7 @@ def detect_fractures(serial: ti.template(), tet_count: ti.i32, vertex_count: ti.
                 e = c // 4
                 sigma += rest_volume[e] * tet_sigma[e]
                 weight += rest_volume[e]
-                if criterion[i] == 3:
+                if criterion[i] == SEPARATION_TENSOR:
                     fp += corner_plus[c]
                     fm += corner_minus[c]
                     Mp += outer_over_norm(corner_plus[c])
@@ -135,11 +134,11 @@ def detect_fractures(serial: ti.template(), tet_count: ti.i32, vertex_count: ti.
             s, n1 = sorted_eigen(sigma)
             eq = s[0]
             n = n1
-            if criterion[i] == 1:
+            if criterion[i] == TRESCA:
                 eq = s[0] - s[2]
-            elif criterion[i] == 2:
-                eq = ti.sqrt(0.5 * ((s[0] - s[1]) ** 2 + (s[1] - s[2]) ** 2 + (s[2] - s[0]) ** 2))
-            elif criterion[i] == 3:
+            elif criterion[i] == VON_MISES:
+                eq = von_mises(sigma)
+            elif criterion[i] == SEPARATION_TENSOR:
                 # Separation tensor (O'Brien & Hodgins 1999, eq. 15), over the effective area.
                 zeta = 0.5 * (-outer_over_norm(fp) + Mp + outer_over_norm(fm) - Mm)
                 z, nz = sorted_eigen(zeta)

@@ -65,7 +65,7 @@ class SceneDrawer:
             corners = np.concatenate([corners, imp_corners])
             normals = np.concatenate([normals, imp_normals])
             face_color = np.concatenate([face_color, imp_colors])
-        ground = self.sim.scene.ground
+        ground = self.sim.model.ground
         return Frame(corners=corners, corner_normals=normals, face_color=face_color,
                      sphere_center=sphere_center.reshape(-1, 3), sphere_radius=sphere_radius,
                      sphere_color=sphere_color.reshape(-1, 3),
@@ -76,7 +76,7 @@ class SceneDrawer:
         return 0.25 if extent < 1.5 else (1.0 if extent < 15 else 10.0)
 
     def view(self, width: int, height: int) -> View:
-        cam = self.sim.scene.camera
+        cam = self.sim.model.camera
         if cam is None:
             rest = self.sim.model.rest_pos
             cam = default_camera(rest.min(axis=0), rest.max(axis=0))

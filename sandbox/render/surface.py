@@ -11,7 +11,7 @@ import math
 import numpy as np
 
 from ..materials import srgb_to_linear
-from ..mesh.tetmesh import boundary_with_owner, face_keys
+from ..mesh.tetmesh import boundary_with_owner
 
 CREASE_DEGREES = 40.0
 
@@ -20,16 +20,15 @@ class Surface:
     """Boundary triangles of the current topology; faces absent from the rest boundary are cracks."""
 
     def __init__(self, rest_tets: np.ndarray):
-        self.rest_keys = np.sort(face_keys(boundary_with_owner(rest_tets)[0]))
+        from ..fracture.islands import CrackCounter
+
+        self._cracks = CrackCounter(rest_tets)
         self.update(rest_tets)
 
     def update(self, tets: np.ndarray, origin: np.ndarray | None = None) -> None:
         """Re-extract from `tets`; `origin` maps split vertices to the rest vertex they came from."""
         self.faces, self.face_tet = boundary_with_owner(tets)
-        keys = face_keys(self.faces if origin is None else origin[self.faces])
-        pos = np.searchsorted(self.rest_keys, keys)
-        pos = np.minimum(pos, len(self.rest_keys) - 1)
-        self.crack = self.rest_keys[pos] != keys
+        self.crack = self._cracks.crack_mask(self.faces, origin)
         self._pairs = _corner_face_pairs(self.faces)
 
     @property

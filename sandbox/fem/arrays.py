@@ -1,0 +1,73 @@
+"""Device arrays: creation, padded uploads and row read-backs, in one place.
+
+Every Taichi ndarray of a run is made here, in the float type of the running runtime (`real()`, f64 or
+f32 by `runtime.ensure(precision=...)`); numpy is the host side, always float64 or int32.
+"""
+from __future__ import annotations
+
+import numpy as np
+import taichi as ti
+
+from .. import runtime
+
+PATH_SLOTS = 256    # substeps per launch at most: prescribed paths (impactors, supports) are uploaded per launch
+
+vec2, vec3, vec4, mat3 = ti.math.vec2, ti.math.vec3, ti.math.vec4, ti.math.mat3
+ivec3, ivec4 = ti.types.vector(3, ti.i32), ti.types.vector(4, ti.i32)
+
+
+def real():
+    """Taichi's float type of the running runtime (ti.f64 or ti.f32)."""
+    return ti.f64 if runtime.current().precision == "f64" else ti.f32
+
+
+def np_real() -> type:
+    """The numpy float type matching `real()`."""
+    return np.float64 if runtime.current().precision == "f64" else np.float32
+
+
+def _np_type(arr) -> type:
+    """The numpy scalar type of an ndarray (its `dtype` is the element's scalar type)."""
+    return np.int32 if arr.dtype == ti.i32 else np_real()
+
+
+def new(dtype, shape, fill=None):
+    """A new ndarray of `dtype` (a scalar or vector/matrix type; None: the runtime's float)."""
+    arr = ti.ndarray(dtype if dtype is not None else real(), shape)
+    if fill is not None:
+        arr.fill(fill)
+    return arr
+
+
+def upload(arr, data, fill=0) -> None:
+    """Write `data` into the first rows of `arr`, the rest set to `fill`: one host-to-device copy."""
+    data = np.asarray(data)
+    full = np.full(tuple(arr.shape) + tuple(getattr(arr, "element_shape", ())), fill, dtype=_np_type(arr))
+    full[: len(data)] = data
+    arr.from_numpy(full)
+
+
+def from_numpy(dtype, data, capacity: int | None = None, fill=0):
+    """A new ndarray of `dtype` holding `data` in its first rows (capacity rows in all, the rest `fill`)."""
+    data = np.asarray(data)
+    arr = new(dtype, max(capacity if capacity is not None else len(data), 1))
+    upload(arr, data, fill)
+    return arr
+
+
+def read_rows(arr, n: int) -> np.ndarray:
+    """The first n rows of a vec3 ndarray as float64 (n, 3), copying only those rows."""
+    from .kernels import copy_rows
+
+    out = np.empty((n, 3), dtype=np_real())
+    if n:
+        copy_rows(n, arr, out)
+    return out.astype(np.float64, copy=False)
+
+
+def read(arr, n: int | None = None) -> np.ndarray:
+    """The first n rows (all by default) of any ndarray, float arrays as float64."""
+    data = arr.to_numpy()
+    if n is not None:
+        data = data[:n]
+    return data.astype(np.float64) if data.dtype.kind == "f" else data

@@ -1,0 +1,156 @@
+"""Taichi functions of the corotational tet element and of rigid contact, shared by every kernel.
+
+Notation (SEED.md section 3; Sifakis & Barbic, "FEM simulation of 3D deformable solids", 2012):
+    Ds = [x1-x0, x2-x0, x3-x0],  F = Ds Dm^-1,  F = R S (R from an always-proper rotation extraction),
+    eps = sym(R^T F) - I,  sigma_local = lambda tr(eps) I + 2 mu eps,  P = R sigma_local,
+    corner forces H = -W P Dm^-T (columns for vertices 1..3, vertex 0 gets minus their sum).
+P is the exact gradient of the corotated energy psi = mu |F - R|^2 + lambda/2 tr(R^T F - I)^2
+(McAdams et al. 2011), so the forces are conservative.
+"""
+import taichi as ti
+
+from ..fracture.criteria import Criterion
+
+vec3 = ti.math.vec3
+mat3 = ti.math.mat3
+
+RANKINE = Criterion.RANKINE.value
+TRESCA = Criterion.TRESCA.value
+VON_MISES = Criterion.VON_MISES.value
+SEPARATION_TENSOR = Criterion.SEPARATION_TENSOR.value
+ROTATION_TOLERANCE = 1e-11   # rad; extraction stops when the correction is smaller
+
+
+@ti.func
+def quat_to_matrix(q):
+    """Rotation matrix of the unit quaternion q = (w, x, y, z)."""
+    w, x, y, z = q[0], q[1], q[2], q[3]
+    return mat3([[1 - 2 * (y * y + z * z), 2 * (x * y - w * z), 2 * (x * z + w * y)],
+                 [2 * (x * y + w * z), 1 - 2 * (x * x + z * z), 2 * (y * z - w * x)],
+                 [2 * (x * z - w * y), 2 * (y * z + w * x), 1 - 2 * (x * x + y * y)]])
+
+
+@ti.func
+def quat_mul(a, b):
+    """Hamilton product a * b of quaternions (w, x, y, z)."""
+    return ti.math.vec4(a[0] * b[0] - a[1] * b[1] - a[2] * b[2] - a[3] * b[3],
+                        a[0] * b[1] + a[1] * b[0] + a[2] * b[3] - a[3] * b[2],
+                        a[0] * b[2] - a[1] * b[3] + a[2] * b[0] + a[3] * b[1],
+                        a[0] * b[3] + a[1] * b[2] - a[2] * b[1] + a[3] * b[0])
+
+
+@ti.func
+def extract_rotation(F, q, iterations: ti.i32):
+    """The rotation R of the polar decomposition F = R S, warm-started from the quaternion q.
+
+    Newton's method on skew(R^T F) = 0 with R <- R exp([d]x): with S = R^T F and
+    a = axial(skew(S)), the step solves (tr(S) I - S^T) d = 2 a (quadratic convergence, one or two
+    iterations per substep when warm-started). Where that matrix is not positive definite (a badly
+    inverted tet) it takes the always-convergent step of Mueller et al. (MIG 2016) instead,
+    d = 2 a / |tr S|. R is always a proper rotation, so inverted tets are pushed back.
+    """
+    for _ in range(iterations):
+        R = quat_to_matrix(q)
+        S = R.transpose() @ F
+        a = 0.5 * vec3(S[2, 1] - S[1, 2], S[0, 2] - S[2, 0], S[1, 0] - S[0, 1])
+        tr = S.trace()
+        A = tr * ti.Matrix.identity(float, 3) - S.transpose()
+        d = vec3(0.0)
+        det = A.determinant()
+        if det > 1e-6 * ti.abs(tr) ** 3 and A[0, 0] > 0 and A[1, 1] > 0 and A[2, 2] > 0:
+            d = 2.0 * (A.inverse() @ a)
+        else:
+            d = 2.0 * a / (ti.abs(tr) + 1e-12)
+        angle = d.norm()
+        if angle < ROTATION_TOLERANCE:
+            break
+        axis = d / angle
+        half = 0.5 * ti.min(angle, 1.0)
+        dq = ti.math.vec4(ti.cos(half), ti.sin(half) * axis[0], ti.sin(half) * axis[1], ti.sin(half) * axis[2])
+        q = quat_mul(q, dq)       # local-frame increment: R <- R exp([d]x)
+        q = q / q.norm()
+    return q
+
+
+@ti.func
+def deformation(e, x: ti.template(), tet: ti.template(), Dm_inv: ti.template()):
+    """F = Ds Dm^-1 of tet e (or its rate, with velocities for x)."""
+    t = tet[e]
+    x0 = x[t[0]]
+    Ds = mat3(0.0)
+    for j in ti.static(range(3)):
+        d = x[t[j + 1]] - x0
+        for i in ti.static(range(3)):
+            Ds[i, j] = d[i]
+    return Ds @ Dm_inv[e]
+
+
+@ti.func
+def local_stress(eps, lam, mu):
+    """Hooke's law for an isotropic solid: lambda tr(eps) I + 2 mu eps."""
+    return lam * eps.trace() * ti.Matrix.identity(float, 3) + 2.0 * mu * eps
+
+
+@ti.func
+def corotated_strain_stress(F, R, lam, mu):
+    """The corotated strain eps = sym(R^T F) - I and the local (unrotated) stress of Hooke's law."""
+    S = R.transpose() @ F
+    eps = 0.5 * (S + S.transpose()) - ti.Matrix.identity(float, 3)
+    return eps, local_stress(eps, lam, mu)
+
+
+@ti.func
+def corner_forces_of(W, P, Dm_inv):
+    """Corner forces H = -W P Dm^-T as columns 1..3 (vertex 0 takes minus their sum)."""
+    return -W * P @ Dm_inv.transpose()
+
+
+@ti.func
+def von_mises(sigma):
+    """Equivalent stress sqrt(3 J2) = sqrt(3/2 dev:dev) [Pa]."""
+    dev = sigma - sigma.trace() / 3.0 * ti.Matrix.identity(float, 3)
+    return ti.sqrt(1.5 * (dev * dev).sum())
+
+
+@ti.func
+def principal_extremes(A):
+    """Largest and smallest eigenvalue of a symmetric 3x3 matrix in closed form (Smith 1961)."""
+    q = A.trace() / 3.0
+    p1 = A[0, 1] ** 2 + A[0, 2] ** 2 + A[1, 2] ** 2
+    p2 = (A[0, 0] - q) ** 2 + (A[1, 1] - q) ** 2 + (A[2, 2] - q) ** 2 + 2.0 * p1
+    s1, s3 = q, q
+    if p2 > 1e-30 * (q * q + 1e-300):
+        p = ti.sqrt(p2 / 6.0)
+        B = (A - q * ti.Matrix.identity(float, 3)) / p
+        r = ti.math.clamp(0.5 * B.determinant(), -1.0, 1.0)
+        phi = ti.acos(r) / 3.0
+        s1 = q + 2.0 * p * ti.cos(phi)
+        s3 = q + 2.0 * p * ti.cos(phi + 2.0943951023931953)
+    return s1, s3
+
+
+@ti.func
+def tet_equivalent_stress(sigma, criterion):
+    """The element's own equivalent stress: Rankine s1, Tresca s1 - s3, von Mises sqrt(3 J2). The nodal
+    stress is a weighted mean of its tets', and each criterion is convex, so the node's equivalent
+    stress never exceeds the largest of its tets': a tet below its screen cannot make a node fail."""
+    eq = 0.0
+    if criterion == VON_MISES:
+        eq = von_mises(sigma)
+    else:
+        s1, s3 = principal_extremes(sigma)
+        eq = s1
+        if criterion == TRESCA:
+            eq = s1 - s3
+    return eq
+
+
+@ti.func
+def coulomb_friction(vt, inv_mass_t, mu, jn):
+    """The tangential impulse [N s] that stops the sliding velocity vt (inverse effective mass
+    inv_mass_t along it), at most mu jn (Coulomb); subtract it from the contact impulse."""
+    speed = vt.norm()
+    P = vec3(0.0)
+    if speed > 1e-12:
+        P = ti.min(speed / inv_mass_t, mu * jn) * vt / speed
+    return P

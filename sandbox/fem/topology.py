@@ -1,0 +1,119 @@
+"""Topology: the mesh as fracture leaves it, on the host (numpy, the source of truth) and the device.
+
+Node splitting appends vertices (up to the capacity fixed at build, 4 x tets) and rewrites tet->vertex
+indices; debris conversion kills tets (their rest volume goes to 0, so they exert no force). A new
+vertex inherits everything per-vertex from the rest vertex it was split from (`origin`), so a new
+per-vertex quantity is one entry of `Topology._inherited`.
+
+Device arrays (shapes: E tets, C = vertex capacity):
+    tet                (E,) ivec4   vertex indices of each tet
+    tet_rest_volume    (E,) [m^3]   rest volume W, 0 for dead tets
+    adj_offset         (C+1,) i32   CSR vertex -> tet corners (4 e + k) of the alive topology
+    adj_corner         (4E,) i32
+    vertex_mass        (C,) [kg]    lumped mass of the alive tets (0: unused slot)
+    vertex_pinned      (C,) i32     1: held by a support
+    vertex_gravity     (C,)         gravity scale (0 on fragments held by a support with gravity_mode "detached")
+    vertex_contact     (C,) vec2    restitution, friction of the vertex's material
+    vertex_omega       (C,) [rad/s] mean 2 c / h of the rest vertex's tets (the softer-side contact cap)
+    vertex_support     (C,) i32     which support motion moves this pinned vertex (-1: fixed or free)
+    vertex_rest        (C,) vec3    [m] rest position of the origin vertex (support motion is rest + d(t))
+    face               (4E,) ivec3  boundary triangles of the alive tets (first `face_count`), outward wound
+"""
+from __future__ import annotations
+
+import numpy as np
+
+from . import arrays as A
+from .model import lumped_mass
+
+
+def vertex_corner_csr(tets: np.ndarray, vertex_capacity: int) -> tuple[np.ndarray, np.ndarray]:
+    """CSR adjacency vertex -> flat corner slots (4 e + k) of the tets that use it, in slot order
+    (the per-vertex force gather sums in this fixed order: deterministic)."""
+    flat = tets.ravel().astype(np.int64)
+    order = np.argsort(flat, kind="stable").astype(np.int32)
+    counts = np.bincount(flat, minlength=vertex_capacity)
+    offset = np.zeros(vertex_capacity + 1, dtype=np.int32)
+    np.cumsum(counts, out=offset[1:])
+    return offset, order
+
+
+class Topology:
+    def __init__(self, model):
+        self.model = model
+        e, cap = model.tet_count, model.vertex_capacity
+        # host
+        self.tets = model.tets.copy()                        # (E, 4) current indices (dead tets keep theirs)
+        self.alive = np.ones(e, dtype=bool)                  # (E,) tets not turned into debris
+        self.vertex_count = model.vertex_count
+        self.origin = np.arange(model.vertex_count)          # (V,) rest vertex each vertex came from
+        self.pinned = model.vertex_pinned.copy()             # (V,) bool
+        self.mass = model.vertex_mass.copy()                 # (V,) [kg]
+        self.gravity_scale = np.ones(model.vertex_count)     # (V,)
+        self.version = 0                                     # bumped by every upload after a change
+        # device
+        self.tet = A.new(A.ivec4, e)
+        self.tet_rest_volume = A.new(None, e)
+        self.adj_offset = A.new(A.ti.i32, cap + 1)
+        self.adj_corner = A.new(A.ti.i32, 4 * e)
+        self.vertex_mass = A.new(None, cap)
+        self.vertex_pinned = A.new(A.ti.i32, cap)
+        self.vertex_gravity = A.new(None, cap)
+        self.vertex_contact = A.new(A.vec2, cap)
+        self.vertex_omega = A.new(None, cap)
+        self.vertex_support = A.new(A.ti.i32, cap)
+        self.vertex_rest = A.new(A.vec3, cap)
+        self.face = A.new(A.ivec3, 4 * e)
+        self.faces = np.zeros((0, 3), np.int32)               # (F, 3) host copy of the boundary triangles
+        self.face_owner = np.zeros(0, np.int32)               # (F,) alive-tet index owning each
+        self.update_faces()
+        self.upload()
+
+    @property
+    def tet_count(self) -> int:
+        return len(self.tets)
+
+    @property
+    def alive_tets(self) -> np.ndarray:
+        return self.tets[self.alive]
+
+    def _inherited(self) -> dict:
+        """Per-vertex device arrays that a split copy takes from its rest vertex: name -> rest values."""
+        m = self.model
+        return {"vertex_contact": m.vertex_contact, "vertex_omega": m.vertex_omega, "vertex_rest": m.rest_pos,
+                "vertex_support": m.vertex_support}
+
+    def upload(self) -> None:
+        """Mirror the host topology to the device (after build and after every fracture pass)."""
+        m, v = self.model, self.vertex_count
+        A.upload(self.tet, self.tets)
+        A.upload(self.tet_rest_volume, np.where(self.alive, m.tet_rest_volume, 0.0))
+        # All tets, dead ones included: their volume is 0, so their corner forces are 0.
+        offset, corner = vertex_corner_csr(self.tets, m.vertex_capacity)
+        A.upload(self.adj_offset, offset)
+        A.upload(self.adj_corner, corner)
+        A.upload(self.vertex_mass, self.mass[:v])
+        A.upload(self.vertex_pinned, self.pinned[:v].astype(np.int32))
+        A.upload(self.vertex_gravity, self.gravity_scale[:v], fill=1.0)
+        for name, rest_values in self._inherited().items():
+            A.upload(getattr(self, name), rest_values[self.origin[:v]])
+        self.version += 1
+
+    @property
+    def face_count(self) -> int:
+        return len(self.faces)
+
+    def update_faces(self) -> None:
+        """Boundary triangles of the alive tets, each with its owner (an index into the alive tets)."""
+        from ..mesh.tetmesh import boundary_with_owner
+
+        alive = self.alive_tets
+        if len(alive):
+            self.faces, self.face_owner = boundary_with_owner(alive)
+        else:
+            self.faces, self.face_owner = np.zeros((0, 3), np.int32), np.zeros(0, np.int32)
+        A.upload(self.face, self.faces)
+
+    def relump(self) -> None:
+        """Vertex masses from the alive tets (a converted tet's mass has gone to debris)."""
+        self.mass = lumped_mass(self.tets[self.alive], self.model.tet_mass[self.alive], self.vertex_count)
