@@ -6,6 +6,7 @@ so a wheel or a non-editable install lists and renders the same scenes as a sour
 from __future__ import annotations
 
 import importlib.util
+import traceback
 from pathlib import Path
 from types import ModuleType
 
@@ -63,9 +64,20 @@ def load_scene(path_or_name) -> ModuleType:
     return module
 
 
+def _raised_inside_sandbox(exc: BaseException) -> bool:
+    """Was `exc` raised by sandbox's own code (not a scene script's)?"""
+    tb = exc.__traceback__
+    while tb.tb_next is not None:
+        tb = tb.tb_next
+    where = Path(tb.tb_frame.f_code.co_filename).resolve()
+    package = Path(__file__).resolve().parent
+    return where.is_relative_to(package) and not where.is_relative_to(scenes_dir().resolve())
+
+
 def build_scene(module: ModuleType, params):
-    """Call the scene's build(params). Invalid input it passes to sandbox (a `BadInput`) becomes a
-    `SceneError` naming the file; any other exception is a bug and propagates with its traceback."""
+    """Call the scene's build(params). Invalid input it passes to sandbox (a `BadInput`) and an error of
+    the script's own (raised in the script, or in a library it calls) become a `SceneError` naming the
+    file and line; an exception raised inside sandbox is a bug and propagates with its traceback."""
     from .scene import Scene
 
     path = getattr(module, "__file__", module.__name__)
@@ -73,6 +85,13 @@ def build_scene(module: ModuleType, params):
         scene = module.build(params)
     except BadInput as exc:
         raise SceneError(f"scene {path}: {exc}") from exc
+    except Exception as exc:
+        if _raised_inside_sandbox(exc):
+            raise
+        line = next((f.lineno for f in reversed(traceback.extract_tb(exc.__traceback__))
+                     if Path(f.filename).resolve() == Path(path).resolve()), None)
+        at = f" (line {line})" if line is not None else ""
+        raise SceneError(f"scene {path}: build failed: {type(exc).__name__}: {exc}{at}") from exc
     if not isinstance(scene, Scene):
         raise SceneError(f"scene {path}: build returned {type(scene).__name__}, not a Scene")
     return scene

@@ -10,6 +10,19 @@ from .fem.model import Model
 from .errors import BadInput, SimulationUnstable
 
 
+FRAME_QUANTUM = 1.0 / 1200.0   # s: the frame intervals of 10, 12, 15, 20, 24, 25, 30, 48, 50, 60, 100, 120,
+                               # 240 fps are whole multiples of it
+
+
+def substep(stable: float) -> float:
+    """The run's substep [s]: the longest that is at most the `stable` step and divides FRAME_QUANTUM, so
+    frames at the common rates fall exactly on substeps (at most 1/n shorter, n = quantum / stable
+    substeps, about 1% here); a stable step longer than the quantum is used as it is."""
+    if stable >= FRAME_QUANTUM:
+        return stable
+    return FRAME_QUANTUM / math.ceil(FRAME_QUANTUM / stable - 1e-9)
+
+
 class Simulation:
     """Simulate `scene` on `arch` (cpu | cuda | vulkan | auto).
 
@@ -46,7 +59,7 @@ class Simulation:
         model = self.model = Model.build(scene)
         self.tets = ModelArrays(model)                 # static per-tet data on the device
         self.topology = Topology(model)                # what fracture rewrites
-        self.state = State(model, model.stable_dt(cfl))
+        self.state = State(model, substep(model.stable_dt(cfl)))
         self.impactors = ImpactorSet(model.impactors, spare=spare_impactors)
         self.supports = SupportMotion(model.support_motions)
         self.contact = BodyContact(model.vertex_capacity, enabled=model.body_contact)
@@ -203,11 +216,10 @@ class Simulation:
         fr, ps, topo = self.fracture, self.particles, self.topology
         alive, n = topo.alive, topo.vertex_count
         tet_stress = self._readout()[0][alive] if stress else np.zeros((int(alive.sum()), 3, 3))
-        # Particles step every particle_every substeps: drawn where they have drifted to by now.
-        lag = (self.state.step % self.particle_every) * self.dt if ps.count else 0.0
-        particle_vel = ps.velocities()
         return {
             "time": self.time,
+            # Particles step every particle_every substeps: their state is of this time, up to 1 ms ago.
+            "particle_time": self.state.time_at(self.state.step - self.state.step % self.particle_every),
             "vertex_pos": self.state.positions(n),
             "vertex_vel": self.state.velocities(n),
             "vertex_mass": topo.mass.copy(),
@@ -216,8 +228,8 @@ class Simulation:
             "tet_body": self.model.tet_body[alive].copy(),
             "tet_stress": tet_stress,
             "fragment_id": fr.labels.copy(),
-            "particle_pos": ps.positions() + lag * particle_vel,
-            "particle_vel": particle_vel,
+            "particle_pos": ps.positions(),
+            "particle_vel": ps.velocities(),
             "particle_radius": ps.host_radius.copy(),
             "particle_mass": ps.host_mass.copy(),
             "particle_color": ps.host_color.copy(),

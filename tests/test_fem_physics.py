@@ -15,11 +15,11 @@ def test_free_fall_matches_half_g_t_squared(cpu):
                       velocity=(1.0, 0.0, 2.0))
     sim = sb.Simulation(scene)
     start = sim.snapshot()["vertex_pos"].mean(axis=0)
-    t = 0.5
-    sim.advance(t)
+    sim.advance(0.5)
     end = sim.snapshot()["vertex_pos"].mean(axis=0)
-    n = sim.steps
-    dt = t / n
+    # Substeps are dt long whatever is asked: the clock stops at the substep nearest to 0.5 s.
+    n, dt, t = sim.steps, sim.dt, sim.time
+    assert t == pytest.approx(0.5, abs=dt / 2 + 1e-12) and t == pytest.approx(n * dt, rel=1e-12)
     # Symplectic Euler gives x_n = v0 t - g dt^2 n (n + 1) / 2 exactly: z is off from g t^2 / 2 by
     # g t dt / 2; compare to the analytic law within that bound (plus rounding).
     assert end[0] - start[0] == pytest.approx(1.0 * t, rel=1e-12)

@@ -193,9 +193,11 @@ def collide_with_surfaces(serial: ti.template(), n: ti.i32, table_size: ti.i32, 
     """Particles against body surfaces: a particle closer than its radius to the front of a boundary
     triangle (or up to `thickness` behind it) is moved out to touching, and the approaching normal
     velocity is exchanged with the triangle's corners by their barycentric weights (momentum exact;
-    only the particle is moved, so the body gains no energy from the projection). Every particle sees
-    the bodies' velocities before the pass; the reactions are then summed into the corners, in
-    particle order on the CPU (`serial`)."""
+    only the particle is moved, so the body gains no energy from the projection). On the CPU (`serial`)
+    the particles are resolved one after another in index order (Gauss-Seidel: each sees the surface
+    velocity the ones before it left); on a GPU each sees the velocity before the pass and the
+    reactions are summed after it."""
+    ti.loop_config(serialize=serial)
     for i in range(n):
         hit_face[i] = -1
         p = pos[i]
@@ -229,15 +231,19 @@ def collide_with_surfaces(serial: ti.template(), n: ti.i32, table_size: ti.i32, 
                 jn = -(1.0 + restitution) * vn / w
                 P = jn * best_n - coulomb_friction(rel - vn * best_n, w, friction, jn)
                 vel[i] += wp * P
-                hit_face[i] = best
-                hit_impulse[i] = P
-                hit_weight[i] = best_b * wt
-    ti.loop_config(serialize=serial)
-    for i in range(n):
-        if hit_face[i] >= 0:
-            t = face[hit_face[i]]
-            for k in ti.static(range(3)):
-                v[t[k]] -= hit_weight[i][k] * hit_impulse[i]
+                if ti.static(serial):
+                    for k in ti.static(range(3)):
+                        v[t[k]] -= best_b[k] * wt[k] * P
+                else:
+                    hit_face[i] = best
+                    hit_impulse[i] = P
+                    hit_weight[i] = best_b * wt
+    if ti.static(not serial):
+        for i in range(n):
+            if hit_face[i] >= 0:
+                t = face[hit_face[i]]
+                for k in ti.static(range(3)):
+                    v[t[k]] -= hit_weight[i][k] * hit_impulse[i]
 
 
 @ti.kernel

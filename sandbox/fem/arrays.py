@@ -32,7 +32,9 @@ def _np_type(arr) -> type:
 
 
 def new(dtype, shape, fill=None):
-    """A new ndarray of `dtype` (a scalar or vector/matrix type; None: the runtime's float)."""
+    """A new ndarray of `dtype` (a scalar or vector/matrix type; None: the runtime's float). Empty
+    dimensions get one row (Taichi refuses zero-size arrays)."""
+    shape = tuple(max(int(n), 1) for n in shape) if isinstance(shape, tuple) else max(int(shape), 1)
     arr = ti.ndarray(dtype if dtype is not None else real(), shape)
     if fill is not None:
         arr.fill(fill)
@@ -43,14 +45,15 @@ def upload(arr, data, fill=0) -> None:
     """Write `data` into the first rows of `arr`, the rest set to `fill`: one host-to-device copy."""
     data = np.asarray(data)
     full = np.full(tuple(arr.shape) + tuple(getattr(arr, "element_shape", ())), fill, dtype=_np_type(arr))
-    full[: len(data)] = data
+    with np.errstate(over="ignore"):      # in f32, values past its range (1e300 "never") become inf
+        full[: len(data)] = data
     arr.from_numpy(full)
 
 
 def from_numpy(dtype, data, capacity: int | None = None, fill=0):
     """A new ndarray of `dtype` holding `data` in its first rows (capacity rows in all, the rest `fill`)."""
     data = np.asarray(data)
-    arr = new(dtype, max(capacity if capacity is not None else len(data), 1))
+    arr = new(dtype, capacity if capacity is not None else len(data))
     upload(arr, data, fill)
     return arr
 

@@ -176,6 +176,9 @@ class Fracturing:
         x[: topo.vertex_count] = self.state.positions(topo.vertex_count)
         vel[: topo.vertex_count] = self.state.velocities(topo.vertex_count)
         converted = self._convert(crushed, x, vel)
+        # A crushed tet may have been the face that held two parts of a piece together: its corners
+        # are checked for thin joins with the split neighbourhoods.
+        joins = {int(v) for t in crushed for v in topo.tets[t]}
         touched = set()
         if failing_count:
             severity, normal = self.severities()
@@ -197,7 +200,7 @@ class Fracturing:
                 # once its severity has grown by 5%.
                 self.floor[unsplit] = 1.05 * severity[unsplit]
                 A.upload(self.node_floor, self.floor)
-        for j in splitter.separate_thin_joins(sorted(touched)):
+        for j in splitter.separate_thin_joins(sorted(touched | joins)):
             x[j], vel[j] = x[splitter.parent[j]], vel[splitter.parent[j]]
         created = splitter.vertex_count - start
         if created or converted:

@@ -1,0 +1,122 @@
+"""The physics checks that depend on how the step is launched and in which precision, run over both
+launch policies (serial: one fused launch per chunk; parallel: kernels per substep, the GPU's path) and
+both precisions (f64, the CPU default; f32, the GPU default), on the CPU.
+
+Tolerances: f64 as in the single-policy tests; f32 carries about 7 significant digits, so a quantity
+that is a difference of nearly equal numbers (a 1e-5 m sag of 1 m coordinates) is compared at 1e-2."""
+import numpy as np
+import pytest
+
+import sandbox as sb
+from conftest import box_scene, mesh_scene
+from sandbox import runtime
+
+G = 9.81
+REST = np.array([[0.0, 0.0, 0.0], [0.1, 0.0, 0.0], [0.0, 0.1, 0.0], [0.0, 0.0, 0.1]])
+TET_MATERIAL = sb.Material(E=1e6, nu=0.3, density=1000.0, damping=0.0)
+
+
+@pytest.fixture(scope="module", params=["f64", "f32"])
+def precision(request):
+    """The CPU runtime in the given precision for this module's tests, then back to the session's f64."""
+    runtime.ensure("cpu", request.param)
+    yield request.param
+    runtime.ensure("cpu", "f64")
+
+
+@pytest.fixture(params=["serial", "parallel"])
+def policy(request):
+    return request.param
+
+
+def relative(precision, f64):
+    """A tolerance stated for f64, widened to what f32's 24-bit mantissa allows."""
+    return f64 if precision == "f64" else max(f64, 2e-5)
+
+
+def test_single_tet_rigid_rotation_has_no_force_and_hooke_holds(precision, policy):
+    sim = sb.Simulation(mesh_scene(sb.TetMesh(REST, np.array([[0, 1, 2, 3]])), material=TET_MATERIAL),
+                        policy=policy)
+    assert sim.runtime.precision == precision and sim.stepper.policy == policy
+    angle = 0.7
+    R = np.array([[np.cos(angle), -np.sin(angle), 0], [np.sin(angle), np.cos(angle), 0], [0, 0, 1]])
+    sim.state.set_positions(REST @ R.T + 0.3)
+    # Forces scale as E h^2 = 1e4 N: rounding of the positions (1e-16 or 6e-8 relative) times that.
+    scale = TET_MATERIAL.E * 0.1**2
+    assert np.abs(sim.corner_forces()).max() < (1e-9 if precision == "f64" else 5e-3) * scale
+    eps = 1e-3
+    sim.state.set_positions(REST * np.array([1.0 + eps, 1.0, 1.0]))
+    sigma = sim.stress_energy()[0][0]
+    # Cauchy stress divides by J = 1 + eps: relative difference of order eps.
+    assert sigma[0, 0] == pytest.approx((TET_MATERIAL.lame_lambda + 2 * TET_MATERIAL.mu) * eps, rel=2 * eps)
+
+
+def test_free_fall(precision, policy):
+    scene = box_scene(size=(0.2, 0.2, 0.2), center=(0, 0, 5.0), elements=64, gravity=(0, 0, -G),
+                      velocity=(1.0, 0.0, 2.0))
+    sim = sb.Simulation(scene, policy=policy)
+    start = sim.snapshot()["vertex_pos"].mean(axis=0)
+    sim.advance(0.3)
+    end = sim.snapshot()["vertex_pos"].mean(axis=0)
+    n, dt = sim.steps, sim.dt
+    # Symplectic Euler: x_n = v0 n dt - g dt^2 n (n + 1) / 2 exactly, up to rounding. f32 rounds each of
+    # the n position updates to half an ulp of |z| (5 m): a random walk of sqrt(n) such steps, 8x that.
+    rounding = 1e-12 * 5.0 if precision == "f64" else 8 * np.sqrt(n) * 0.5 * np.spacing(np.float32(5.3))
+    assert abs(end[0] - start[0] - n * dt) <= max(rounding, 1e-12)
+    assert abs(end[2] - start[2] - (2.0 * n * dt - 0.5 * G * dt**2 * n * (n + 1))) <= rounding
+
+
+def test_hanging_bar_elongation(precision, policy):
+    """A bar hanging from its top face stretches by rho g L^2 / (2 E) (nu = 0: exactly 1D)."""
+    material = sb.Material(E=1e6, nu=0.0, density=1000.0, damping=1e-4)
+    length = 1.0
+    scene = box_scene(size=(0.1, 0.1, length), center=(0, 0, -length / 2), material=material,
+                      elements=400, gravity=(0, 0, -G), pinned=lambda p: p[:, 2] > -1e-9)
+    sim = sb.Simulation(scene, policy=policy)
+    # f32's kinetic energy floor is far above 1e-10 of the elastic energy: a looser stop.
+    sim.settle(max_seconds=10.0, tolerance=1e-10 if precision == "f64" else 1e-6)
+    x, rest = sim.snapshot()["vertex_pos"], sim.model.rest_pos
+    bottom = rest[:, 2] < -length + 1e-9
+    elongation = -(x[bottom, 2] - rest[bottom, 2]).mean()
+    # Lumped gravity and the settle tolerance (measured 3e-5 in f64); f32 rounds 5 mm of 1 m to ~1e-7 m.
+    assert elongation == pytest.approx(material.density * G * length**2 / (2 * material.E),
+                                       rel=1e-2 if precision == "f64" else 2e-2)
+
+
+def cantilever_sag(policy: str, tolerance: float) -> float:
+    """Tip sag / Euler-Bernoulli of a clamped 1 m beam, two cells across its thickness, settled."""
+    material = sb.Material(E=1e8, nu=0.0, density=1000.0, damping=1e-5)
+    scene = box_scene(size=(1.0, 0.1, 0.1), center=(0.5, 0, 0), material=material, elements=384,
+                      gravity=(0, 0, -G), pinned=lambda p: p[:, 0] < 1e-9)
+    sim = sb.Simulation(scene, policy=policy)
+    sim.settle(max_seconds=20.0, tolerance=tolerance)
+    x, rest = sim.snapshot()["vertex_pos"], sim.model.rest_pos
+    tip = rest[:, 0] > 1.0 - 1e-9
+    euler_bernoulli = material.density * G * 0.1**2 / (8 * material.E * 0.1**4 / 12)
+    return -(x[tip, 2] - rest[tip, 2]).mean() / euler_bernoulli
+
+
+def test_cantilever_sag_is_the_same_whatever_the_launch(precision):
+    tolerance = 1e-12 if precision == "f64" else 1e-5      # f32's kinetic floor: a looser stop
+    serial, parallel = cantilever_sag("serial", tolerance), cantilever_sag("parallel", tolerance)
+    # Two cells across the thickness lock to 0.63 of beam theory (test_fem_physics checks the
+    # convergence rate); both launches compute the same sums in the same order, so they agree to the
+    # settle's stopping point (1e-6 in f64) or f32 rounding of a 0.9 mm sag (1%).
+    assert serial == pytest.approx(0.63, abs=0.01) and parallel == pytest.approx(0.63, abs=0.01)
+    assert parallel == pytest.approx(serial, rel=1e-6 if precision == "f64" else 1e-2)
+
+
+def test_momentum_in_contact(precision, policy):
+    """A ball hitting a free block: impulses exchanged pairwise, so momentum is conserved to rounding."""
+    scene = sb.Scene(name="hit", duration=1.0, gravity=(0, 0, 0))
+    block = sb.Material(E=5e6, nu=0.3, density=1000.0, damping=1e-4)
+    scene.add_body(sb.shapes.Box(size=(0.4, 0.4, 0.4)), material=block, elements=384, fracture=None)
+    scene.add_impactor(sb.shapes.Sphere(radius=0.1), material=sb.materials.STEEL, position=(0, -0.6, 0),
+                       velocity=(0, 10.0, 0))
+    sim = sb.Simulation(scene, policy=policy)
+    m0 = sim.metrics()
+    sim.advance(0.1)
+    m1 = sim.metrics()
+    p0, p1 = np.array(m0["linear_momentum"]), np.array(m1["linear_momentum"])
+    assert np.allclose(p1, p0, rtol=0, atol=relative(precision, 1e-9) * np.abs(p0).max())
+    assert sim.snapshot()["vertex_vel"].mean(axis=0)[1] > 0.5      # the block was pushed
