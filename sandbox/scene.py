@@ -10,6 +10,7 @@ import numpy as np
 from .debris import Debris
 from .fracture import Fracture
 from .materials import Material
+from .mesh.generate import check_element_count
 from .mesh.tetmesh import TetMesh
 from .shapes import Box, Cylinder, MeshFile, Sphere, TetFile, _vec3
 from .errors import BadInput
@@ -26,8 +27,7 @@ class SceneParams:
     seed: int = 0
 
     def __post_init__(self):
-        if not isinstance(self.elements, int) or not 5 <= self.elements <= 2_000_000:
-            raise BadInput(f"elements must be an integer in [5, 2000000], got {self.elements!r}")
+        check_element_count(self.elements)
         if not isinstance(self.seed, int) or self.seed < 0:
             raise BadInput(f"seed must be an integer >= 0, got {self.seed!r}")
 
@@ -57,9 +57,8 @@ class Body:
             raise BadInput(f"material must be a sandbox Material, got {self.material!r}")
         if self.elements is None and not isinstance(self.shape, (TetFile, TetMesh)):
             raise BadInput(f"elements is required for a {type(self.shape).__name__}")
-        if self.elements is not None and (not isinstance(self.elements, (int, np.integer))
-                                          or not 5 <= self.elements <= 2_000_000):
-            raise BadInput(f"elements must be an integer in [5, 2000000], got {self.elements!r}")
+        if self.elements is not None:
+            check_element_count(self.elements)
         if self.fracture is not None and not isinstance(self.fracture, Fracture):
             raise BadInput(f"fracture must be a sandbox.Fracture or None, got {self.fracture!r}")
         if self.debris is not None and not isinstance(self.debris, Debris):

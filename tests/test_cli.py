@@ -89,3 +89,28 @@ def test_sigint_leaves_a_playable_video_and_interrupted_json(tmp_path):
     while cap.read()[0]:
         count += 1
     assert count == data["frames"]
+
+
+def test_a_scene_script_error_exits_2_naming_the_file_and_line(tmp_path, capsys):
+    bad = tmp_path / "typo.py"
+    bad.write_text('"""A scene with a bug of its own."""\nimport sandbox as sb\n\n\ndef build(params):\n'
+                   '    return sb.Scene(name="x", duration=1.0, gravity=(0, 0, undefined))\n')
+    assert main(["render", str(bad), "--still", "0", "--out", str(tmp_path / "x.png")]) == 2
+    err = capsys.readouterr().err.strip()
+    assert len(err.splitlines()) == 1 and "typo.py" in err and "NameError" in err and "line 6" in err
+    bad.write_text('"""Bad input to sandbox."""\nimport sandbox as sb\n\n\ndef build(params):\n'
+                   '    return sb.Scene(name="x", duration=-1.0)\n')
+    assert main(["render", str(bad), "--still", "0", "--out", str(tmp_path / "x.png")]) == 2
+    err = capsys.readouterr().err.strip()
+    assert len(err.splitlines()) == 1 and "typo.py" in err and "duration" in err
+
+
+def test_a_failure_inside_sandbox_exits_1_with_its_traceback(tmp_path):
+    """A bug is never reported as bad input: it keeps its traceback and exits 1."""
+    code = ("import sys, sandbox\n"
+            "def broken(*args, **kwargs):\n    raise ValueError('an internal inconsistency')\n"
+            "sys.modules['sandbox.run'].run = broken\n"
+            "from sandbox.cli import main\nsys.exit(main(['render', '--elements', '64', '--still', '0']))\n")
+    done = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, cwd=tmp_path, timeout=300)
+    assert done.returncode == 1
+    assert "Traceback" in done.stderr and "an internal inconsistency" in done.stderr and "broken" in done.stderr

@@ -34,6 +34,16 @@ _FIVE_ODD = np.array([[1, 0, 3, 5], [2, 0, 3, 6], [4, 0, 5, 6], [7, 3, 5, 6], [0
 MIN_QUALITY = 0.02   # projections that leave a tet below this mean-ratio quality are backed off
 
 
+ELEMENT_COUNTS = (5, 2_000_000)     # the element counts a body may ask for
+
+
+def check_element_count(elements) -> None:
+    """Raise BadInput unless `elements` is an integer in ELEMENT_COUNTS."""
+    lo, hi = ELEMENT_COUNTS
+    if isinstance(elements, bool) or not isinstance(elements, (int, np.integer)) or not lo <= elements <= hi:
+        raise BadInput(f"elements must be an integer in [{lo}, {hi}], got {elements!r}")
+
+
 def tetrahedralize(shape, elements: int | None) -> TetMesh:
     """Mesh `shape` into about `elements` tets (ignored for TetFile, which is used as it is)."""
     if isinstance(shape, TetMesh):
@@ -44,8 +54,7 @@ def tetrahedralize(shape, elements: int | None) -> TetMesh:
         return read_tet_file(shape.path, scale=shape.scale)
     if elements is None:
         raise BadInput(f"elements is required for {type(shape).__name__}")
-    if not isinstance(elements, (int, np.integer)) or not 5 <= elements <= 2_000_000:
-        raise BadInput(f"elements must be an integer in [5, 2000000], got {elements!r}")
+    check_element_count(elements)
     if isinstance(shape, Box):
         return box_mesh(shape, int(elements))
     if isinstance(shape, (Sphere, Cylinder)):

@@ -54,22 +54,15 @@ class Renderer:
 
     def _upload(self, name: str, data: np.ndarray, dtype):
         """Copy `data` into a reusable ndarray of at least its length (grown by doubling)."""
-        import taichi as ti
+        from ..fem import arrays as A
 
         n = max(len(data), 1)
         if self._capacity.get(name, 0) < n:
             cap = max(n, 2 * self._capacity.get(name, 0))
             self._capacity[name] = cap
-            self._arrays[name] = ti.ndarray(dtype, cap)
-        arr = self._arrays[name]
-        full = np.zeros((self._capacity[name],) + data.shape[1:], dtype=np.float64 if dtype is not ti.i32 else np.int32)
-        full[: len(data)] = data
-        from .. import runtime
-
-        if runtime.current().precision == "f32" and full.dtype == np.float64:
-            full = full.astype(np.float32)
-        arr.from_numpy(full)
-        return arr
+            self._arrays[name] = A.new(dtype, cap)
+        A.upload(self._arrays[name], data)
+        return self._arrays[name]
 
     def render(self, frame: Frame, view: View) -> np.ndarray:
         """The image as (height, width, 3) uint8 RGB."""
@@ -86,7 +79,7 @@ class Renderer:
         normals = self._upload("normals", frame.corner_normals.reshape(-1, 3), vec3)
         colors = self._upload("face_color", frame.face_color, vec3)
         centers = self._upload("sphere_center", frame.sphere_center, vec3)
-        radii = self._upload("sphere_radius", frame.sphere_radius, ti.f64 if self._fp64() else ti.f32)
+        radii = self._upload("sphere_radius", frame.sphere_radius, None)
         scolors = self._upload("sphere_color", frame.sphere_color, vec3)
         cam = (vec3(*view.eye), vec3(*view.right), vec3(*view.up), vec3(*view.forward),
                view.tan_half_fov, view.aspect)
@@ -110,12 +103,6 @@ class Renderer:
         t2 = time.perf_counter()
         self.timing = {"rasterize_ms": 1e3 * (t1 - t0), "shade_ms": 1e3 * (t2 - t1)}
         return image
-
-    @staticmethod
-    def _fp64() -> bool:
-        from .. import runtime
-
-        return runtime.current().precision == "f64"
 
     def _light_frame(self, frame: Frame):
         """Orthographic light basis and bounds that cover every primitive."""
