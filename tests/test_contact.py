@@ -166,14 +166,15 @@ def test_fragments_of_a_broken_beam_come_to_rest_without_interpenetrating(cpu):
     pieces = [mass for mass in m["fragment_masses"] if mass > 0.02 * 128.0]   # 2% of the beam's mass
     assert len(pieces) >= 3                           # the rail and at least two beam pieces
     # At rest: the pieces hold less than 2% of the beam's impact energy, and over the last half second
-    # no vertex of a large piece (10% of the beam) moved more than 5 mm. The bands are loose because the
-    # pile is chaotic (debris kernels sum in thread order) and resting debris still taps the pieces,
-    # so piles creep by a few mm/s (README).
+    # no vertex of a large piece (10% of the beam) moved more than 1 cm. The bands are loose because the
+    # pile is chaotic (a small change of impact speed changes it: at 2.05 m/s a piece tips off the rail
+    # at 4 s) and resting debris still taps the pieces, so piles creep by a few mm/s (README; sleeping
+    # pieces are issue 21). Measured: 5.8 mm here; before runs repeated, 1 to 10 mm from run to run.
     label = vertex_fragment(snap)
     large = np.flatnonzero(np.bincount(snap["fragment_id"]) >= 0.1 * 384)
     keep = np.flatnonzero(np.isin(label, large))
     moved = np.linalg.norm(snap["vertex_pos"][keep] - before["vertex_pos"][keep], axis=1)
-    assert len(large) >= 2 and moved.max() < 5e-3
+    assert len(large) >= 2 and moved.max() < 1e-2
     v = snap["vertex_vel"]
     assert 0.5 * np.sum(snap["vertex_mass"] * np.sum(v * v, axis=1)) < 0.02 * 0.5 * 128.0 * 2.0 ** 2
     # No vertex of one piece deeper than 3 cm in another at any check once the pieces have landed: the
