@@ -59,10 +59,8 @@ class Topology:
         self.vertex_mass = A.new(None, cap)
         self.vertex_pinned = A.new(A.ti.i32, cap)
         self.vertex_gravity = A.new(None, cap)
-        self.vertex_contact = A.new(A.vec2, cap)
-        self.vertex_omega = A.new(None, cap)
-        self.vertex_support = A.new(A.ti.i32, cap)
-        self.vertex_rest = A.new(A.vec3, cap)
+        for name, (dtype, _) in self._inherited().items():
+            setattr(self, name, A.new(dtype, cap))
         self.face = A.new(A.ivec3, 4 * e)
         self.faces = np.zeros((0, 3), np.int32)               # (F, 3) host copy of the boundary triangles
         self.face_owner = np.zeros(0, np.int32)               # (F,) alive-tet index owning each
@@ -78,10 +76,11 @@ class Topology:
         return self.tets[self.alive]
 
     def _inherited(self) -> dict:
-        """Per-vertex device arrays that a split copy takes from its rest vertex: name -> rest values."""
+        """Per-vertex device arrays that a split copy takes from its rest vertex:
+        name -> (Taichi type, values per rest vertex). One entry here adds one such array."""
         m = self.model
-        return {"vertex_contact": m.vertex_contact, "vertex_omega": m.vertex_omega, "vertex_rest": m.rest_pos,
-                "vertex_support": m.vertex_support}
+        return {"vertex_contact": (A.vec2, m.vertex_contact), "vertex_omega": (None, m.vertex_omega),
+                "vertex_rest": (A.vec3, m.rest_pos), "vertex_support": (A.ti.i32, m.vertex_support)}
 
     def upload(self) -> None:
         """Mirror the host topology to the device (after build and after every fracture pass)."""
@@ -95,7 +94,7 @@ class Topology:
         A.upload(self.vertex_mass, self.mass[:v])
         A.upload(self.vertex_pinned, self.pinned[:v].astype(np.int32))
         A.upload(self.vertex_gravity, self.gravity_scale[:v], fill=1.0)
-        for name, rest_values in self._inherited().items():
+        for name, (_, rest_values) in self._inherited().items():
             A.upload(getattr(self, name), rest_values[self.origin[:v]])
         self.version += 1
 
