@@ -43,7 +43,8 @@ class Body:
     material: Material
     elements: int | None
     pinned: Callable[[np.ndarray], np.ndarray] | None = None
-    velocity: tuple[float, float, float] = (0.0, 0.0, 0.0)           # [m/s]
+    # [m/s]: a vector, or a callable of the rest positions (N, 3) [m] -> velocities (N, 3) [m/s]
+    velocity: tuple[float, float, float] | Callable[[np.ndarray], np.ndarray] = (0.0, 0.0, 0.0)
     angular_velocity: tuple[float, float, float] = (0.0, 0.0, 0.0)   # [rad/s] about the centre of mass
     name: str | None = None
     fracture: Fracture | None = field(default_factory=Fracture)        # None: unbreakable
@@ -65,7 +66,8 @@ class Body:
             raise BadInput(f"debris must be a sandbox.Debris or None, got {self.debris!r}")
         if self.pinned is not None and not callable(self.pinned):
             raise BadInput(f"pinned must be a function of rest positions (N, 3) -> bool (N,), got {self.pinned!r}")
-        object.__setattr__(self, "velocity", _vec3("velocity", self.velocity))
+        if not callable(self.velocity):
+            object.__setattr__(self, "velocity", _vec3("velocity", self.velocity))
         object.__setattr__(self, "angular_velocity", _vec3("angular_velocity", self.angular_velocity))
         if self.support_motion is not None:
             if not callable(self.support_motion):
@@ -88,11 +90,24 @@ class Body:
         return mask
 
     def initial_velocity(self, mesh) -> np.ndarray:
-        """v = v0 + omega x (x - c), c the centre of mass of the rest mesh."""
+        """v = v0 + omega x (x - c), c the centre of mass of the rest mesh; v0 per vertex when `velocity`
+        is a field (a callable of the rest positions)."""
         vol = mesh.volumes()
         centroid = mesh.vertices[mesh.tets].mean(axis=1)
         com = (vol[:, None] * centroid).sum(axis=0) / vol.sum()
-        return np.array(self.velocity) + np.cross(np.array(self.angular_velocity), mesh.vertices - com)
+        v0 = np.array(self.velocity) if not callable(self.velocity) else self._velocity_field(mesh.vertices)
+        return v0 + np.cross(np.array(self.angular_velocity), mesh.vertices - com)
+
+    def _velocity_field(self, rest: np.ndarray) -> np.ndarray:
+        try:
+            v = np.asarray(self.velocity(rest.copy()), dtype=np.float64)
+        except (TypeError, ValueError) as exc:
+            raise BadInput(f"velocity of body {self.name!r}: the field must map rest positions (N, 3) [m] to "
+                           f"velocities (N, 3) [m/s] ({type(exc).__name__}: {exc})") from None
+        if v.shape != rest.shape or not np.isfinite(v).all():
+            raise BadInput(f"velocity of body {self.name!r}: the field must return finite velocities of shape "
+                           f"{rest.shape}, got shape {v.shape}")
+        return v
 
 
 @dataclass(frozen=True, kw_only=True)
@@ -121,7 +136,8 @@ class Impactor:
             raise BadInput(f"impactor material must be a sandbox Material, got {self.material!r}")
         if self.position is not None:
             object.__setattr__(self, "position", _vec3("position", self.position))
-        object.__setattr__(self, "velocity", _vec3("velocity", self.velocity))
+        if not callable(self.velocity):
+            object.__setattr__(self, "velocity", _vec3("velocity", self.velocity))
         object.__setattr__(self, "angular_velocity", _vec3("angular_velocity", self.angular_velocity))
         if self.kinematic and not callable(self.path):
             raise BadInput("a kinematic impactor needs path=lambda t: (x, y, z)")

@@ -189,3 +189,27 @@ def test_support_motion_errors_name_the_problem():
     with pytest.raises(ValueError, match="support_motion"):
         sb.Scene(name="s", duration=1.0).add_body(box, material=sb.materials.RUBBER, elements=64,
                                                   pinned=lambda p: p[:, 2] < 0, support_motion=lambda t: (0, 0))
+
+
+def test_velocity_field_expands_a_free_bar_with_zero_momentum(cpu):
+    """add_body(velocity=callable): an expanding field v = rate x (x - c) has zero total momentum and
+    the kinetic energy of the continuum, rho A rate^2 L^3 / 24 (uniaxial), to the lumping's accuracy."""
+    rate, length = 2.0, 1.0
+    scene = box_scene(size=(length, 0.1, 0.1), material=sb.Material(E=1e6, nu=0.0, density=1000.0),
+                      elements=256, velocity=lambda p: np.column_stack([rate * p[:, 0], 0 * p[:, 0], 0 * p[:, 0]]))
+    sim = sb.Simulation(scene)
+    m = sim.metrics()
+    v = sim.snapshot()["vertex_vel"]
+    assert np.allclose(v[:, 0], rate * sim.model.rest_pos[:, 0], rtol=0, atol=1e-12)
+    assert np.abs(m["linear_momentum"]).max() < 1e-12                # symmetric field, symmetric mesh
+    # Lumped masses integrate v^2 by the vertex rule: exact to O(h^2), 2% at 256 tets.
+    exact = 1000.0 * 0.01 * rate**2 * length**3 / 24
+    assert m["energy"]["kinetic"] == pytest.approx(exact, rel=2e-2)
+
+
+def test_a_bad_velocity_field_is_named():
+    box = sb.shapes.Box(size=(0.2, 0.2, 0.2))
+    scene = sb.Scene(name="s", duration=1.0)
+    scene.add_body(box, material=sb.materials.RUBBER, elements=64, velocity=lambda p: p[:, :2], name="bar")
+    with pytest.raises(ValueError, match="velocity of body 'bar'.*shape"):
+        sb.Simulation(scene)
