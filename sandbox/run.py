@@ -118,6 +118,8 @@ def run(scene, *, video=None, metrics=None, size=(1280, 720), fps: int = 30, sec
         raise BadInput(f"seconds must be in (0, 3600], got {seconds!r}")
     if not (isinstance(fps, int) and 1 <= fps <= 240):
         raise BadInput(f"fps must be an integer in [1, 240], got {fps!r}")
+    if not (isinstance(size, (tuple, list)) and len(size) == 2):
+        raise BadInput(f"size must be (width, height) in pixels, got {size!r}")
     width, height = size
     wall_start = time.perf_counter()
     sim = simulation or Simulation(scene, arch=arch)

@@ -6,8 +6,8 @@ import math
 import numpy as np
 
 from . import runtime
-from .fem.model import Model
 from .errors import BadInput, SimulationUnstable
+from .fem.model import Model
 
 
 FRAME_QUANTUM = 1.0 / 1200.0   # s: the frame intervals of 10, 12, 15, 20, 24, 25, 30, 48, 50, 60, 100, 120,

@@ -189,3 +189,10 @@ def test_unstable_run_keeps_its_frames(cpu, tmp_path):
     while cap.read()[0]:
         count += 1
     assert count == data["frames"]
+
+
+@pytest.mark.parametrize("size", [(320.5, 180), (320,), "1280x720", (8, 8)])
+def test_a_bad_image_size_is_named(cpu, size):
+    scene = sb.load_scene("wall_impact").build(sb.SceneParams(elements=64))
+    with pytest.raises(ValueError, match="size must be"):
+        sb.run(scene, video=None, metrics=None, seconds=0.05, progress=False, size=size)

@@ -168,11 +168,12 @@ class Model:
 
         Undamped: dt <= 2 / omega_max with omega_max = 2 c / h. A stiffness-damped mode with
         zeta = beta omega / 2 is stable for dt <= (2 / omega) (sqrt(1 + zeta^2) - zeta)
-        (Belytschko, Liu & Moran, Nonlinear Finite Elements, 2000, eq. 6.2.30).
+        (Belytschko, Liu & Moran, Nonlinear Finite Elements, 2000, eq. 6.2.30), written as
+        (2 / omega) / (sqrt(1 + zeta^2) + zeta), which does not cancel for large zeta.
         """
         omega = 2.0 * self.tet_wave_speed / self.tet_altitude
         zeta = 0.5 * self.tet_beta * omega
-        return float(cfl * np.min(2.0 / omega * (np.sqrt(1.0 + zeta**2) - zeta)))
+        return float(cfl * np.min(2.0 / omega / (np.hypot(1.0, zeta) + zeta)))
 
 
 class ModelArrays:

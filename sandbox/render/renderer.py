@@ -33,8 +33,9 @@ class Renderer:
     def __init__(self, width: int, height: int, *, supersample: int = 2, shadow_resolution: int = 2048):
         import taichi as ti
 
-        if not (16 <= width <= 7680 and 16 <= height <= 4320):
-            raise BadInput(f"image size must be within 16x16 and 7680x4320, got {width}x{height}")
+        if not (all(isinstance(n, (int, np.integer)) and not isinstance(n, bool) for n in (width, height))
+                and 16 <= width <= 7680 and 16 <= height <= 4320):
+            raise BadInput(f"size must be two integers within 16x16 and 7680x4320, got {(width, height)!r}")
         if supersample not in (1, 2, 3, 4):
             raise BadInput(f"supersample must be 1, 2, 3 or 4, got {supersample!r}")
         self.width, self.height, self.ss = width, height, supersample
