@@ -211,7 +211,9 @@ def bench_play(elements=(256, 1024), scene: str = "wall_impact", frames: int = 2
 def run(elements=DEFAULT_ELEMENTS, arch: str = "cpu", json_path=None, seconds: float = 1.0, echo=print,
         render: bool = True, fracture: bool = True, contact: bool = True, play: bool = True) -> dict:
     from . import runtime
+    from .run import check_output
 
+    check_output(json_path, "--json")
     rt = runtime.ensure(arch)
     results = []
     echo(f"explicit step, concrete wall, arch={rt.actual}, precision={rt.precision}")

@@ -225,8 +225,10 @@ def compare(scene: str, elements=(64, 256, 1024, 4096, 16384), scalings=SCALINGS
     for s in scalings:
         if s not in SCALINGS:
             raise BadInput(f"scaling must be among {', '.join(SCALINGS)}, got {s!r}")
-    out = Path(out) if out is not None else Path("recordings") / f"{name}_compare"
-    out.mkdir(parents=True, exist_ok=True)
+    from .run import check_output
+
+    out = check_output(Path(out) if out is not None else Path("recordings") / f"{name}_compare", "--out",
+                       folder=True)
     jobs = jobs or os.cpu_count() or 1
     specs = [RunSpec(scene, int(n), s, int(seed), seconds, tuple(size), fps, str(out))
              for n in elements for s in scalings for seed in seeds]

@@ -15,7 +15,11 @@ Color = tuple[float, float, float]
 
 
 def _check_color(name: str, value) -> None:
-    if len(value) != 3 or not all(0.0 <= float(c) <= 1.0 for c in value):
+    try:
+        ok = not isinstance(value, str) and len(value) == 3 and all(0.0 <= float(c) <= 1.0 for c in value)
+    except (TypeError, ValueError):
+        ok = False
+    if not ok:
         raise BadInput(f"{name} must be three floats in [0, 1], got {value!r}")
 
 

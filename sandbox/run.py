@@ -122,6 +122,14 @@ def run(scene, *, video=None, metrics=None, size=(1280, 720), fps: int = 30, sec
         raise BadInput(f"size must be (width, height) in pixels, got {size!r}")
     width, height = size
     wall_start = time.perf_counter()
+    if still is not None:
+        check_output(still_path(video, scene), "still")
+    else:
+        check_output(video, "video")
+        check_output(frames_dir, "frames", folder=True)
+    check_output(metrics, "metrics")
+    # Until the run ends, the JSON says so: a killed run leaves no earlier run's "ok" beside a new video.
+    _write_json(metrics, {"scene": scene.name, "status": "running"})
     sim = simulation or Simulation(scene, arch=arch)
     drawer = SceneDrawer(sim, color=color)
     renderer = Renderer(width, height)
@@ -215,6 +223,30 @@ def run(scene, *, video=None, metrics=None, size=(1280, 720), fps: int = 30, sec
     result["timing"] = timing
     _write_json(metrics, result)
     return RunResult(result, video=_path(video), metrics_path=_path(metrics), frames=written, simulation=sim)
+
+
+def check_output(path, what: str, *, folder: bool = False) -> Path | None:
+    """Fail before any work if `path` cannot be written: its folder made, the name valid, a file where a
+    folder is meant or the other way round. Returns the path (None stays None)."""
+    import os
+
+    if path is None:
+        return None
+    path = Path(path)
+    if len(path.name.encode()) > 255:
+        raise BadInput(f"{what} {str(path)[:60]}...: the file name is longer than 255 bytes")
+    if folder and path.exists() and not path.is_dir():
+        raise BadInput(f"{what} {path} is a file, not a folder")
+    if not folder and path.is_dir():
+        raise BadInput(f"{what} {path} is a folder, not a file")
+    parent = path if folder else path.parent
+    try:
+        parent.mkdir(parents=True, exist_ok=True)
+    except OSError as exc:
+        raise BadInput(f"{what} {path}: cannot make its folder ({exc.strerror})") from None
+    if not os.access(parent, os.W_OK):
+        raise BadInput(f"{what} {path}: its folder {parent} is not writable")
+    return path
 
 
 def still_path(video, scene) -> Path:

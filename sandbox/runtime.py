@@ -46,7 +46,10 @@ def ensure(arch: str = "cpu", precision: str | None = None) -> Runtime:
             log_level=ti.WARN)
     actual = str(ti.lang.impl.current_cfg().arch).split(".")[-1]
     if arch in ("cuda", "vulkan") and actual != arch:
-        raise RuntimeError(f"arch {arch!r} was asked for but Taichi could not start it (running on {actual})")
+        ti.reset()
+        _current = None
+        raise BadInput(f"arch {arch!r} was asked for but Taichi could not start it on this machine (it fell back "
+                       f"to {actual}): use --arch cpu")
     if precision is None and arch == "auto" and actual in ("x64", "arm64") and fp != "f64":
         ti.reset()
         ti.init(arch=ti.cpu, default_fp=ti.f64, default_ip=ti.i32, offline_cache=True, log_level=ti.WARN)

@@ -17,8 +17,10 @@ _AXES = {"x": (1.0, 0.0, 0.0), "y": (0.0, 1.0, 0.0), "z": (0.0, 0.0, 1.0)}
 
 def _vec3(name: str, value) -> Vec3:
     try:
+        if isinstance(value, (str, bytes)):
+            raise TypeError
         v = tuple(float(c) for c in value)
-    except TypeError:
+    except (TypeError, ValueError):
         raise BadInput(f"{name} must be three numbers, got {value!r}") from None
     if len(v) != 3 or not all(math.isfinite(c) for c in v):
         raise BadInput(f"{name} must be three finite numbers, got {value!r}")

@@ -114,3 +114,30 @@ def test_a_failure_inside_sandbox_exits_1_with_its_traceback(tmp_path):
     done = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, cwd=tmp_path, timeout=300)
     assert done.returncode == 1
     assert "Traceback" in done.stderr and "an internal inconsistency" in done.stderr and "broken" in done.stderr
+
+
+def test_output_paths_are_checked_before_any_work(tmp_path, capsys, monkeypatch):
+    """A path that cannot be written fails at once (exit 2, one line), before any simulation starts."""
+    import sandbox.compare
+
+    def no_work(*args, **kwargs):
+        raise AssertionError("work started before the output path was checked")
+
+    monkeypatch.setattr(sys.modules["sandbox.simulation"].Simulation, "__init__", no_work)
+    monkeypatch.setattr(sys.modules["sandbox.runtime"], "ensure", no_work)
+    monkeypatch.setattr(sandbox.compare, "ProcessPoolExecutor", no_work)
+    (tmp_path / "taken.json").mkdir()
+    (tmp_path / "afile").write_text("x")
+    cases = [
+        (["render", "--elements", "64", "--out", str(tmp_path / "taken.mp4")], "taken.json is a folder"),
+        (["render", "--elements", "64", "--out", str(tmp_path / ("x" * 300 + ".mp4"))], "255"),
+        (["render", "--elements", "64", "--out", str(tmp_path / "afile" / "x.mp4")], "cannot make"),
+        (["render", "--elements", "64", "--frames", str(tmp_path / "afile"), "--out", str(tmp_path / "v.mp4")],
+         "is a file"),
+        (["bench", "--elements", "64", "--json", str(tmp_path / "taken.json")], "is a folder"),
+        (["compare", "--elements", "64", "--out", str(tmp_path / "afile")], "is a file"),
+    ]
+    for argv, words in cases:
+        assert main(argv) == 2, argv
+        err = capsys.readouterr().err.strip()
+        assert len(err.splitlines()) == 1 and words in err, err

@@ -116,3 +116,15 @@ def test_import_starts_nothing():
     code = "import sandbox, sys; from sandbox import runtime; assert runtime.current() is None; " \
            "assert 'taichi' not in sys.modules, 'taichi imported at import time'"
     subprocess.run([sys.executable, "-c", code], check=True)
+
+
+@pytest.mark.parametrize("make, field", [
+    (lambda: sb.Material(E=1e6, nu=0.3, density=1000.0, color="red"), "color"),
+    (lambda: sb.Material(E=1e6, nu=0.3, density=1000.0, color=(0.5, "x", 0.5)), "color"),
+    (lambda: sb.shapes.Box(size="1x1x1"), "size"),
+    (lambda: sb.shapes.Box(center=(0, "up", 0)), "center"),
+    (lambda: sb.Scene(name="s", duration=1.0, gravity=("0", "0", "down")), "gravity"),
+])
+def test_strings_where_numbers_belong_are_named(make, field):
+    with pytest.raises(ValueError, match=field):
+        make()

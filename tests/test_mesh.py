@@ -4,6 +4,7 @@ import pytest
 
 import sandbox as sb
 from sandbox.mesh.generate import tetrahedralize
+from sandbox.mesh.io import read_tet_file
 from sandbox.mesh.tetmesh import MeshError, TetMesh
 
 SHAPES = {
@@ -168,3 +169,13 @@ def test_unreadable_mesh_file(tmp_path):
     path.write_text("this is not a mesh\n")
     with pytest.raises(MeshError):
         tetrahedralize(sb.shapes.MeshFile(path), 500)
+
+
+def test_a_tet_file_with_an_index_out_of_range_says_so(tmp_path):
+    import meshio
+
+    path = tmp_path / "bad.vtu"
+    points = np.array([[0, 0, 0], [1, 0, 0], [0, 1, 0], [0, 0, 1.0]])
+    meshio.write(path, meshio.Mesh(points, [("tetra", np.array([[0, 1, 2, 7]]))]))
+    with pytest.raises(sb.MeshError, match=r"bad\.vtu: tet 0 refers to vertex 7.*4 vertices"):
+        read_tet_file(path)

@@ -23,6 +23,11 @@ def read_tet_file(path, *, scale: float = 1.0) -> TetMesh:
         raise MeshError(f"{path}: no tetrahedra in the file (cell types: {', '.join(kinds)})")
     tets = np.concatenate(blocks).astype(np.int64)
     vertices = np.asarray(data.points, dtype=np.float64)[:, :3] * scale
+    bad = (tets < 0) | (tets >= len(vertices))
+    if bad.any():
+        row = int(np.flatnonzero(bad.any(axis=1))[0])
+        raise MeshError(f"{path}: tet {row} refers to vertex {int(tets[row][bad[row]][0])}, but the file has "
+                        f"{len(vertices)} vertices (indices 0 to {len(vertices) - 1})")
     used = np.unique(tets)
     remap = np.full(len(vertices), -1, dtype=np.int64)
     remap[used] = np.arange(len(used))
