@@ -19,11 +19,11 @@ from .mesh import MeshError, TetMesh
 from .scene import LADDER, Body, Camera, Ground, Impactor, Scene, SceneParams
 from .scenes import check_broken, load_scene, scene_names
 from .run import RunResult, run
-from .errors import SimulationUnstable
+from .errors import BadInput, SandboxError, SceneError, SimulationUnstable
 from .simulation import Simulation
 
 __all__ = [
-    "Criterion", "Debris", "Fracture", "StrengthScaling", "LADDER", "Body", "RunResult", "run", "Camera", "Ground", "Impactor", "Material", "MeshError", "Scene", "SceneParams", "Simulation",
+    "BadInput", "SandboxError", "SceneError", "Criterion", "Debris", "Fracture", "StrengthScaling", "LADDER", "Body", "RunResult", "run", "Camera", "Ground", "Impactor", "Material", "MeshError", "Scene", "SceneParams", "Simulation",
     "SimulationUnstable", "TetMesh", "check_broken", "load_scene", "materials", "scene_names", "shapes",
 ]
 __version__ = "0.1.0"
