@@ -156,7 +156,16 @@ JELLY = Material(
     color=(0.85, 0.20, 0.25), interior_color=(0.95, 0.45, 0.45),
 )
 
-PRESETS = {m.name: m for m in (CONCRETE, GLASS, GRANITE, CERAMIC, ICE, STEEL, RUBBER, JELLY)}
+SOIL = Material(
+    # Dense sand / stiff clay: E ~150 MPa, nu 0.3, 1800 kg/m^3 (P-wave impedance rho c ~ 0.6 MRayl), a
+    # cohesion-like tensile strength ~10 kPa, compressive ~300 kPa (Das, Principles of Geotechnical
+    # Engineering, 7th ed., tables 2.8 and 11.7). Meant for `add_ground(material=SOIL)`.
+    name="soil", E=150e6, nu=0.3, density=1800.0, tensile_strength=1e4, compressive_strength=3e5,
+    fracture_energy=10.0, damping=1e-3, restitution=0.0, friction=0.6,
+    color=(0.45, 0.36, 0.26), interior_color=(0.40, 0.31, 0.22),
+)
+
+PRESETS = {m.name: m for m in (CONCRETE, GLASS, GRANITE, CERAMIC, ICE, STEEL, RUBBER, JELLY, SOIL)}
 
 
 def srgb_to_linear(c) -> np.ndarray:

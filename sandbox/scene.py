@@ -159,13 +159,38 @@ class Impactor:
 
 @dataclass(frozen=True, kw_only=True)
 class Ground:
-    """The plane z = height: Coulomb friction coefficient and coefficient of restitution in [0, 1]."""
+    """The plane z = height: Coulomb friction coefficient and coefficient of restitution in [0, 1].
+
+    Rigid by default. With a `material` it is an impedance boundary (Lysmer & Kuhlemeyer 1969): under a
+    body vertex that touches it, a dashpot of impedance Z = rho c_p per unit area (the material's P-wave
+    impedance, what a half-space of it radiates) and, so that bodies can rest on it, a spring of the
+    material's P-wave modulus over `depth` [m]; a landing then makes the stress v Z1 Z2 / (Z1 + Z2) of
+    two elastic half-spaces instead of the rigid wall's v Z1. Debris particles and impactors still see
+    it as rigid.
+    """
 
     height: float = 0.0
     friction: float = 0.5
     restitution: float = 0.0
+    material: Material | None = None
+    depth: float = 10.0
+
+    @property
+    def impedance(self) -> float:
+        """Z = rho c_p [Pa s/m] of the ground material (0: rigid)."""
+        return 0.0 if self.material is None else self.material.density * self.material.p_wave_speed
+
+    @property
+    def stiffness(self) -> float:
+        """The spring per unit area, M / depth [Pa/m] (M = lambda + 2 mu, the P-wave modulus; 0: rigid)."""
+        m = self.material
+        return 0.0 if m is None else (m.lame_lambda + 2.0 * m.mu) / self.depth
 
     def __post_init__(self):
+        if self.material is not None and not isinstance(self.material, Material):
+            raise BadInput(f"ground material must be a sandbox Material or None, got {self.material!r}")
+        if not (isinstance(self.depth, (int, float)) and math.isfinite(self.depth) and self.depth > 0):
+            raise BadInput(f"ground depth must be a finite number > 0 [m], got {self.depth!r}")
         if not math.isfinite(self.height):
             raise BadInput(f"ground height must be finite [m], got {self.height!r}")
         if not (0.0 <= self.friction <= 10.0):
@@ -199,7 +224,7 @@ class Scene:
     >>> import sandbox as sb
     >>> scene = sb.Scene(name="drop", duration=1.0)
     >>> scene.add_ground(friction=0.6)
-    Ground(height=0.0, friction=0.6, restitution=0.0)
+    Ground(height=0.0, friction=0.6, restitution=0.0, material=None, depth=10.0)
     >>> cube = scene.add_body(sb.shapes.Box(size=(0.2, 0.2, 0.2), center=(0, 0, 0.5)),
     ...                       material=sb.materials.RUBBER, elements=256)
     """
@@ -254,9 +279,11 @@ class Scene:
         self.impactors.append(impactor)
         return impactor
 
-    def add_ground(self, height: float = 0.0, friction: float = 0.5, restitution: float = 0.0) -> Ground:
-        """Add the ground plane z = height."""
-        self.ground = Ground(height=height, friction=friction, restitution=restitution)
+    def add_ground(self, height: float = 0.0, friction: float = 0.5, restitution: float = 0.0,
+                   material: Material | None = None, depth: float = 10.0) -> Ground:
+        """Add the ground plane z = height: rigid, or an impedance boundary of `material` (see Ground)."""
+        self.ground = Ground(height=height, friction=friction, restitution=restitution, material=material,
+                             depth=depth)
         return self.ground
 
     def add_camera(self, eye, target, fov: float = 40.0, up=(0.0, 0.0, 1.0)) -> Camera:

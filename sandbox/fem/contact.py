@@ -42,6 +42,41 @@ def ground_response(x, v, radius, height, friction, restitution):
 
 
 @ti.func
+def ground_footprint(i, xs: ti.template(), face: ti.template(), face_offset: ti.template(), face_adj: ti.template()):
+    """The area [m^2] vertex i presses on a ground below it: a third of the horizontal footprint of each
+    of its boundary triangles that faces down, at the current positions."""
+    area = 0.0
+    for k in range(face_offset[i], face_offset[i + 1]):
+        f = face[face_adj[k]]
+        nz = (xs[f[1]] - xs[f[0]]).cross(xs[f[2]] - xs[f[0]])[2]    # twice the signed footprint
+        if nz < 0.0:
+            area -= nz / 6.0
+    return area
+
+
+@ti.func
+def compliant_ground(x, v, m, area, dt, height, friction, impedance, stiffness):
+    """One substep of a vertex (position x before the drift, velocity v after the kick) against an
+    impedance ground: normal stress s = k p - Z v_z on its footprint A while it is below z = height
+    (p the depth at the end of the step), never tensile. Implicit in v_z, so stable for any Z and k:
+        m (v_z' - v_z) = dt A (k (height - x_z - dt v_z') - Z v_z')
+    (Lysmer & Kuhlemeyer 1969's viscous boundary plus a spring for static support). Coulomb friction
+    removes up to mu times the normal impulse from the tangential velocity. Returns x', v'."""
+    if area > 0.0:
+        vz = (m * v[2] + dt * area * stiffness * (height - x[2])) / (m + dt * area * (impedance + dt * stiffness))
+        dvn = vz - v[2]
+        if dvn > 0.0:
+            v[2] = vz
+            vt = ti.math.vec2(v[0], v[1])
+            speed = vt.norm()
+            if speed > 0.0:
+                scale = ti.max(0.0, 1.0 - friction * dvn / speed)
+                v[0] *= scale
+                v[1] *= scale
+    return x + dt * v, v
+
+
+@ti.func
 def triangle_projection(p, a, b, c):
     """Point p against triangle abc: its signed distance d along the unit normal n (right-handed in
     a, b, c) and the barycentric coordinates w of its projection. A degenerate triangle gives d = 0 and

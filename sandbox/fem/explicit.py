@@ -34,11 +34,13 @@ class ExplicitStepper:
         self.impactors, self.supports, self.contact, self.screen = impactors, supports, contact, screen
         self.gravity = A.vec3(*model.gravity)
         g = model.ground
-        self.ground = (0.0, 0.0, 0.0, 0) if g is None else (float(g.height), float(g.friction),
-                                                            float(g.restitution), 1)
+        # (height, friction, restitution, present, impedance Z [Pa s/m], spring k [Pa/m]); Z = 0: rigid
+        self.ground = (0.0, 0.0, 0.0, 0, 0.0, 0.0) if g is None else (
+            float(g.height), float(g.friction), float(g.restitution), 1, float(g.impedance), float(g.stiffness))
         self.check_every = int(model.check_every)
         self.corner_force = A.new(A.vec3, 4 * model.tet_count)    # (4E,) [N] per tet corner, per substep
         self.touched = A.new(A.ti.i32, model.vertex_capacity)    # (C,) vertices touching an impactor
+        self.footprint = A.new(None, model.vertex_capacity, fill=0.0)  # (C,) [m^2] on an impedance ground
         self.stress = A.new(A.mat3, model.tet_count)             # (E,) [Pa] read-out
         self.energy = A.new(None, model.tet_count)               # (E,) [J] read-out
         self._contact_until = -1          # substep up to which the contact pair lists hold
@@ -77,19 +79,19 @@ class ExplicitStepper:
 
     def _launch_serial(self, state, n: int) -> int:
         m, t, c, im, sc = self.tets, self.topology, self.contact, self.impactors, self.screen
-        gh, gf, gr, has = self.ground
+        gh, gf, gr, has, gz, gk = self.ground
         return kernels.step_serial(
             n, state.step, self.check_every, m.tet_count, t.vertex_count, state.dt, self.gravity, gh, gf, gr, has,
-            state.x, state.v, t.tet, m.Dm_inv, t.tet_rest_volume, m.lame, m.beta, state.rotation, STEP_ITERATIONS,
+            gz, gk, state.x, state.v, t.tet, m.Dm_inv, t.tet_rest_volume, m.lame, m.beta, state.rotation, STEP_ITERATIONS,
             t.vertex_mass, t.vertex_gravity, t.vertex_pinned, t.adj_offset, t.adj_corner, self.corner_force,
             m.criterion, sc.threshold, sc.flag, im.count, im.table, im.impulse, im.path, t.vertex_contact, c.count,
             c.thickness, c.cv_vertex, c.cv_normal, c.cv_offset, c.cand_face, t.face, t.vertex_omega, c.depth_state,
-            c.slip, c.contact_force, t.vertex_support, t.vertex_rest, self.supports.path)
+            c.slip, c.contact_force, t.vertex_support, t.vertex_rest, self.supports.path, t.face_offset, t.face_adj, self.footprint)
 
     def _launch_parallel(self, state, n: int) -> int:
         """n substeps, four kernels each; stops after a check that finds the flag up (negated count)."""
         m, t, c, im, sc = self.tets, self.topology, self.contact, self.impactors, self.screen
-        gh, gf, gr, has = self.ground
+        gh, gf, gr, has, gz, gk = self.ground
         for s in range(n):
             if c.count:
                 body_contact.compute_contact_forces(
@@ -97,10 +99,13 @@ class ExplicitStepper:
                     c.cand_face, t.face, state.x, state.v, t.vertex_mass, t.vertex_pinned, t.vertex_contact,
                     t.vertex_omega, c.depth_state, c.slip, c.contact_force)
             self.compute_corner_forces(state, STEP_ITERATIONS, sc, store=True)
+            if gz > 0.0:
+                kernels.compute_footprints(t.vertex_count, state.x, t.face, t.face_offset, t.face_adj,
+                                           self.footprint)
             kernels.integrate_vertices(
-                t.vertex_count, state.dt, self.gravity, gh, gf, gr, has, state.x, state.v, t.vertex_mass,
+                t.vertex_count, state.dt, self.gravity, gh, gf, gr, has, gz, gk, state.x, state.v, t.vertex_mass,
                 t.vertex_gravity, t.vertex_pinned, t.adj_offset, t.adj_corner, self.corner_force, c.contact_force,
-                t.vertex_support, t.vertex_rest, self.supports.path, s)
+                t.vertex_support, t.vertex_rest, self.supports.path, self.footprint, s)
             if im.count:
                 kernels.collide_vertices_impactors(self.serial_sums, t.vertex_count, state.x, state.v, t.vertex_mass,
                                                    t.vertex_pinned, im.count, im.table, im.impulse,

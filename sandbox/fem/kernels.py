@@ -61,12 +61,13 @@ def tet_corner_forces(e, x: ti.template(), v: ti.template(), tet: ti.template(),
 
 @ti.func
 def vertex_update(i, dt, gravity, ground_height, ground_friction, ground_restitution, has_ground,
-                  x: ti.template(), v: ti.template(), mass: ti.template(), gravity_scale: ti.template(),
-                  pinned: ti.template(), adj_offset: ti.template(), adj_corner: ti.template(),
-                  corner_force: ti.template(), contact_force: ti.template(), support: ti.template(),
-                  rest: ti.template(), motion: ti.template(), step):
+                  ground_impedance, ground_stiffness, x: ti.template(), v: ti.template(), mass: ti.template(),
+                  gravity_scale: ti.template(), pinned: ti.template(), adj_offset: ti.template(),
+                  adj_corner: ti.template(), corner_force: ti.template(), contact_force: ti.template(),
+                  support: ti.template(), rest: ti.template(), motion: ti.template(), footprint: ti.template(), step):
     """Symplectic Euler for vertex i: gather corner forces (CSR, fixed order) and the body-contact force
-    (then clear it), kick, drift, then the ground. A pinned vertex stays put, or follows its body's
+    (then clear it), kick, drift, then the ground (rigid: projection; with an impedance: implicit
+    dashpot and spring on the vertex's `footprint`, computed before the vertex loop). A pinned vertex stays put, or follows its body's
     prescribed support motion (rest + motion[step])."""
     if mass[i] > 0.0:
         f = contact_force[i]
@@ -80,7 +81,12 @@ def vertex_update(i, dt, gravity, ground_height, ground_friction, ground_restitu
                 vi = (rest[i] + motion[step, support[i]] - x[i]) / dt
         xi = x[i] + dt * vi
         if has_ground != 0 and pinned[i] == 0:
-            xi, vi = contact.ground_response(xi, vi, 0.0, ground_height, ground_friction, ground_restitution)
+            if ground_impedance > 0.0:
+                if xi[2] < ground_height:
+                    xi, vi = contact.compliant_ground(x[i], vi, mass[i], footprint[i], dt, ground_height,
+                                                      ground_friction, ground_impedance, ground_stiffness)
+            else:
+                xi, vi = contact.ground_response(xi, vi, 0.0, ground_height, ground_friction, ground_restitution)
         v[i] = vi
         x[i] = xi
 
@@ -113,13 +119,21 @@ def compute_corner_forces(tet_count: ti.i32, x: V3, v: V3, tet: I4, Dm_inv: M3, 
 
 @ti.kernel
 def integrate_vertices(vertex_count: ti.i32, dt: float, gravity: vec3, ground_height: float,
-                       ground_friction: float, ground_restitution: float, has_ground: ti.i32,
-                       x: V3, v: V3, mass: F1, gravity_scale: F1, pinned: I1, adj_offset: I1, adj_corner: I1,
-                       corner_force: V3, contact_force: V3, support: I1, rest: V3, motion: P2, step: ti.i32):
+                       ground_friction: float, ground_restitution: float, has_ground: ti.i32, ground_impedance: float,
+                       ground_stiffness: float, x: V3, v: V3, mass: F1, gravity_scale: F1, pinned: I1,
+                       adj_offset: I1, adj_corner: I1, corner_force: V3, contact_force: V3, support: I1, rest: V3,
+                       motion: P2, footprint: F1, step: ti.i32):
     for i in range(vertex_count):
         vertex_update(i, dt, gravity, ground_height, ground_friction, ground_restitution, has_ground,
-                      x, v, mass, gravity_scale, pinned, adj_offset, adj_corner, corner_force, contact_force,
-                      support, rest, motion, step)
+                      ground_impedance, ground_stiffness, x, v, mass, gravity_scale, pinned, adj_offset, adj_corner,
+                      corner_force, contact_force, support, rest, motion, footprint, step)
+
+
+@ti.kernel
+def compute_footprints(vertex_count: ti.i32, x: V3, face: I3, face_offset: I1, face_adj: I1, footprint: F1):
+    """Each vertex's footprint on an impedance ground, from the positions before the vertex update."""
+    for i in range(vertex_count):
+        footprint[i] = contact.ground_footprint(i, x, face, face_offset, face_adj)
 
 
 @ti.kernel
@@ -152,12 +166,13 @@ def integrate_impactors(imp_count: ti.i32, dt: float, gravity: vec3, has_ground:
 @ti.kernel
 def step_serial(substeps: ti.i32, first_step: ti.i32, check_every: ti.i32, tet_count: ti.i32, vertex_count: ti.i32,
                 dt: float, gravity: vec3, ground_height: float, ground_friction: float, ground_restitution: float,
-                has_ground: ti.i32, x: V3, v: V3, tet: I4, Dm_inv: M3, rest_volume: F1, lame: L2, beta: F1,
+                has_ground: ti.i32, ground_impedance: float, ground_stiffness: float, x: V3, v: V3, tet: I4, Dm_inv: M3, rest_volume: F1, lame: L2, beta: F1,
                 rotation: Q4, iterations: ti.i32, mass: F1, gravity_scale: F1, pinned: I1, adj_offset: I1,
                 adj_corner: I1, corner_force: V3, criterion: I1, screen: F1, flag: I1, imp_count: ti.i32, imp: T2,
                 acc: T2, path: P2, vertex_contact: L2, contact_count: ti.i32, thickness: float, cv_vertex: I1,
                 cv_normal: V3, cv_offset: I1, cand_face: I1, face: I3, vertex_omega: F1, depth_state: L2, slip: V3,
-                contact_force: V3, support: I1, rest: V3, motion: P2) -> ti.i32:
+                contact_force: V3, support: I1, rest: V3, motion: P2, face_offset: I1, face_adj: I1,
+                footprint: F1) -> ti.i32:
     """Up to `substeps` whole substeps in one serial launch (small meshes are dominated by launch
     cost). Stops early once the fracture flag is up at a check: a substep count (from the run's start,
     `first_step` + done) that is a multiple of `check_every`, so where a check falls does not depend
@@ -172,10 +187,13 @@ def step_serial(substeps: ti.i32, first_step: ti.i32, check_every: ti.i32, tet_c
             body_contact.vertex_contact_force(c, dt, thickness, cv_vertex, cv_normal, cv_offset, cand_face, face, x,
                                               v, mass, pinned, vertex_contact, vertex_omega, depth_state, slip,
                                               contact_force)
+        if ground_impedance > 0.0:
+            for i in range(vertex_count):
+                footprint[i] = contact.ground_footprint(i, x, face, face_offset, face_adj)
         for i in range(vertex_count):
             vertex_update(i, dt, gravity, ground_height, ground_friction, ground_restitution, has_ground,
-                          x, v, mass, gravity_scale, pinned, adj_offset, adj_corner, corner_force, contact_force,
-                          support, rest, motion, done)
+                          ground_impedance, ground_stiffness, x, v, mass, gravity_scale, pinned, adj_offset,
+                          adj_corner, corner_force, contact_force, support, rest, motion, footprint, done)
             vertex_impactor_contact(i, x, v, mass, pinned, imp_count, imp, acc, vertex_contact)
         for k in range(imp_count):
             contact.integrate_impactor(imp, acc, k, dt, gravity, has_ground, ground_height, ground_friction,

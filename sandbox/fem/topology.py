@@ -18,6 +18,8 @@ Device arrays (shapes: E tets, C = vertex capacity):
     vertex_support     (C,) i32     which support motion moves this pinned vertex (-1: fixed or free)
     vertex_rest        (C,) vec3    [m] rest position of the origin vertex (support motion is rest + d(t))
     face               (4E,) ivec3  boundary triangles of the alive tets (first `face_count`), outward wound
+    face_offset        (C+1,) i32   CSR vertex -> its boundary triangles (`face_adj`, 3F), for the area an
+    face_adj           (3F,) i32    impedance ground acts on (a third of each downward triangle's footprint)
 """
 from __future__ import annotations
 
@@ -62,6 +64,8 @@ class Topology:
         for name, (dtype, _) in self._inherited().items():
             setattr(self, name, A.new(dtype, cap))
         self.face = A.new(A.ivec3, 4 * e)
+        self.face_offset = A.new(A.ti.i32, cap + 1)
+        self.face_adj = A.new(A.ti.i32, 12 * e)
         self.faces = np.zeros((0, 3), np.int32)               # (F, 3) host copy of the boundary triangles
         self.face_owner = np.zeros(0, np.int32)               # (F,) alive-tet index owning each
         self.update_faces()
@@ -112,6 +116,9 @@ class Topology:
         else:
             self.faces, self.face_owner = np.zeros((0, 3), np.int32), np.zeros(0, np.int32)
         A.upload(self.face, self.faces)
+        offset, slot = vertex_corner_csr(self.faces, self.model.vertex_capacity)   # slots 3 f + k
+        A.upload(self.face_offset, offset)
+        A.upload(self.face_adj, slot // 3)
 
     def relump(self) -> None:
         """Vertex masses from the alive tets (a converted tet's mass has gone to debris)."""
