@@ -187,18 +187,27 @@ def test_weibull_strength_has_the_requested_spread(cpu):
     assert weibull_shape(0.2) == pytest.approx(5.8, rel=0.02)   # the usual modulus for CoV 0.2
 
 
-def test_crack_band_lowers_strength_on_coarser_meshes(cpu):
+def test_crack_band_lowers_strength_only_on_elements_coarser_than_twice_l_ch(cpu):
+    """sigma_c = min(f_t, sqrt(2 E G_f / h)). Concrete's l_ch = E G_f / f_t^2 is 0.55 m: every element of a
+    1 m cube is finer than 2 l_ch and keeps f_t. A material of l_ch = 1 mm is lowered at both sizes,
+    and by sqrt(2) less when h halves."""
+    concrete = sb.materials.CONCRETE
+    assert concrete.E * concrete.fracture_energy / concrete.tensile_strength**2 == pytest.approx(0.55, rel=0.01)
+    brittle = sb.Material(E=1e9, nu=0.25, density=2000.0, tensile_strength=1e6, fracture_energy=1.0)  # l_ch 1 mm
     strengths = {}
     for n in (384, 3072):
-        scene = box_scene(size=(1, 1, 1), elements=n, material=sb.materials.CONCRETE,
-                          fracture=Fracture(scaling=StrengthScaling.CRACK_BAND))
-        sim = sb.Simulation(scene)
-        h = element_size(sim.model.tet_rest_volume)
-        expected = np.sqrt(2 * sb.materials.CONCRETE.E * sb.materials.CONCRETE.fracture_energy / h)
-        assert np.allclose(sim.model.tet_strength, expected, rtol=1e-12)
-        strengths[n] = sim.model.tet_strength.mean()
+        for material in (concrete, brittle):
+            scene = box_scene(size=(1, 1, 1), elements=n, material=material,
+                              fracture=Fracture(scaling=StrengthScaling.CRACK_BAND))
+            sim = sb.Simulation(scene)
+            h = element_size(sim.model.tet_rest_volume)
+            expected = np.minimum(material.tensile_strength, np.sqrt(2 * material.E * material.fracture_energy / h))
+            assert np.allclose(sim.model.tet_strength, expected, rtol=1e-12)
+            strengths[n, material.name] = sim.model.tet_strength.mean()
+        assert strengths[n, "concrete"] == concrete.tensile_strength
+        assert strengths[n, brittle.name] < 0.2 * brittle.tensile_strength
     # Eight times the tets: h halves, sigma_c grows by sqrt(2).
-    assert strengths[3072] / strengths[384] == pytest.approx(math.sqrt(2), rel=0.05)
+    assert strengths[3072, brittle.name] / strengths[384, brittle.name] == pytest.approx(math.sqrt(2), rel=0.05)
 
 
 def test_crack_band_needs_fracture_energy(cpu):

@@ -26,8 +26,10 @@ class Criterion(enum.Enum):
 
 class StrengthScaling(enum.Enum):
     """NONE: the material's tensile strength at every resolution (the talk's experiment).
-    CRACK_BAND: sigma_c(h) = sqrt(2 E G_f / h) per element size h, so the energy per crack area
-    does not depend on the mesh (Bazant & Oh 1983, in the LEFM form of the issue)."""
+    CRACK_BAND: sigma_c(h) = min(f_t, sqrt(2 E G_f / h)) per element size h: an element coarser than
+    2 l_ch (l_ch = E G_f / f_t^2, the characteristic length) would store more than G_f per crack area at
+    f_t, so its strength is lowered to release exactly G_f (Bazant & Oh 1983); finer elements keep f_t,
+    since raising it above f_t would make every split inject energy (FRACTURE.md, F1)."""
 
     NONE = "none"
     CRACK_BAND = "crack_band"
@@ -69,11 +71,12 @@ def element_size(volume: np.ndarray) -> np.ndarray:
 
 
 def crack_band_strength(material, volume: np.ndarray) -> np.ndarray:
-    """sigma_c(h) = sqrt(2 E G_f / h) [Pa] per tet."""
+    """sigma_c(h) = min(f_t, sqrt(2 E G_f / h)) [Pa] per tet."""
     if material.fracture_energy is None:
         raise BadInput(f"StrengthScaling.CRACK_BAND needs the material's fracture_energy "
                          f"(material {material.name!r} has None)")
-    return np.sqrt(2.0 * material.E * material.fracture_energy / element_size(volume))
+    return np.minimum(material.tensile_strength,
+                      np.sqrt(2.0 * material.E * material.fracture_energy / element_size(volume)))
 
 
 def weibull_shape(cov: float) -> float:
