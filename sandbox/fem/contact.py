@@ -22,6 +22,18 @@ SPHERE, BOX, CYLINDER = 0, 1, 2
 
 
 @ti.func
+def slide_on_ground(v, friction, dvn):
+    """Coulomb friction on the ground: the normal velocity changed by dvn removes up to friction x dvn
+    of the horizontal speed."""
+    speed = ti.math.vec2(v[0], v[1]).norm()
+    if speed > 0.0:
+        scale = ti.max(0.0, 1.0 - friction * dvn / speed)
+        v[0] *= scale
+        v[1] *= scale
+    return v
+
+
+@ti.func
 def ground_response(x, v, radius, height, friction, restitution):
     """Inelastic ground z = height: project a sphere of `radius` (0 for a vertex) onto it, reflect the
     normal velocity with the restitution; Coulomb friction removes up to mu times the normal impulse
@@ -32,12 +44,7 @@ def ground_response(x, v, radius, height, friction, restitution):
         if vn < 0.0:
             dvn = -(1.0 + restitution) * vn
             v[2] = -restitution * vn
-            vt = ti.math.vec2(v[0], v[1])
-            speed = vt.norm()
-            if speed > 0.0:
-                scale = ti.max(0.0, 1.0 - friction * dvn / speed)
-                v[0] *= scale
-                v[1] *= scale
+            v = slide_on_ground(v, friction, dvn)
     return x, v
 
 
@@ -67,12 +74,7 @@ def compliant_ground(x, v, m, area, dt, height, friction, impedance, stiffness):
         dvn = vz - v[2]
         if dvn > 0.0:
             v[2] = vz
-            vt = ti.math.vec2(v[0], v[1])
-            speed = vt.norm()
-            if speed > 0.0:
-                scale = ti.max(0.0, 1.0 - friction * dvn / speed)
-                v[0] *= scale
-                v[1] *= scale
+            v = slide_on_ground(v, friction, dvn)
     return x + dt * v, v
 
 
