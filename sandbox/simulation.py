@@ -79,8 +79,9 @@ class Simulation:
 
     @property
     def dt(self) -> float:
-        """The substep [s]: the stable step of the mesh times `cfl`. Fixed for a run, whatever the frame
-        rate, so the state at a given time does not depend on how often it is looked at."""
+        """The substep [s]: the stable step of the mesh times `cfl`, shortened to divide FRAME_QUANTUM
+        (`substep`). Fixed for a run, whatever the frame rate, so the state at a given time does not
+        depend on how often it is looked at."""
         return self.state.dt
 
     @dt.setter

@@ -82,14 +82,16 @@ class ExplicitStepper:
         gh, gf, gr, has, gz, gk = self.ground
         return kernels.step_serial(
             n, state.step, self.check_every, m.tet_count, t.vertex_count, state.dt, self.gravity, gh, gf, gr, has,
-            gz, gk, state.x, state.v, t.tet, m.Dm_inv, t.tet_rest_volume, m.lame, m.beta, state.rotation, STEP_ITERATIONS,
-            t.vertex_mass, t.vertex_gravity, t.vertex_pinned, t.adj_offset, t.adj_corner, self.corner_force,
+            gz, gk, state.x, state.v, t.tet, m.Dm_inv, t.tet_rest_volume, m.lame, m.beta, state.rotation,
+            STEP_ITERATIONS, t.vertex_mass, t.vertex_gravity, t.vertex_pinned, t.adj_offset, t.adj_corner, self.corner_force,
             m.criterion, sc.threshold, sc.flag, im.count, im.table, im.impulse, im.path, t.vertex_contact, c.count,
             c.thickness, c.cv_vertex, c.cv_normal, c.cv_offset, c.cand_face, t.face, t.vertex_omega, c.depth_state,
-            c.slip, c.contact_force, t.vertex_support, t.vertex_rest, self.supports.path, t.face_offset, t.face_adj, self.footprint)
+            c.slip, c.contact_force, t.vertex_support, t.vertex_rest, self.supports.path, t.face_offset, t.face_adj,
+            self.footprint)
 
     def _launch_parallel(self, state, n: int) -> int:
-        """n substeps, four kernels each; stops after a check that finds the flag up (negated count)."""
+        """n substeps of a few parallel kernels each (contact, forces, footprints on an impedance ground,
+        the vertex update, impactors); stops after a check that finds the flag up (negated count)."""
         m, t, c, im, sc = self.tets, self.topology, self.contact, self.impactors, self.screen
         gh, gf, gr, has, gz, gk = self.ground
         for s in range(n):

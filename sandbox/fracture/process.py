@@ -94,8 +94,9 @@ class Fracturing:
         self.serial = False
         self._threshold = None
         self._refresh()
-        topology.upload()
-        self._update_surfaces()
+        if model.gravity_mode == "detached":
+            topology.upload()          # the gravity scales _refresh set; the rest went up at build
+        self._publish_surfaces()
 
     @property
     def vertex_count(self) -> int:
@@ -206,7 +207,10 @@ class Fracturing:
         if created or converted:
             topo.tets = splitter.tets.copy()
             self.labels = fragment_labels(topo.alive_tets)
-            converted += self._convert(self._small_fragments(), x, vel)
+            small = self._convert(self._small_fragments(), x, vel)
+            if small:
+                self.labels = fragment_labels(topo.alive_tets)   # the alive tets were renumbered
+            converted += small
             self._apply(start, x, vel, time)
         return created + converted
 
@@ -256,11 +260,10 @@ class Fracturing:
         self.converted += len(tets)
         return len(tets)
 
-    def _update_surfaces(self) -> None:
-        """Boundary triangles of the alive tets, for debris against body surfaces and for contact between
+    def _publish_surfaces(self) -> None:
+        """The topology's boundary triangles to debris (against body surfaces) and to contact between
         pieces (each triangle and vertex labelled with its fragment)."""
         topo = self.topology
-        topo.update_faces()
         rest_corners = self.model.rest_pos[topo.origin][topo.faces]
         self.particles.set_faces(rest_corners)
         if self.contact is not None:
@@ -288,13 +291,12 @@ class Fracturing:
         for (j, s) in new:
             origin[j] = origin[s]
             pinned[j] = pinned[s]
-        topo.tets = splitter.tets.copy()
         topo.vertex_count = splitter.vertex_count
         topo.origin, topo.pinned = origin, pinned
         topo.relump()
-        self.labels = fragment_labels(topo.alive_tets)
         self._refresh()
-        self._update_surfaces()
+        topo.update_faces()
+        self._publish_surfaces()
         self.broken_faces, self.crack_area = self.cracks.stats(topo.faces, topo.origin)
         topo.upload()
         self.state.set_positions(x[: topo.vertex_count])
