@@ -13,7 +13,7 @@ Importing sandbox starts nothing: the Taichi runtime starts with the first Simul
 """
 from . import materials, shapes
 from .debris import Debris
-from .fracture import Criterion, Fracture, StrengthScaling
+from .fracture import Criterion, Fracture, FractureModel, StrengthScaling
 from .materials import Material
 from .mesh import MeshError, TetMesh
 from .scene import LADDER, Body, Camera, Ground, Impactor, Scene, SceneParams
@@ -23,7 +23,7 @@ from .errors import BadInput, SandboxError, SceneError, SimulationUnstable
 from .simulation import Simulation
 
 __all__ = [
-    "BadInput", "SandboxError", "SceneError", "Criterion", "Debris", "Fracture", "StrengthScaling", "LADDER", "Body", "RunResult", "run", "Camera", "Ground", "Impactor", "Material", "MeshError", "Scene", "SceneParams", "Simulation",
+    "BadInput", "SandboxError", "SceneError", "Criterion", "Debris", "Fracture", "FractureModel", "StrengthScaling", "LADDER", "Body", "RunResult", "run", "Camera", "Ground", "Impactor", "Material", "MeshError", "Scene", "SceneParams", "Simulation",
     "SimulationUnstable", "TetMesh", "check_broken", "load_scene", "materials", "scene_names", "shapes",
 ]
 __version__ = "0.1.0"

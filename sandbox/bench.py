@@ -32,6 +32,7 @@ def bench_fracture(elements: int = 16384, arch: str = "cpu", seconds: float = 1.
     import numpy as np
     import taichi as ti
 
+    from .fracture import Fracture, FractureModel
     from .simulation import Simulation
 
     breakable = bench_step(elements, "auto", arch, seconds)
@@ -48,10 +49,10 @@ def bench_fracture(elements: int = 16384, arch: str = "cpu", seconds: float = 1.
         n += 1
     ti.sync()
     detect_ms = 1e3 * (time.perf_counter() - start) / n
-    # Weak wall: the top 10% of the nodes by stress fail in the first pass. The first wall compiles
-    # the kernels a pass needs (debris upload, energies); the second one is timed.
+    # Weak brittle wall: the top 10% of the nodes by stress fail in the first pass. The first wall
+    # compiles the kernels a pass needs (debris upload, energies); the second one is timed.
     for attempt in range(2):
-        weak = Simulation(_wall_scene(elements), arch=arch)
+        weak = Simulation(_wall_scene(elements, fracture=Fracture(model=FractureModel.BRITTLE)), arch=arch)
         weak.stepper.step(weak.state, 50)
         weak.fracture.detect()
         severity, _ = weak.fracture.severities()
@@ -64,6 +65,29 @@ def bench_fracture(elements: int = 16384, arch: str = "cpu", seconds: float = 1.
             "step_unbreakable_ms": plain, "screen_overhead": breakable["ms_per_step"] / plain - 1.0,
             "detect_ms": detect_ms, "detect_fraction_of_step": detect_ms / breakable["ms_per_step"],
             "split_pass_ms": split_ms, "split_pass_new_vertices": created}
+
+
+def bench_cohesive(elements: int = 16384, arch: str = "cpu", seconds: float = 1.0, share: float = 0.01) -> dict:
+    """The cohesive faces' cost: the same wall stepped with no active face and with `share` of its
+    candidate faces active (activated and split as a fracture pass would), timed alternately."""
+    import numpy as np
+
+    from .fracture.cohesive import ACTIVE
+    from .simulation import Simulation
+
+    sim = Simulation(_wall_scene(elements), arch=arch)
+    plain = _time_steps(sim, seconds / 2)
+    co, fr, topo = sim.fracture.cohesive, sim.fracture, sim.topology
+    faces = np.random.default_rng(0).choice(len(co.tet0), size=max(1, int(share * len(co.tet0))), replace=False)
+    faces = np.sort(faces)
+    co.state[faces] = ACTIVE
+    tet_label = np.zeros(topo.tet_count, dtype=np.int64)
+    co.sync(faces, topo.tets, topo.origin, topo.alive, tet_label)
+    sim.fracture.screen.set(np.full(topo.tet_count, np.inf))        # time the forces, not passes
+    with_faces = _time_steps(sim, seconds / 2)
+    plain_ms, faces_ms = 1e3 * plain[0] / plain[1], 1e3 * with_faces[0] / with_faces[1]
+    return {"elements": sim.model.tet_count, "candidate_faces": len(co.tet0), "active_faces": co.count,
+            "step_ms": plain_ms, "step_active_ms": faces_ms, "overhead": faces_ms / plain_ms - 1.0}
 
 
 def _time_steps(sim, seconds: float) -> tuple[float, int]:
@@ -242,6 +266,12 @@ def run(elements=DEFAULT_ELEMENTS, arch: str = "cpu", json_path=None, seconds: f
              f"detection {f['detect_ms']:.3f} ms = {100 * f['detect_fraction_of_step']:.0f}% of a step, run only "
              f"when the screen fires; split pass {f['split_pass_ms']:.0f} ms for "
              f"{f['split_pass_new_vertices']} new vertices")
+    if fracture:
+        c = bench_cohesive(arch=arch, seconds=seconds)
+        report["cohesive"] = c
+        echo(f"cohesive faces, {c['elements']} tets: step {c['step_ms']:.3f} ms with none active, "
+             f"{c['step_active_ms']:.3f} ms with {c['active_faces']} of {c['candidate_faces']} active "
+             f"({100 * c['overhead']:+.0f}%)")
     if contact:
         c = bench_contact(arch=arch, seconds=seconds)
         report["contact"] = c

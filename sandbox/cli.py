@@ -111,7 +111,9 @@ def build_parser() -> argparse.ArgumentParser:
     compare.add_argument("--elements", type=_int_list, default=(64, 256, 1024, 4096, 16384),
                          help="comma-separated element counts (default 64,256,1024,4096,16384)")
     compare.add_argument("--scaling", type=_name_list, default=("none", "crack_band"),
-                         help="comma-separated strength scalings: none, crack_band (default both)")
+                         help="comma-separated strength scalings of the brittle model: none, crack_band (default both)")
+    compare.add_argument("--fracture", type=_name_list, default=("cohesive", "brittle"),
+                         help="comma-separated fracture models: cohesive, brittle (default both)")
     compare.add_argument("--seeds", type=_seed_list, default=(0,), help="comma-separated seeds (default 0)")
     compare.add_argument("--seconds", type=_positive(float), help="simulated seconds (default: the scene's duration)")
     compare.add_argument("--size", type=_size, default=(320, 180), help="tile WIDTHxHEIGHT (default 320x180)")
@@ -148,8 +150,8 @@ def main(argv=None) -> int:
         if args.command == "compare":
             from .compare import compare
 
-            compare(args.scene, elements=args.elements, scalings=args.scaling, seeds=args.seeds,
-                    seconds=args.seconds, size=args.size, fps=args.fps, out=args.out, jobs=args.jobs)
+            compare(args.scene, elements=args.elements, scalings=args.scaling, fractures=args.fracture,
+                    seeds=args.seeds, seconds=args.seconds, size=args.size, fps=args.fps, out=args.out, jobs=args.jobs)
             return 0
         if args.command == "play":
             return _play(args)

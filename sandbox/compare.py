@@ -1,9 +1,11 @@
-"""Resolution-comparison experiments: one scene at several element counts, strength scalings and seeds.
+"""Resolution-comparison experiments: one scene at several element counts, fracture models, strength
+scalings and seeds.
 
 Every combination runs in its own worker process (its own Taichi runtime); a failed run is reported and
 the others finish. The outputs: each run's video and metrics, a tiled video of all runs at the same
 simulated times, compare.json / compare.csv, plots, and a verdict on how much the results vary across
-resolutions per scaling mode (SEED.md section 7).
+resolutions per variant (fracture model and scaling; SEED.md section 7). Strength scaling applies to the
+brittle model only: the cohesive one runs at fixed strength.
 """
 from __future__ import annotations
 
@@ -21,13 +23,26 @@ import numpy as np
 from .errors import BadInput
 
 SCALINGS = ("none", "crack_band")
-LABEL = {"none": "fixed strength", "crack_band": "crack band"}
+FRACTURES = ("cohesive", "brittle")
+LABEL = {"cohesive/none": "cohesive", "brittle/none": "brittle, fixed", "brittle/crack_band": "brittle, crack band"}
+
+
+def variants(fractures, scalings) -> list[tuple[str, str]]:
+    """(fracture model, scaling) pairs to run: scaling varies the brittle model only."""
+    out = []
+    for f in fractures:
+        for s in scalings:
+            pair = (f, s if f == "brittle" else "none")
+            if pair not in out:
+                out.append(pair)
+    return out
 
 
 @dataclass(frozen=True)
 class RunSpec:
     scene: str
     elements: int
+    fracture: str
     scaling: str
     seed: int
     seconds: float | None
@@ -37,29 +52,38 @@ class RunSpec:
 
     @property
     def key(self) -> str:
-        return f"{self.elements}_{self.scaling}_s{self.seed}"
+        return f"{self.elements}_{self.fracture}_{self.scaling}_s{self.seed}"
+
+    @property
+    def variant(self) -> str:
+        return f"{self.fracture}/{self.scaling}"
 
 
-def with_scaling(scene, scaling: str):
-    """A copy of the scene with every breakable body's strength scaling set to `scaling`."""
-    from .fracture.criteria import StrengthScaling
+def with_scaling(scene, scaling: str, fracture: str = "brittle"):
+    """A copy of the scene with every breakable body's fracture model set to `fracture` and (brittle)
+    its strength scaling to `scaling`."""
+    from .fracture.criteria import FractureModel, StrengthScaling
 
-    mode = StrengthScaling(scaling)
-    return replace(scene, bodies=[replace(b, fracture=replace(b.fracture, scaling=mode)) if b.fracture is not None
-                                  else b for b in scene.bodies])
+    model, mode = FractureModel(fracture), StrengthScaling(scaling)
+    if model is FractureModel.COHESIVE:
+        mode = StrengthScaling.NONE
+    return replace(scene, bodies=[replace(b, fracture=replace(b.fracture, model=model, scaling=mode))
+                                  if b.fracture is not None else b for b in scene.bodies])
 
 
 def run_one(spec: RunSpec) -> dict:
     """One run, in a worker process: the summary metrics, or the error that stopped it."""
     start = time.perf_counter()
-    record = {"key": spec.key, "elements_requested": spec.elements, "scaling": spec.scaling, "seed": spec.seed}
+    record = {"key": spec.key, "elements_requested": spec.elements, "fracture": spec.fracture,
+              "scaling": spec.scaling, "variant": spec.variant, "seed": spec.seed}
     try:
         from .run import run
         from .scene import SceneParams
         from .scenes import build_scene, load_scene
 
         scene = with_scaling(build_scene(load_scene(spec.scene), SceneParams(elements=spec.elements,
-                                                                             seed=spec.seed)), spec.scaling)
+                                                                             seed=spec.seed)), spec.scaling,
+                             spec.fracture)
         out = Path(spec.out)
         result = run(scene, video=out / f"{spec.key}.mp4", metrics=out / f"{spec.key}.json", size=spec.size,
                      fps=spec.fps, seconds=spec.seconds, progress=False, hud=False)
@@ -75,23 +99,28 @@ def run_one(spec: RunSpec) -> dict:
 def _row(record: dict) -> dict:
     m = record.get("metrics") or {}
     gs = m.get("gs_fit") or {}
+    spent = (m.get("energy") or {}).get("dissipated") or {}
     return {
         "run": record["key"], "elements_requested": record["elements_requested"], "elements": m.get("elements"),
-        "scaling": record["scaling"], "seed": record["seed"], "status": record["status"],
+        "fracture": record["fracture"], "scaling": record["scaling"], "variant": record["variant"],
+        "seed": record["seed"], "status": record["status"],
         "fragments": m.get("fragments"), "largest_fragment_fraction": m.get("largest_fragment_fraction"),
         "gs_m": gs.get("m"), "crack_area": m.get("crack_area"), "broken_faces": m.get("broken_faces"),
         "first_fracture_time": m.get("first_fracture_time"), "debris_particles": m.get("debris_particles"),
-        "mass_error": m.get("mass_error"), "wall_s": round(record["wall_s"], 2), "error": record.get("error", ""),
+        "mass_error": m.get("mass_error"), "fracture_energy": spent.get("fracture"),
+        "crushing_energy": spent.get("crushing"), "damping_energy": spent.get("damping"),
+        "wall_s": round(record["wall_s"], 2), "error": record.get("error", ""),
     }
 
 
-def verdict(rows: list[dict], scaling: str) -> dict:
-    """How much fragments and fitted m vary across the (up to) three finest resolutions: max / min of the
-    seed means."""
-    ok = [r for r in rows if r["scaling"] == scaling and r["status"] == "ok"]
+def verdict(rows: list[dict], variant: str) -> dict:
+    """How much fragments, fitted m, crack area and fracture energy vary across the (up to) three finest
+    resolutions: max / min of the seed means."""
+    ok = [r for r in rows if r["variant"] == variant and r["status"] == "ok"]
     counts = sorted({r["elements_requested"] for r in ok})[-3:]
-    out = {"scaling": scaling, "resolutions": counts}
-    for key in ("fragments", "gs_m"):
+    fracture, scaling = variant.split("/")
+    out = {"variant": variant, "fracture": fracture, "scaling": scaling, "resolutions": counts}
+    for key in ("fragments", "gs_m", "crack_area", "fracture_energy"):
         means = [np.mean([r[key] for r in ok if r["elements_requested"] == n and r[key] is not None] or [np.nan])
                  for n in counts]
         means = [x for x in means if np.isfinite(x)]
@@ -121,7 +150,7 @@ def tile_videos(records: list[dict], out_path: Path, size: tuple[int, int], fps:
                     if ok:
                         last[i] = cv2.cvtColor(frame, cv2.COLOR_BGR2RGB)   # a finished run holds its last frame
                 tile = last[i].copy()
-                label = f"{record['elements_requested']} tets / {LABEL.get(record['scaling'], record['scaling'])}"
+                label = f"{record['elements_requested']} tets / {LABEL.get(record['variant'], record['variant'])}"
                 if record["status"] == "failed":
                     label += " / FAILED"
                 cv2.rectangle(tile, (0, 0), (w, 18), (0, 0, 0), -1)
@@ -147,7 +176,7 @@ def plot(records: list[dict], rows: list[dict], out: Path, law_m: float = 0.8) -
     from .debris.sizes import mass_passing
 
     paths = []
-    scalings = sorted({r["scaling"] for r in rows})
+    kinds = list(dict.fromkeys(r["variant"] for r in rows))
 
     def save(fig, ax, name: str, xlabel: str, ylabel: str, legend_size=None):
         ax.set_xlabel(xlabel)
@@ -162,8 +191,8 @@ def plot(records: list[dict], rows: list[dict], out: Path, law_m: float = 0.8) -
 
     def versus(key: str, ylabel: str, name: str):
         fig, ax = plt.subplots(figsize=(6, 4))
-        for s in scalings:
-            ok = [r for r in rows if r["scaling"] == s and r["status"] == "ok" and r[key] is not None]
+        for s in kinds:
+            ok = [r for r in rows if r["variant"] == s and r["status"] == "ok" and r[key] is not None]
             counts = sorted({r["elements_requested"] for r in ok})
             if not counts:
                 continue
@@ -178,6 +207,8 @@ def plot(records: list[dict], rows: list[dict], out: Path, law_m: float = 0.8) -
     versus("gs_m", "fitted Gaudin-Schuhmann m", "gs_m_vs_elements")
     versus("crack_area", "crack area [m^2]", "crack_area_vs_elements")
     versus("first_fracture_time", "time of first fracture [s]", "first_fracture_vs_elements")
+    versus("fracture_energy", "fracture energy spent [J]", "fracture_energy_vs_elements")
+    versus("crushing_energy", "crushing energy spent [J]", "crushing_energy_vs_elements")
 
     # Fragment-mass cumulative distributions per run, against the law's mass-passing curve.
     fig, ax = plt.subplots(figsize=(6, 4))
@@ -188,7 +219,7 @@ def plot(records: list[dict], rows: list[dict], out: Path, law_m: float = 0.8) -
         masses = np.sort(np.array(m["fragment_masses"]))
         total = float(m["total_mass"])
         passing = np.cumsum(masses) / total
-        ax.step(masses, passing, where="post", label=f"{rec['elements_requested']} / {LABEL.get(rec['scaling'])}")
+        ax.step(masses, passing, where="post", label=f"{rec['elements_requested']} / {LABEL.get(rec['variant'])}")
     largest = max((max(r["metrics"]["fragment_masses"]) for r in records
                    if r.get("metrics") and r["metrics"].get("fragment_masses")), default=None)
     if largest is not None:
@@ -205,14 +236,16 @@ def plot(records: list[dict], rows: list[dict], out: Path, law_m: float = 0.8) -
         line = (rec.get("metrics") or {}).get("timeline") or []
         if line:
             ax.plot([p["t"] for p in line], [p["kinetic"] for p in line],
-                    label=f"{rec['elements_requested']} / {LABEL.get(rec['scaling'])}")
+                    label=f"{rec['elements_requested']} / {LABEL.get(rec['variant'])}")
     save(fig, ax, "kinetic_energy", "time [s]", "kinetic energy [J]", 7)
     return paths
 
 
 def compare(scene: str, elements=(64, 256, 1024, 4096, 16384), scalings=SCALINGS, seeds=(0,), seconds=None,
-            size=(320, 180), fps: int = 30, out=None, jobs: int | None = None, echo=print) -> dict:
-    """Run every (elements x scaling x seed) combination and write the comparison into `out`."""
+            size=(320, 180), fps: int = 30, out=None, jobs: int | None = None, echo=print,
+            fractures=FRACTURES) -> dict:
+    """Run every (elements x variant x seed) combination and write the comparison into `out`; the
+    variants are the fracture models, the brittle one at every scaling (`variants`)."""
     from .scenes import load_scene
 
     from .scene import SceneParams
@@ -225,14 +258,19 @@ def compare(scene: str, elements=(64, 256, 1024, 4096, 16384), scalings=SCALINGS
     for s in scalings:
         if s not in SCALINGS:
             raise BadInput(f"scaling must be among {', '.join(SCALINGS)}, got {s!r}")
+    for f in fractures:
+        if f not in FRACTURES:
+            raise BadInput(f"fracture must be among {', '.join(FRACTURES)}, got {f!r}")
+    pairs = variants(fractures, scalings)
     from .run import check_output
 
     out = check_output(Path(out) if out is not None else Path("recordings") / f"{name}_compare", "--out",
                        folder=True)
     jobs = jobs or os.cpu_count() or 1
-    specs = [RunSpec(scene, int(n), s, int(seed), seconds, tuple(size), fps, str(out))
-             for n in elements for s in scalings for seed in seeds]
-    echo(f"compare {name}: {len(specs)} runs ({', '.join(map(str, elements))} elements x {', '.join(scalings)} "
+    specs = [RunSpec(scene, int(n), f, s, int(seed), seconds, tuple(size), fps, str(out))
+             for n in elements for f, s in pairs for seed in seeds]
+    echo(f"compare {name}: {len(specs)} runs ({', '.join(map(str, elements))} elements x "
+         f"{', '.join(LABEL[f'{f}/{s}'] for f, s in pairs)} "
          f"x seeds {', '.join(map(str, seeds))}) on {jobs} worker(s) -> {out}")
     records = {}
     start = time.perf_counter()
@@ -245,11 +283,12 @@ def compare(scene: str, elements=(64, 256, 1024, 4096, 16384), scalings=SCALINGS
             try:
                 record = future.result()
             except Exception as exc:   # the worker itself died
-                record = {"key": spec.key, "elements_requested": spec.elements, "scaling": spec.scaling,
-                          "seed": spec.seed, "status": "failed", "error": f"worker died: {exc}", "wall_s": 0.0}
+                record = {"key": spec.key, "elements_requested": spec.elements, "fracture": spec.fracture,
+                          "scaling": spec.scaling, "variant": spec.variant, "seed": spec.seed, "status": "failed",
+                          "error": f"worker died: {exc}", "wall_s": 0.0}
             records[spec.key] = record
             status = record["status"] if record["status"] != "failed" else f"FAILED ({record['error']})"
-            echo(f"  [{len(records)}/{len(specs)}] {spec.elements} tets, {LABEL[spec.scaling]}, seed {spec.seed}: "
+            echo(f"  [{len(records)}/{len(specs)}] {spec.elements} tets, {LABEL[spec.variant]}, seed {spec.seed}: "
                  f"{status} in {record['wall_s']:.0f} s")
     ordered = [records[s.key] for s in specs]
     for rec in ordered:
@@ -261,7 +300,7 @@ def compare(scene: str, elements=(64, 256, 1024, 4096, 16384), scalings=SCALINGS
     tiled = out / "compare.mp4"
     tiled_frames = tile_videos(ordered, tiled, tuple(size), fps, frames) if frames else 0
     plots = plot(ordered, rows, out, law_m)
-    verdicts = [verdict(rows, s) for s in scalings]
+    verdicts = [verdict(rows, f"{f}/{s}") for f, s in pairs]
     report = {"scene": name, "seconds": seconds, "fps": fps, "size": list(size), "jobs": jobs,
               "wall_s": time.perf_counter() - start, "tiled_video": str(tiled) if tiled_frames else None,
               "tiled_frames": tiled_frames, "plots": [str(p) for p in plots], "verdicts": verdicts,
@@ -273,21 +312,23 @@ def compare(scene: str, elements=(64, 256, 1024, 4096, 16384), scalings=SCALINGS
         writer.writeheader()
         writer.writerows(rows)
     echo("")
-    echo(f"{'elements':>9} {'scaling':>15} {'seed':>4} {'status':>8} {'frags':>6} {'largest':>8} {'G-S m':>6} "
-         f"{'crack m^2':>9} {'t_first':>8}")
+    echo(f"{'elements':>9} {'variant':>20} {'seed':>4} {'status':>8} {'frags':>6} {'largest':>8} {'G-S m':>6} "
+         f"{'crack m^2':>9} {'t_first':>8} {'G_f J':>8} {'crush J':>8}")
 
     def fmt(v, spec):
         return format(v, spec) if isinstance(v, (int, float)) else "-"
 
     for r in rows:
-        echo(f"{r['elements_requested']:>9} {LABEL[r['scaling']]:>15} {r['seed']:>4} {r['status']:>8} "
+        echo(f"{r['elements_requested']:>9} {LABEL[r['variant']]:>20} {r['seed']:>4} {r['status']:>8} "
              f"{fmt(r['fragments'], 'd'):>6} {fmt(r['largest_fragment_fraction'], '.3f'):>8} {fmt(r['gs_m'], '.2f'):>6} "
-             f"{fmt(r['crack_area'], '.3f'):>9} {fmt(r['first_fracture_time'], '.4f'):>8}")
+             f"{fmt(r['crack_area'], '.3f'):>9} {fmt(r['first_fracture_time'], '.4f'):>8} "
+             f"{fmt(r['fracture_energy'], '.1f'):>8} {fmt(r['crushing_energy'], '.1f'):>8}")
     for v in verdicts:
         res = ", ".join(map(str, v["resolutions"])) or "none"
-        fr, gm = v["fragments_ratio"], v["gs_m_ratio"]
-        echo(f"verdict, {LABEL[v['scaling']]}: over {res} elements the fragment count varies "
-             f"{fmt(fr, '.2f')}x (max/min) and the fitted m {fmt(gm, '.2f')}x")
+        echo(f"verdict, {LABEL[v['variant']]}: over {res} elements the fragment count varies "
+             f"{fmt(v['fragments_ratio'], '.2f')}x (max/min), the crack area {fmt(v['crack_area_ratio'], '.2f')}x, "
+             f"the fracture energy {fmt(v['fracture_energy_ratio'], '.2f')}x and the fitted m "
+             f"{fmt(v['gs_m_ratio'], '.2f')}x")
     echo(f"wrote {out / 'compare.json'}, {out / 'compare.csv'}, {tiled if tiled_frames else 'no tiled video'}, "
          f"{len(plots)} plots")
     return report

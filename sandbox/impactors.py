@@ -69,7 +69,7 @@ class ImpactorSet:
             self.count += 1
         self.table = A.new(None, (self.capacity, C.COLUMNS))
         A.upload(self.table, table)
-        self.impulse = A.new(None, (self.capacity, 6), fill=0.0)
+        self.impulse = A.new(None, (self.capacity, C.ACC_COLUMNS), fill=0.0)
         self.path = A.new(A.vec3, (A.PATH_SLOTS, self.capacity), fill=0.0)
         self.kinematic = [k for k, s in enumerate(self.specs) if s.kinematic]
         self._path_host = np.zeros((A.PATH_SLOTS, self.capacity, 3))
@@ -169,6 +169,16 @@ class ImpactorSet:
             p += self.mass[k] * v
             L += np.cross(c, self.mass[k] * v) + I @ w
         return kinetic, potential, p, L
+
+    def contact_energy(self) -> tuple[float, float]:
+        """Energy the contact impulses gave all impactors so far, and the part kinematic ones received
+        (their path drives them: minus that is the work they did on the scene) [J]."""
+        from .fem import arrays as A
+
+        if self.count == 0:
+            return 0.0, 0.0
+        acc = A.read(self.impulse)[: self.count]
+        return float(acc[:, C.GAINED].sum()), float(acc[:, C.DRIVEN].sum())
 
     def sphere_radius(self) -> np.ndarray:
         return np.array([s.shape.radius if isinstance(s.shape, Sphere) else 0.0 for s in self.specs])

@@ -67,7 +67,8 @@ class Simulation:
         self.fracture = Fracturing(model, self.tets, self.topology, self.state, self.particles,
                                    stress_energy=self._readout, contact=self.contact)
         self.stepper = ExplicitStepper(model, self.tets, self.topology, self.impactors, self.supports, self.contact,
-                                       self.fracture.screen, policy=policy, is_gpu=self.runtime.is_gpu)
+                                       self.fracture.screen, self.fracture.cohesive, policy=policy,
+                                       is_gpu=self.runtime.is_gpu)
         # Detection does ~10x a step's work per tet: parallel pays off on far smaller meshes.
         self.fracture.serial = self.stepper.policy == "serial" and model.tet_count < 4000
         self.steps = 0                     # substeps taken, pseudo-time (settle) included
@@ -237,6 +238,36 @@ class Simulation:
             **self._impactor_snapshot(),
         }
 
+    def _energy(self, x, v, m, px, pv, pm, elastic, impactor_kinetic, impactor_gravity) -> dict:
+        """The energy ledger [J]: what the bodies, particles and impactors hold now, what fracture,
+        crushing, damping, contacts, the ground and air drag have taken out, and the work kinematic
+        impactors did on the scene. `balance` = held + dissipated - work_in is constant up to the
+        integrator's error (moving supports' work is not booked)."""
+        fr, g = self.fracture, self.model.gravity
+        body, particles = self.stepper.spent(), self.particles.spent()
+        stored = fr.cohesive.stored(x)
+        gained, driven = self.impactors.contact_energy()
+        held = {
+            "kinetic": float(0.5 * np.sum(m * np.sum(v * v, axis=1)) + 0.5 * np.sum(pm * np.sum(pv * pv, axis=1))
+                             + impactor_kinetic),
+            # Tets and the cohesive faces' recoverable energy.
+            "elastic": float(elastic.sum()) + stored,
+            "gravity": float(-np.sum(m * (x @ g)) - np.sum(pm * (px @ g)) + impactor_gravity),
+        }
+        dissipated = {
+            # What the cohesive forces took, less what the faces still hold.
+            "fracture": body["cohesive"] - stored,
+            "crushing": fr.crushing_energy,
+            "damping": body["damping"],
+            # Vertices' and particles' losses in contacts, less what the impactors gained from them.
+            "contact": body["contact"] + particles["contact"] - gained,
+            "ground": body["ground"] + particles["ground"],
+            "drag": particles["drag"],
+        }
+        work_in = -driven
+        return {**held, "dissipated": dissipated, "work_in": work_in,
+                "balance": sum(held.values()) + sum(dissipated.values()) - work_in}
+
     def _impactor_snapshot(self) -> dict:
         im = self.impactors
         s = im.state() if im.count else {"pos": np.zeros((0, 3)), "vel": np.zeros((0, 3)),
@@ -281,12 +312,7 @@ class Simulation:
             "dust_mass": fr.dust_mass,
             "debris_dropped": ps.dropped,
             "converted_tets": fr.converted,
-            "energy": {
-                "kinetic": float(0.5 * np.sum(m * np.sum(v * v, axis=1)) + 0.5 * np.sum(pm * np.sum(pv * pv, axis=1))
-                                 + ik),
-                "elastic": float(energy.sum()),
-                "gravity": float(-np.sum(m * (x @ g)) - np.sum(pm * (px @ g)) + ig),
-            },
+            "energy": self._energy(x, v, m, px, pv, pm, energy, ik, ig),
             # Bodies, particles and dust (dust leaves the simulation with its momentum at conversion).
             "linear_momentum": ((m[:, None] * v).sum(axis=0) + (pm[:, None] * pv).sum(axis=0)
                                 + fr.dust_momentum + ip).tolist(),

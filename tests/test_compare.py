@@ -10,32 +10,40 @@ from sandbox.compare import compare
 def test_a_small_compare_writes_every_output_and_reports_a_failed_run(tmp_path):
     lines = []
     # 3 elements is impossible (SceneParams wants >= 5): that run fails, the others finish.
+    # Three variants: cohesive (fixed strength only), brittle at both scalings.
     report = compare("heavy_drop", elements=(64, 128, 3), scalings=("none", "crack_band"), seeds=(0,),
-                     seconds=0.1, size=(96, 54), fps=20, out=tmp_path, jobs=2, echo=lines.append)
+                     fractures=("cohesive", "brittle"), seconds=0.1, size=(96, 54), fps=20, out=tmp_path, jobs=2,
+                     echo=lines.append)
     runs = report["runs"]
-    assert len(runs) == 6
+    assert len(runs) == 9
+    assert {r["variant"] for r in runs} == {"cohesive/none", "brittle/none", "brittle/crack_band"}
     failed = [r for r in runs if r["status"] == "failed"]
-    assert {r["elements_requested"] for r in failed} == {3} and len(failed) == 2
+    assert {r["elements_requested"] for r in failed} == {3} and len(failed) == 3
     assert all("elements" in r["error"] for r in failed)
     assert all(r["status"] == "ok" for r in runs if r["elements_requested"] != 3)
     # Each good run left its own video and metrics.
     for r in runs:
         if r["status"] == "ok":
             assert (tmp_path / f"{r['run']}.mp4").is_file() and (tmp_path / f"{r['run']}.json").is_file()
-    # The tiled video: every run side by side (4 columns, 2 rows), seconds x fps frames.
+    # The tiled video: every run side by side (4 columns, 3 rows), seconds x fps frames.
     cap = cv2.VideoCapture(str(tmp_path / "compare.mp4"))
     assert int(cap.get(cv2.CAP_PROP_FRAME_COUNT)) == 2
-    assert (int(cap.get(cv2.CAP_PROP_FRAME_WIDTH)), int(cap.get(cv2.CAP_PROP_FRAME_HEIGHT))) == (4 * 96, 2 * 54)
+    assert (int(cap.get(cv2.CAP_PROP_FRAME_WIDTH)), int(cap.get(cv2.CAP_PROP_FRAME_HEIGHT))) == (4 * 96, 3 * 54)
     cap.release()
     data = json.loads((tmp_path / "compare.json").read_text())
-    assert len(data["runs"]) == 6 and {v["scaling"] for v in data["verdicts"]} == {"none", "crack_band"}
+    assert len(data["runs"]) == 9
+    assert [v["variant"] for v in data["verdicts"]] == ["cohesive/none", "brittle/none", "brittle/crack_band"]
+    assert all(r["fracture_energy"] is not None for r in data["runs"] if r["status"] == "ok")
     with open(tmp_path / "compare.csv") as f:
         rows = list(csv.DictReader(f))
-    assert len(rows) == 6 and {row["status"] for row in rows} == {"ok", "failed"}
+    assert len(rows) == 9 and {row["status"] for row in rows} == {"ok", "failed"}
+    assert {"fracture", "variant", "fracture_energy", "crushing_energy"} <= set(rows[0])
     for name in ("fragments_vs_elements", "largest_fragment_vs_elements", "gs_m_vs_elements", "fragment_mass_cdf",
-                 "crack_area_vs_elements", "first_fracture_vs_elements", "kinetic_energy"):
+                 "crack_area_vs_elements", "first_fracture_vs_elements", "kinetic_energy",
+                 "fracture_energy_vs_elements", "crushing_energy_vs_elements"):
         assert (tmp_path / f"{name}.png").stat().st_size > 1000
-    assert any(line.startswith("verdict, fixed strength") for line in lines)
+    assert any(line.startswith("verdict, cohesive:") for line in lines)
+    assert any(line.startswith("verdict, brittle, fixed:") for line in lines)
     assert any("FAILED" in line for line in lines)
 
 
@@ -46,3 +54,5 @@ def test_compare_cli_rejects_bad_input_with_exit_2(capsys):
     assert "unknown scene" in capsys.readouterr().err
     assert main(["compare", "heavy_drop", "--scaling", "sideways", "--seconds", "0.1"]) == 2
     assert "scaling must be among none, crack_band" in capsys.readouterr().err
+    assert main(["compare", "heavy_drop", "--fracture", "plastic", "--seconds", "0.1"]) == 2
+    assert "fracture must be among cohesive, brittle" in capsys.readouterr().err

@@ -111,12 +111,16 @@ def test_particle_count_follows_the_mean_particle_mass():
     assert particle_count(sb.Debris(max_per_element=8), tet_mass=1.0, rest_volume=volume) == 8
 
 
-def crushing_scene(elements=256, budget=200_000, gravity=(0, 0, -9.81), ground=True):
+def crushing_scene(elements=256, budget=200_000, gravity=(0, 0, -9.81), ground=True,
+                   model=sb.FractureModel.BRITTLE):
+    """A concrete block landing at 4 m/s. BRITTLE by default: its debris is drawn from the law as it is
+    (the cohesive model coarsens debris it cannot pay for: tested below)."""
     scene = sb.Scene(name="crush", duration=1.0, gravity=gravity, particle_budget=budget)
     if ground:
         scene.add_ground(friction=0.6)
     scene.add_body(sb.shapes.Box(size=(0.6, 0.3, 0.3), center=(0, 0, 0.4)), material=sb.materials.CONCRETE,
-                   elements=elements, velocity=(0, 0, -4.0), debris=sb.Debris(m=0.8))
+                   elements=elements, velocity=(0, 0, -4.0), debris=sb.Debris(m=0.8),
+                   fracture=sb.Fracture(model=model))
     return scene
 
 
@@ -286,3 +290,31 @@ def test_the_surface_hash_lists_a_large_triangle_in_every_cell_it_reaches(cpu):
     assert (entries.to_numpy() == 0).all()
     x.from_numpy(tri * [2.0, 1.0, 1.0])
     assert k.build_face_hash(1, table, cell, margin, x, face, count, start, fill, entries) == 0
+
+
+def test_a_crushed_tet_pays_for_its_new_surface_or_comes_out_coarser():
+    """Rittinger: G_f x half the new surface (dust as spheres of R_dust) is at most the strain plus
+    relative kinetic energy; the conversion takes out at least that much; mass and momentum exact.
+    With little energy the debris is coarser (fewer particles); with none it cannot crush."""
+    from sandbox.debris.convert import crushed_tet, kinetic
+
+    volume = abs(np.linalg.det(TET[1:] - TET[0])) / 6.0
+    mass = 2400.0 * volume
+    v = np.array([[0.0, 0.0, -1.0], [0.5, 0.0, -1.0], [0.0, 0.5, -1.0], [0.0, 0.0, 0.0]])
+    debris = sb.Debris(m=0.8)
+    relative = kinetic(np.full(4, mass / 4), v - v.mean(axis=0))
+    counts = []
+    for strain in (10.0, 3.0, 1.2):
+        pieces, spent, cost = crushed_tet(debris, tet_mass=mass, rest_volume=volume, x=TET, v=v,
+                                          rng=np.random.default_rng(1), strain_energy=strain, fracture_energy=140.0)
+        # The surface of particles plus dust is at least that of one sphere of the tet's volume.
+        assert cost >= 0.5 * 140.0 * 4 * np.pi * (3 * volume / (4 * np.pi)) ** (2 / 3) * (1 - 1e-9)
+        assert cost <= strain + relative * (1 + 1e-9)
+        assert spent >= cost * (1 - 1e-9)
+        assert pieces.mass.sum() + pieces.dust_mass == pytest.approx(mass, rel=1e-12)
+        momentum = (pieces.mass[:, None] * pieces.vel).sum(axis=0) + pieces.dust_momentum
+        np.testing.assert_allclose(momentum, mass * v.mean(axis=0), atol=1e-12 * mass)
+        counts.append(len(pieces.radius))
+    assert counts[0] > counts[1] > counts[2] == 1
+    assert crushed_tet(debris, tet_mass=mass, rest_volume=volume, x=TET, v=np.zeros((4, 3)),
+                       rng=np.random.default_rng(1), strain_energy=1e-6, fracture_energy=140.0) is None

@@ -2,7 +2,7 @@
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 
 import numpy as np
 
@@ -61,3 +61,67 @@ def debris_from_tet(debris, *, tet_mass: float, rest_volume: float, x: np.ndarra
     vel += (momentum - dust * v_mean - (mass[:, None] * vel).sum(axis=0)) / mass.sum()
     dust = tet_mass - float(mass.sum())                  # exact to rounding
     return Pieces(pos, vel, radius, mass, dust, dust * v_mean)
+
+
+def kinetic(mass: np.ndarray, vel: np.ndarray) -> float:
+    return float(0.5 * np.sum(mass * np.sum(vel * vel, axis=1)))
+
+
+def new_surface(pieces: Pieces, r_dust: float, density: float) -> float:
+    """Surface of the particles and of the dust counted as spheres of R_dust (3 V / R_dust) [m^2]."""
+    return float(np.sum(4.0 * math.pi * pieces.radius**2) + 3.0 * pieces.dust_mass / density / max(r_dust, 1e-300))
+
+
+def crushed_tet(debris, *, tet_mass: float, rest_volume: float, x: np.ndarray, v: np.ndarray,
+                rng: np.random.Generator, strain_energy: float,
+                fracture_energy: float) -> tuple[Pieces, float, float] | None:
+    """Debris of a crushed tet that pays for the surface it makes (Rittinger: fracture_energy G_f times
+    half the new surface, since each crack makes two faces), out of the tet's strain energy plus its
+    kinetic energy relative to its mean motion. Where that is not enough the debris comes out coarser
+    (R_dust raised step by step, at last one particle of R_max and no dust); None when even that cannot be
+    paid (the tet stays). Of what is left, `debris.spread` goes to the particles' relative motion. Mass
+    and momentum are exact. Returns (pieces, energy the conversion took out of the bodies [J], the
+    surface energy paid [J])."""
+    density = tet_mass / rest_volume
+    r_max = (3.0 * rest_volume / (4.0 * math.pi)) ** (1.0 / 3.0)
+    v_mean = v.mean(axis=0)
+    corner = np.full(4, tet_mass / 4.0)
+    relative = kinetic(corner, v - v_mean)
+    budget = strain_energy + relative
+    ratio = debris.dust_ratio
+    while True:
+        coarse = replace(debris, dust_ratio=ratio, spread=0.0)
+        pieces = debris_from_tet(coarse, tet_mass=tet_mass, rest_volume=rest_volume, x=x, v=v, rng=rng)
+        cost = 0.5 * fracture_energy * new_surface(pieces, ratio * r_max, density)
+        if cost <= budget:
+            break
+        if ratio >= 0.9:
+            pieces = Pieces(x.mean(axis=0)[None], v_mean[None].copy(), np.array([r_max]), np.array([tet_mass]),
+                            0.0, np.zeros(3))
+            cost = 0.5 * fracture_energy * 4.0 * math.pi * r_max**2
+            if cost > budget:
+                return None
+            break
+        ratio = min(0.9, 1.5 * ratio)
+    # Relative motion of the particles: the sampled velocity field plus an outward part, scaled so that
+    # it holds min(budget - cost, sampled + spread x the surplus).
+    m = pieces.mass
+    centre = (m[:, None] * pieces.vel).sum(axis=0) / m.sum()
+    rel = pieces.vel - centre
+    sampled = kinetic(m, rel)
+    room = budget - cost
+    if sampled > room:
+        rel *= math.sqrt(max(room, 0.0) / sampled)
+    elif len(m) > 1 and debris.spread > 0.0:
+        target = sampled + debris.spread * (room - sampled)
+        out = pieces.pos - pieces.pos.mean(axis=0)
+        out /= np.maximum(np.linalg.norm(out, axis=1, keepdims=True), 1e-30)
+        out -= (m[:, None] * out).sum(axis=0) / m.sum()          # no net momentum
+        a = kinetic(m, out)
+        b = float(np.sum(m * np.sum(rel * out, axis=1)))
+        if a > 0.0:
+            s = (-b + math.sqrt(b * b + 4.0 * a * (target - sampled))) / (2.0 * a)
+            rel = rel + s * out
+    pieces.vel = centre + rel
+    before = kinetic(corner, v) + strain_energy
+    return pieces, before - kinetic(m, pieces.vel), cost

@@ -44,15 +44,18 @@ def bucket_starts(table_size, cell_count: ti.template(), cell_start: ti.template
 
 @ti.kernel
 def integrate_particles(n: ti.i32, dt: float, gravity: vec3, drag: ti.i32, pos: V3, vel: V3, radius: F1,
-                        mass: F1):
-    """Kick with gravity and quadratic air drag, a = -3 rho_air C_d |v| v / (8 rho_p r), then drift."""
+                        mass: F1, ledger: V3):
+    """Kick with gravity and quadratic air drag, a = -3 rho_air C_d |v| v / (8 rho_p r), then drift. The
+    kinetic energy drag takes goes to ledger[i][0]."""
     for i in range(n):
         v = vel[i] + dt * gravity
         if drag != 0:
             rho_p = mass[i] / (4.0 / 3.0 * 3.141592653589793 * radius[i] ** 3)
             k = 3.0 * AIR_DENSITY * DRAG_COEFFICIENT / (8.0 * rho_p * radius[i])
             # Implicit in |v| so a tiny particle cannot reverse: v / (1 + dt k |v|).
+            free = v.dot(v)
             v = v / (1.0 + dt * k * v.norm())
+            ledger[i][0] += 0.5 * mass[i] * (free - v.dot(v))
         vel[i] = v
         pos[i] += dt * v
 
@@ -111,13 +114,17 @@ def collide_particles(n: ti.i32, table_size: ti.i32, cell_size: float, restituti
 
 @ti.kernel
 def apply_corrections(serial: ti.template(), n: ti.i32, pos: V3, vel: V3, radius: F1, mass: F1, restitution: float,
-                      friction: float, dpos: V3, dvel: V3, imp_count: ti.i32, imp: T2, acc: T2, touched: I1):
+                      friction: float, dpos: V3, dvel: V3, imp_count: ti.i32, imp: T2, acc: T2, touched: I1,
+                      ledger: V3):
     """Apply the collision corrections, then impactor contacts (impulses exchanged): the particles that
-    touch an impactor are found in parallel and resolved in index order on the CPU (`serial`)."""
+    touch an impactor are found in parallel and resolved in index order on the CPU (`serial`). The
+    kinetic energy each particle loses goes to ledger[i][1]."""
     for i in range(n):
         x = pos[i] + dpos[i]
         pos[i] = x
-        vel[i] = vel[i] + dvel[i]
+        v = vel[i] + dvel[i]
+        ledger[i][1] += 0.5 * mass[i] * (vel[i].dot(vel[i]) - v.dot(v))
+        vel[i] = v
         hit = 0
         for k in range(imp_count):
             phi, _normal, _rotation = contact.impactor_sdf(imp, k, x)
@@ -130,6 +137,7 @@ def apply_corrections(serial: ti.template(), n: ti.i32, pos: V3, vel: V3, radius
             x, v = pos[i], vel[i]
             for k in range(imp_count):
                 x, v = contact.contact_impulse(imp, acc, k, x, v, 1.0 / mass[i], restitution, friction, radius[i])
+            ledger[i][1] += 0.5 * mass[i] * (vel[i].dot(vel[i]) - v.dot(v))
             pos[i] = x
             vel[i] = v
 
@@ -189,14 +197,14 @@ def build_face_hash(face_count: ti.i32, table_size: ti.i32, cell: float, margin:
 def collide_with_surfaces(serial: ti.template(), n: ti.i32, table_size: ti.i32, cell: float, thickness: float,
                           restitution: float, friction: float, pos: V3, vel: V3, radius: F1, mass: F1, x: V3, v: V3,
                           vertex_mass: F1, pinned: I1, face: I3, cell_count: I1, cell_start: I1, entries: I1,
-                          hit_face: I1, hit_impulse: V3, hit_weight: V3):
+                          hit_face: I1, hit_impulse: V3, hit_weight: V3, ledger: V3):
     """Particles against body surfaces: a particle closer than its radius to the front of a boundary
     triangle (or up to `thickness` behind it) is moved out to touching, and the approaching normal
     velocity is exchanged with the triangle's corners by their barycentric weights (momentum exact;
     only the particle is moved, so the body gains no energy from the projection). On the CPU (`serial`)
     the particles are resolved one after another in index order (Gauss-Seidel: each sees the surface
     velocity the ones before it left); on a GPU each sees the velocity before the pass and the
-    reactions are summed after it."""
+    reactions are summed after it. The kinetic energy the pair loses goes to the particle's ledger[i][1]."""
     ti.loop_config(serialize=serial)
     for i in range(n):
         hit_face[i] = -1
@@ -230,10 +238,15 @@ def collide_with_surfaces(serial: ti.template(), n: ti.i32, table_size: ti.i32, 
                 w = wp + (best_b * best_b * wt).sum()
                 jn = -(1.0 + restitution) * vn / w
                 P = jn * best_n - coulomb_friction(rel - vn * best_n, w, friction, jn)
+                before = vel[i].dot(vel[i])
                 vel[i] += wp * P
+                ledger[i][1] += 0.5 * mass[i] * (before - vel[i].dot(vel[i]))
                 if ti.static(serial):
                     for k in ti.static(range(3)):
-                        v[t[k]] -= best_b[k] * wt[k] * P
+                        if wt[k] > 0.0:
+                            vk = v[t[k]] - best_b[k] * wt[k] * P
+                            ledger[i][1] += 0.5 * vertex_mass[t[k]] * (v[t[k]].dot(v[t[k]]) - vk.dot(vk))
+                            v[t[k]] = vk
                 else:
                     hit_face[i] = best
                     hit_impulse[i] = P
@@ -243,14 +256,19 @@ def collide_with_surfaces(serial: ti.template(), n: ti.i32, table_size: ti.i32, 
             if hit_face[i] >= 0:
                 t = face[hit_face[i]]
                 for k in ti.static(range(3)):
-                    v[t[k]] -= hit_weight[i][k] * hit_impulse[i]
+                    if hit_weight[i][k] > 0.0:
+                        vk = v[t[k]] - hit_weight[i][k] * hit_impulse[i]
+                        ledger[i][1] += 0.5 * vertex_mass[t[k]] * (v[t[k]].dot(v[t[k]]) - vk.dot(vk))
+                        v[t[k]] = vk
 
 
 @ti.kernel
 def ground_particles(n: ti.i32, ground_height: float, friction: float, restitution: float, pos: V3, vel: V3,
-                     radius: F1):
-    """The ground, last: projection onto z = height + r, restitution and Coulomb friction."""
+                     radius: F1, mass: F1, ledger: V3):
+    """The ground, last: projection onto z = height + r, restitution and Coulomb friction (the kinetic
+    energy lost to ledger[i][2])."""
     for i in range(n):
         x, v = contact.ground_response(pos[i], vel[i], radius[i], ground_height, friction, restitution)
+        ledger[i][2] += 0.5 * mass[i] * (vel[i].dot(vel[i]) - v.dot(v))
         pos[i] = x
         vel[i] = v

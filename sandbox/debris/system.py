@@ -2,6 +2,7 @@
 
 Device arrays (P = the particle budget):
     pos, vel (P,) vec3 [m], [m/s];  radius (P,) [m];  mass (P,) [kg]
+    ledger (P,) vec3 [J]: kinetic energy taken out by air drag, contacts and the ground, so far
     dpos, dvel, touched, hit_face, hit_impulse, hit_weight: per-step scratch of the collision passes
     cell_count, cell_start, cell_fill, sorted_index: the particle hash (cells of the largest diameter)
     face_cell_count, face_cell_start, face_cell_fill, face_entries: the hash of the bodies' boundary
@@ -42,6 +43,7 @@ class ParticleSystem:
         self.dpos, self.dvel = A.new(vec3, cap), A.new(vec3, cap)
         self.touched, self.hit_face = A.new(i32, cap), A.new(i32, cap)
         self.hit_impulse, self.hit_weight = A.new(vec3, cap), A.new(vec3, cap)
+        self.ledger = A.new(vec3, cap, fill=0.0)   # (drag, contact, ground) [J] each particle took out so far
         self.table_size = _table(cap)
         self.cell_count, self.cell_start = A.new(i32, self.table_size), A.new(i32, self.table_size)
         self.cell_fill, self.sorted_index = A.new(i32, self.table_size), A.new(i32, cap)
@@ -109,13 +111,15 @@ class ParticleSystem:
         n = self.count
         cell = 2.0 * float(self.host_radius.max())
         impactors = impactors if impactors is not None else self._no_impactors()
-        k.integrate_particles(n, dt, A.vec3(*gravity), int(drag), self.pos, self.vel, self.radius, self.mass)
+        k.integrate_particles(n, dt, A.vec3(*gravity), int(drag), self.pos, self.vel, self.radius, self.mass,
+                              self.ledger)
         k.build_hash(n, self.table_size, cell, self.pos, self.cell_count, self.cell_start, self.cell_fill,
                      self.sorted_index)
         k.collide_particles(n, self.table_size, cell, RESTITUTION, self.pos, self.vel, self.radius, self.mass,
                             self.cell_count, self.cell_start, self.sorted_index, self.dpos, self.dvel)
         k.apply_corrections(self.serial, n, self.pos, self.vel, self.radius, self.mass, RESTITUTION, FRICTION,
-                            self.dpos, self.dvel, impactors.count, impactors.table, impactors.impulse, self.touched)
+                            self.dpos, self.dvel, impactors.count, impactors.table, impactors.impulse, self.touched,
+                            self.ledger)
         if topology is not None and topology.face_count:
             margin = float(self.host_radius.max()) + self.face_thickness
             # Cells of a typical triangle's size: each triangle goes into every cell its box plus the
@@ -131,11 +135,11 @@ class ParticleSystem:
                                     FRICTION, self.pos, self.vel, self.radius, self.mass, state.x, state.v,
                                     topology.vertex_mass, topology.vertex_pinned, topology.face,
                                     self.face_cell_count, self.face_cell_start, self.face_entries,
-                                    self.hit_face, self.hit_impulse, self.hit_weight)
+                                    self.hit_face, self.hit_impulse, self.hit_weight, self.ledger)
         if ground is not None:
             # Ground last: nothing ends below it, whatever pushed the particle.
             k.ground_particles(n, ground.height, ground.friction, ground.restitution, self.pos, self.vel,
-                               self.radius)
+                               self.radius, self.mass, self.ledger)
 
     def _no_impactors(self):
         if getattr(self, "_empty", None) is None:
@@ -143,6 +147,13 @@ class ParticleSystem:
 
             self._empty = ImpactorSet([])
         return self._empty
+
+    def spent(self) -> dict:
+        """Energy the particles' drag, contacts and ground took out so far [J]."""
+        if self.count == 0:
+            return {"drag": 0.0, "contact": 0.0, "ground": 0.0}
+        total = A.read_rows(self.ledger, self.count).sum(axis=0)
+        return {"drag": float(total[0]), "contact": float(total[1]), "ground": float(total[2])}
 
     def positions(self) -> np.ndarray:
         return A.read_rows(self.pos, self.count)

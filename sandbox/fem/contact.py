@@ -18,6 +18,9 @@ mat3 = ti.math.mat3
 POS, QUAT, VEL, OMEGA, INV_MASS, INV_INERTIA, SHAPE, SIZE = 0, 3, 7, 10, 13, 14, 17, 18
 RESTITUTION, FRICTION, KINEMATIC, HAS_PIVOT, PIVOT, ROD = 21, 22, 23, 24, 25, 28
 COLUMNS = 32
+# Columns of the accumulator rows beyond the impulse (0..5): energy ledger [J], never cleared.
+GAINED, DRIVEN = 6, 7
+ACC_COLUMNS = 8
 SPHERE, BOX, CYLINDER = 0, 1, 2
 
 
@@ -230,17 +233,26 @@ def support_point(imp: ti.template(), k, R, direction):
 @ti.func
 def integrate_impactor(imp: ti.template(), acc: ti.template(), k, dt, gravity, has_ground, ground_height,
                        ground_friction, ground_restitution, path: ti.template(), step):
-    """Apply the impulses of this substep, gravity, the pivot rod and the ground; then move."""
+    """Apply the impulses of this substep, gravity, the pivot rod and the ground; then move. The energy
+    the contact impulses (J, L) gave the impactor, v.J + |J|^2 / 2m + w.L + L.I^-1 L / 2, adds to
+    acc[k, GAINED] (a kinematic impactor: v.J, the work it receives, to acc[k, DRIVEN] too)."""
     R = rotation(imp, k)
     c = row3(imp, k, POS)
+    J = vec3(acc[k, 0], acc[k, 1], acc[k, 2])
+    L = vec3(acc[k, 3], acc[k, 4], acc[k, 5])
     if imp[k, KINEMATIC] != 0.0:
+        received = row3(imp, k, VEL).dot(J)
+        acc[k, GAINED] += received
+        acc[k, DRIVEN] += received
         target = path[step, k]
         set3(imp, k, VEL, (target - c) / dt)
         set3(imp, k, POS, target)
     else:
         Iw = inverse_inertia_world(imp, k, R)
-        v = row3(imp, k, VEL) + imp[k, INV_MASS] * vec3(acc[k, 0], acc[k, 1], acc[k, 2]) + dt * gravity
-        w = row3(imp, k, OMEGA) + Iw @ vec3(acc[k, 3], acc[k, 4], acc[k, 5])
+        v0, w0 = row3(imp, k, VEL), row3(imp, k, OMEGA)
+        acc[k, GAINED] += (v0.dot(J) + 0.5 * imp[k, INV_MASS] * J.dot(J) + w0.dot(L) + 0.5 * L.dot(Iw @ L))
+        v = v0 + imp[k, INV_MASS] * J + dt * gravity
+        w = w0 + Iw @ L
         if has_ground != 0:
             low = support_point(imp, k, R, vec3(0.0, 0.0, -1.0))
             if low[2] < ground_height:

@@ -22,8 +22,8 @@ POLICIES = ("auto", "serial", "parallel")
 
 
 class ExplicitStepper:
-    def __init__(self, model, tets, topology, impactors, supports, contact, screen, *, policy: str = "auto",
-                 is_gpu: bool = False):
+    def __init__(self, model, tets, topology, impactors, supports, contact, screen, cohesive, *,
+                 policy: str = "auto", is_gpu: bool = False):
         if policy not in POLICIES:
             raise BadInput(f"policy must be one of {', '.join(POLICIES)}, got {policy!r}")
         if policy == "auto":
@@ -32,6 +32,7 @@ class ExplicitStepper:
         self.serial_sums = not is_gpu          # order-dependent sums serialized on the CPU
         self.model, self.tets, self.topology = model, tets, topology
         self.impactors, self.supports, self.contact, self.screen = impactors, supports, contact, screen
+        self.cohesive = cohesive                                  # CohesiveFaces: the active list
         self.gravity = A.vec3(*model.gravity)
         g = model.ground
         # (height, friction, restitution, present, impedance Z [Pa s/m], spring k [Pa/m]); Z = 0: rigid
@@ -42,6 +43,11 @@ class ExplicitStepper:
         self.touched = A.new(A.ti.i32, model.vertex_capacity)    # (C,) vertices touching an impactor
         self.footprint = A.new(None, model.vertex_capacity, fill=0.0)  # (C,) [m^2] on an impedance ground
         self.stress = A.new(A.mat3, model.tet_count)             # (E,) [Pa] read-out
+        self.cohesive_force = A.new(A.vec3, model.vertex_capacity, fill=0.0)  # (C,) [N], cleared each substep
+        # Energy ledger, summed since the start [J]: damping per tet; per vertex, what the ground took and
+        # minus the work of the body-contact and cohesive forces.
+        self.damping_work = A.new(None, model.tet_count, fill=0.0)   # (E,)
+        self.ledger = A.new(A.vec3, model.vertex_capacity, fill=0.0)  # (C,) (ground, contact, cohesive)
         self.energy = A.new(None, model.tet_count)               # (E,) [J] read-out
         self._contact_until = -1          # substep up to which the contact pair lists hold
 
@@ -78,7 +84,7 @@ class ExplicitStepper:
         return done, False
 
     def _launch_serial(self, state, n: int) -> int:
-        m, t, c, im, sc = self.tets, self.topology, self.contact, self.impactors, self.screen
+        m, t, c, im, sc, co = self.tets, self.topology, self.contact, self.impactors, self.screen, self.cohesive
         gh, gf, gr, has, gz, gk = self.ground
         return kernels.step_serial(
             n, state.step, self.check_every, m.tet_count, t.vertex_count, state.dt, self.gravity, gh, gf, gr, has,
@@ -87,12 +93,13 @@ class ExplicitStepper:
             m.criterion, sc.threshold, sc.flag, im.count, im.table, im.impulse, im.path, t.vertex_contact, c.count,
             c.thickness, c.cv_vertex, c.cv_normal, c.cv_offset, c.cand_face, t.face, t.vertex_omega, c.depth_state,
             c.slip, c.contact_force, t.vertex_support, t.vertex_rest, self.supports.path, t.face_offset, t.face_adj,
-            self.footprint)
+            self.footprint, self.damping_work, co.count, co.vertex, co.param, co.history, self.cohesive_force,
+            self.ledger)
 
     def _launch_parallel(self, state, n: int) -> int:
         """n substeps of a few parallel kernels each (contact, forces, footprints on an impedance ground,
         the vertex update, impactors); stops after a check that finds the flag up (negated count)."""
-        m, t, c, im, sc = self.tets, self.topology, self.contact, self.impactors, self.screen
+        m, t, c, im, sc, co = self.tets, self.topology, self.contact, self.impactors, self.screen, self.cohesive
         gh, gf, gr, has, gz, gk = self.ground
         for s in range(n):
             if c.count:
@@ -101,17 +108,21 @@ class ExplicitStepper:
                     c.cand_face, t.face, state.x, state.v, t.vertex_mass, t.vertex_pinned, t.vertex_contact,
                     t.vertex_omega, c.depth_state, c.slip, c.contact_force)
             self.compute_corner_forces(state, STEP_ITERATIONS, sc, store=True)
+            if co.count:
+                kernels.compute_cohesive_forces(self.serial_sums, co.count, state.x, co.vertex, co.param, co.history,
+                                                self.cohesive_force, sc.flag)
             if gz > 0.0:
                 kernels.compute_footprints(t.vertex_count, state.x, t.face, t.face_offset, t.face_adj,
                                            self.footprint)
             kernels.integrate_vertices(
                 t.vertex_count, state.dt, self.gravity, gh, gf, gr, has, gz, gk, state.x, state.v, t.vertex_mass,
                 t.vertex_gravity, t.vertex_pinned, t.adj_offset, t.adj_corner, self.corner_force, c.contact_force,
-                t.vertex_support, t.vertex_rest, self.supports.path, self.footprint, s)
+                t.vertex_support, t.vertex_rest, self.supports.path, self.footprint, self.cohesive_force, self.ledger,
+                s)
             if im.count:
                 kernels.collide_vertices_impactors(self.serial_sums, t.vertex_count, state.x, state.v, t.vertex_mass,
                                                    t.vertex_pinned, im.count, im.table, im.impulse,
-                                                   t.vertex_contact, self.touched)
+                                                   t.vertex_contact, self.touched, self.ledger)
                 kernels.integrate_impactors(im.count, state.dt, self.gravity, has, gh, gf, gr, im.table, im.impulse,
                                             im.path, s)
             if sc.active and (state.step + s + 1) % self.check_every == 0 and sc.raised():
@@ -120,9 +131,9 @@ class ExplicitStepper:
 
     def compute_corner_forces(self, state, iterations: int, screen, store: bool) -> None:
         m, t = self.tets, self.topology
-        kernels.compute_corner_forces(m.tet_count, state.x, state.v, t.tet, m.Dm_inv, t.tet_rest_volume, m.lame,
-                                      m.beta, state.rotation, iterations, self.corner_force, m.criterion,
-                                      screen.threshold, screen.flag, store)
+        kernels.compute_corner_forces(m.tet_count, state.dt, state.x, state.v, t.tet, m.Dm_inv, t.tet_rest_volume,
+                                      m.lame, m.beta, state.rotation, iterations, self.corner_force, m.criterion,
+                                      screen.threshold, screen.flag, self.damping_work, store)
 
     # ------------------------------------------------------------------------------------ read-outs
     # None of these changes the state: the rotation is converged from the warm start, not stored.
@@ -130,6 +141,14 @@ class ExplicitStepper:
         """Elastic + damping forces per tet corner [N], (E, 4, 3), at `state`."""
         self.compute_corner_forces(state, EXACT_ITERATIONS, screen_off, store=False)
         return A.read(self.corner_force).reshape(-1, 4, 3)
+
+    def spent(self) -> dict:
+        """Energy the step has taken out so far [J]: Rayleigh damping, the ground, body and impactor
+        contact (the vertices' side; the impactors' side is theirs), and minus the cohesive forces' work
+        (the faces' spent plus stored energy)."""
+        ledger = A.read_rows(self.ledger, self.topology.vertex_count)
+        return {"damping": float(A.read(self.damping_work).sum()), "ground": float(ledger[:, 0].sum()),
+                "contact": float(ledger[:, 1].sum()), "cohesive": float(ledger[:, 2].sum())}
 
     def stress_energy(self, state) -> tuple[np.ndarray, np.ndarray]:
         """Cauchy stress (E, 3, 3) [Pa] and elastic energy (E,) [J] per tet, at `state`."""

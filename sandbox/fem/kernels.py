@@ -7,7 +7,7 @@ vertex -> corner adjacency) or run serialized on the CPU (`serial`), so a run is
 """
 import taichi as ti
 
-from . import body_contact, contact
+from . import body_contact, contact, interface
 from .tetmath import (corner_forces_of, corotated_strain_stress, deformation, extract_rotation, local_stress,
                       quat_to_matrix, tet_equivalent_stress, von_mises)
 
@@ -25,16 +25,20 @@ T2 = ti.types.ndarray(ndim=2)                       # impactor table (K, contact
 P2 = ti.types.ndarray(dtype=ti.math.vec3, ndim=2)   # kinematic impactor positions per substep (S, K)
 L2 = ti.types.ndarray(dtype=ti.math.vec2, ndim=1)
 I3 = ti.types.ndarray(dtype=ti.types.vector(3, ti.i32), ndim=1)
+I6 = ti.types.ndarray(dtype=ti.types.vector(6, ti.i32), ndim=1)
+V4 = ti.types.ndarray(dtype=ti.math.vec4, ndim=1)
 
 
 @ti.func
-def tet_corner_forces(e, x: ti.template(), v: ti.template(), tet: ti.template(), Dm_inv: ti.template(),
+def tet_corner_forces(e, dt, x: ti.template(), v: ti.template(), tet: ti.template(), Dm_inv: ti.template(),
                       rest_volume: ti.template(), lame: ti.template(), beta: ti.template(),
                       rotation: ti.template(), iterations, corner_force: ti.template(),
-                      criterion: ti.template(), screen: ti.template(), flag: ti.template(), store: ti.template()):
+                      criterion: ti.template(), screen: ti.template(), flag: ti.template(),
+                      damping_work: ti.template(), store: ti.template()):
     """Elastic + Rayleigh stiffness-damping forces of tet e into its four corner slots; raises `flag`
     when the stress may pass the fracture threshold `screen` of a node of the tet. `store`: keep the
-    rotation as the next warm start (the step does; a read-out does not)."""
+    rotation as the next warm start and add dt x the damping power W beta eps_dot : C : eps_dot [J] to
+    `damping_work` (the step does; a read-out does not)."""
     F = deformation(e, x, tet, Dm_inv)
     q = extract_rotation(F, rotation[e], iterations)
     if ti.static(store):
@@ -49,7 +53,12 @@ def tet_corner_forces(e, x: ti.template(), v: ti.template(), tet: ti.template(),
                 flag[0] = 1
     # Stiffness-proportional damping: beta times the stress of the corotated strain rate.
     rate = R.transpose() @ deformation(e, v, tet, Dm_inv)
-    sigma += beta[e] * local_stress(0.5 * (rate + rate.transpose()), lam, mu)
+    if beta[e] > 0.0:
+        rate_sym = 0.5 * (rate + rate.transpose())
+        damping = beta[e] * local_stress(rate_sym, lam, mu)
+        sigma += damping
+        if ti.static(store):
+            damping_work[e] += dt * rest_volume[e] * (damping * rate_sym).sum()
     H = corner_forces_of(rest_volume[e], R @ sigma, Dm_inv[e])
     f0 = vec3(0.0)
     for j in ti.static(range(3)):
@@ -64,14 +73,21 @@ def vertex_update(i, dt, gravity, ground_height, ground_friction, ground_restitu
                   ground_impedance, ground_stiffness, x: ti.template(), v: ti.template(), mass: ti.template(),
                   gravity_scale: ti.template(), pinned: ti.template(), adj_offset: ti.template(),
                   adj_corner: ti.template(), corner_force: ti.template(), contact_force: ti.template(),
-                  support: ti.template(), rest: ti.template(), motion: ti.template(), footprint: ti.template(), step):
-    """Symplectic Euler for vertex i: gather corner forces (CSR, fixed order) and the body-contact force
-    (then clear it), kick, drift, then the ground (rigid: projection; with an impedance: implicit
-    dashpot and spring on the vertex's `footprint`, computed before the vertex loop). A pinned vertex stays put, or follows its body's
-    prescribed support motion (rest + motion[step])."""
+                  support: ti.template(), rest: ti.template(), motion: ti.template(), footprint: ti.template(),
+                  cohesive_force: ti.template(), ledger: ti.template(), step):
+    """Symplectic Euler for vertex i: gather corner forces (CSR, fixed order), the body-contact and the
+    cohesive force (then clear them), kick, drift, then the ground (rigid: projection; with an
+    impedance: implicit dashpot and spring on the vertex's `footprint`, computed before the vertex
+    loop). A pinned vertex stays put, or follows its body's prescribed support motion (rest +
+    motion[step]). The energy the ground takes (kinetic energy before minus after its response) and
+    minus the work of the body-contact and the cohesive forces go to ledger[i] = (ground, contact,
+    cohesive) [J]."""
     if mass[i] > 0.0:
-        f = contact_force[i]
+        fc = contact_force[i]
         contact_force[i] = vec3(0.0)
+        fq = cohesive_force[i]
+        cohesive_force[i] = vec3(0.0)
+        f = fc + fq
         for k in range(adj_offset[i], adj_offset[i + 1]):
             f += corner_force[adj_corner[k]]
         vi = v[i] + dt * (f / mass[i] + gravity_scale[i] * gravity)
@@ -80,22 +96,34 @@ def vertex_update(i, dt, gravity, ground_height, ground_friction, ground_restitu
             if support[i] >= 0:
                 vi = (rest[i] + motion[step, support[i]] - x[i]) / dt
         xi = x[i] + dt * vi
-        if has_ground != 0 and pinned[i] == 0:
-            if ground_impedance > 0.0:
-                if xi[2] < ground_height:
-                    xi, vi = contact.compliant_ground(x[i], vi, mass[i], footprint[i], dt, ground_height,
-                                                      ground_friction, ground_impedance, ground_stiffness)
-            else:
-                xi, vi = contact.ground_response(xi, vi, 0.0, ground_height, ground_friction, ground_restitution)
+        if pinned[i] == 0:
+            # The work of a force over the substep at the mean velocity: exactly the kinetic energy it gave.
+            spent = ledger[i]
+            mean = 0.5 * (v[i] + vi)
+            spent[1] -= dt * fc.dot(mean)
+            spent[2] -= dt * fq.dot(mean)
+            if has_ground != 0:
+                free = vi.dot(vi)
+                if ground_impedance > 0.0:
+                    if xi[2] < ground_height:
+                        xi, vi = contact.compliant_ground(x[i], vi, mass[i], footprint[i], dt, ground_height,
+                                                          ground_friction, ground_impedance, ground_stiffness)
+                else:
+                    xi, vi = contact.ground_response(xi, vi, 0.0, ground_height, ground_friction,
+                                                     ground_restitution)
+                spent[0] += 0.5 * mass[i] * (free - vi.dot(vi))
+            ledger[i] = spent
         v[i] = vi
         x[i] = xi
 
 
 @ti.func
 def vertex_impactor_contact(i, x: ti.template(), v: ti.template(), mass: ti.template(), pinned: ti.template(),
-                            imp_count, imp: ti.template(), acc: ti.template(), vertex_contact: ti.template()):
-    """Impactor contacts of vertex i, after its update: impulses exchanged with the impactors. A pinned
-    vertex is infinitely heavy: it pushes the impactor and stays put."""
+                            imp_count, imp: ti.template(), acc: ti.template(), vertex_contact: ti.template(),
+                            ledger: ti.template()):
+    """Impactor contacts of vertex i, after its update: impulses exchanged with the impactors (the
+    vertex's kinetic energy lost goes to ledger[i][1]). A pinned vertex is infinitely heavy: it pushes
+    the impactor and stays put."""
     if mass[i] > 0.0:
         xi, vi = x[i], v[i]
         inv_m = 0.0 if pinned[i] != 0 else 1.0 / mass[i]
@@ -104,17 +132,28 @@ def vertex_impactor_contact(i, x: ti.template(), v: ti.template(), mass: ti.temp
                                              0.0)
             if pinned[i] == 0:
                 xi, vi = xc, vc
+        if pinned[i] == 0:
+            ledger[i][1] += 0.5 * mass[i] * (v[i].dot(v[i]) - vi.dot(vi))
         v[i] = vi
         x[i] = xi
 
 
 @ti.kernel
-def compute_corner_forces(tet_count: ti.i32, x: V3, v: V3, tet: I4, Dm_inv: M3, rest_volume: F1,
+def compute_corner_forces(tet_count: ti.i32, dt: float, x: V3, v: V3, tet: I4, Dm_inv: M3, rest_volume: F1,
                           lame: L2, beta: F1, rotation: Q4, iterations: ti.i32, corner_force: V3,
-                          criterion: I1, screen: F1, flag: I1, store: ti.template()):
+                          criterion: I1, screen: F1, flag: I1, damping_work: F1, store: ti.template()):
     for e in range(tet_count):
-        tet_corner_forces(e, x, v, tet, Dm_inv, rest_volume, lame, beta, rotation, iterations, corner_force,
-                          criterion, screen, flag, store)
+        tet_corner_forces(e, dt, x, v, tet, Dm_inv, rest_volume, lame, beta, rotation, iterations, corner_force,
+                          criterion, screen, flag, damping_work, store)
+
+
+@ti.kernel
+def compute_cohesive_forces(serial: ti.template(), count: ti.i32, x: V3, vertex: I6, param: V4, history: V4,
+                            force: V3, flag: I1):
+    """The active cohesive faces' forces (interface.py), summed in face order on the CPU (`serial`)."""
+    ti.loop_config(serialize=serial)
+    for c in range(count):
+        interface.face_force(c, x, vertex, param, history, force, flag)
 
 
 @ti.kernel
@@ -122,11 +161,11 @@ def integrate_vertices(vertex_count: ti.i32, dt: float, gravity: vec3, ground_he
                        ground_friction: float, ground_restitution: float, has_ground: ti.i32, ground_impedance: float,
                        ground_stiffness: float, x: V3, v: V3, mass: F1, gravity_scale: F1, pinned: I1,
                        adj_offset: I1, adj_corner: I1, corner_force: V3, contact_force: V3, support: I1, rest: V3,
-                       motion: P2, footprint: F1, step: ti.i32):
+                       motion: P2, footprint: F1, cohesive_force: V3, ledger: V3, step: ti.i32):
     for i in range(vertex_count):
         vertex_update(i, dt, gravity, ground_height, ground_friction, ground_restitution, has_ground,
                       ground_impedance, ground_stiffness, x, v, mass, gravity_scale, pinned, adj_offset, adj_corner,
-                      corner_force, contact_force, support, rest, motion, footprint, step)
+                      corner_force, contact_force, support, rest, motion, footprint, cohesive_force, ledger, step)
 
 
 @ti.kernel
@@ -138,7 +177,7 @@ def compute_footprints(vertex_count: ti.i32, x: V3, face: I3, face_offset: I1, f
 
 @ti.kernel
 def collide_vertices_impactors(serial: ti.template(), vertex_count: ti.i32, x: V3, v: V3, mass: F1, pinned: I1,
-                               imp_count: ti.i32, imp: T2, acc: T2, vertex_contact: L2, touched: I1):
+                               imp_count: ti.i32, imp: T2, acc: T2, vertex_contact: L2, touched: I1, ledger: V3):
     """Impactor contacts of all vertices. The impulses sum into the impactors' accumulators, so on the
     CPU (`serial`) the vertices that touch one (found first in parallel) are resolved in index order."""
     for i in range(vertex_count):
@@ -151,7 +190,7 @@ def collide_vertices_impactors(serial: ti.template(), vertex_count: ti.i32, x: V
     ti.loop_config(serialize=serial)
     for i in range(vertex_count):
         if touched[i] != 0:
-            vertex_impactor_contact(i, x, v, mass, pinned, imp_count, imp, acc, vertex_contact)
+            vertex_impactor_contact(i, x, v, mass, pinned, imp_count, imp, acc, vertex_contact, ledger)
 
 
 @ti.kernel
@@ -172,7 +211,8 @@ def step_serial(substeps: ti.i32, first_step: ti.i32, check_every: ti.i32, tet_c
                 acc: T2, path: P2, vertex_contact: L2, contact_count: ti.i32, thickness: float, cv_vertex: I1,
                 cv_normal: V3, cv_offset: I1, cand_face: I1, face: I3, vertex_omega: F1, depth_state: L2, slip: V3,
                 contact_force: V3, support: I1, rest: V3, motion: P2, face_offset: I1, face_adj: I1,
-                footprint: F1) -> ti.i32:
+                footprint: F1, damping_work: F1, cohesive_count: ti.i32, cohesive_vertex: I6, cohesive_param: V4,
+                cohesive_history: V4, cohesive_force: V3, ledger: V3) -> ti.i32:
     """Up to `substeps` whole substeps in one serial launch (small meshes are dominated by launch
     cost). Stops early once the fracture flag is up at a check: a substep count (from the run's start,
     `first_step` + done) that is a multiple of `check_every`, so where a check falls does not depend
@@ -181,8 +221,10 @@ def step_serial(substeps: ti.i32, first_step: ti.i32, check_every: ti.i32, tet_c
     stop = 0
     while done < substeps and stop == 0:
         for e in range(tet_count):
-            tet_corner_forces(e, x, v, tet, Dm_inv, rest_volume, lame, beta, rotation, iterations, corner_force,
-                              criterion, screen, flag, True)
+            tet_corner_forces(e, dt, x, v, tet, Dm_inv, rest_volume, lame, beta, rotation, iterations, corner_force,
+                              criterion, screen, flag, damping_work, True)
+        for c in range(cohesive_count):
+            interface.face_force(c, x, cohesive_vertex, cohesive_param, cohesive_history, cohesive_force, flag)
         for c in range(contact_count):
             body_contact.vertex_contact_force(c, dt, thickness, cv_vertex, cv_normal, cv_offset, cand_face, face, x,
                                               v, mass, pinned, vertex_contact, vertex_omega, depth_state, slip,
@@ -193,8 +235,9 @@ def step_serial(substeps: ti.i32, first_step: ti.i32, check_every: ti.i32, tet_c
         for i in range(vertex_count):
             vertex_update(i, dt, gravity, ground_height, ground_friction, ground_restitution, has_ground,
                           ground_impedance, ground_stiffness, x, v, mass, gravity_scale, pinned, adj_offset,
-                          adj_corner, corner_force, contact_force, support, rest, motion, footprint, done)
-            vertex_impactor_contact(i, x, v, mass, pinned, imp_count, imp, acc, vertex_contact)
+                          adj_corner, corner_force, contact_force, support, rest, motion, footprint, cohesive_force,
+                          ledger, done)
+            vertex_impactor_contact(i, x, v, mass, pinned, imp_count, imp, acc, vertex_contact, ledger)
         for k in range(imp_count):
             contact.integrate_impactor(imp, acc, k, dt, gravity, has_ground, ground_height, ground_friction,
                                        ground_restitution, path, done)

@@ -9,10 +9,14 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from ..fracture.criteria import Fracture, tet_strengths
+from ..fracture.criteria import SPECTRAL, Fracture, FractureModel, resolved_model, tet_strengths
 from ..mesh.generate import tetrahedralize
 from ..mesh.tetmesh import TET_FACES, TetMesh
 from ..errors import BadInput
+
+
+def is_cohesive(body) -> bool:
+    return resolved_model(body.fracture, body.material) is FractureModel.COHESIVE
 
 
 def lumped_mass(tets: np.ndarray, tet_mass: np.ndarray, vertex_count: int) -> np.ndarray:
@@ -61,6 +65,7 @@ class Model:
     vertex_omega: np.ndarray    # (V,) mean 2 c / h of the vertex's tets [rad/s]: its material's own frequency
     tet_criterion: np.ndarray   # (E,) Criterion value of the tet's body
     body_fracture: tuple        # per body: its Fracture settings, or None (unbreakable)
+    body_model: tuple           # per body: the FractureModel it breaks by (resolved), or None
     body_debris: tuple          # per body: its Debris settings, or None
     name: str                   # the scene's name
     seed: int                   # the scene's seed
@@ -123,9 +128,11 @@ class Model:
         face = p[:, TET_FACES]
         area = 0.5 * np.linalg.norm(np.cross(face[:, :, 1] - face[:, :, 0], face[:, :, 2] - face[:, :, 0]), axis=2)
         mass = lumped_mass(tets, rho * volume, len(rest_pos))
+        # Cohesive bodies break on faces (fracture/cohesive.py): no node strength.
         strength = np.concatenate([
             tet_strengths(body.fracture, body.material, volume[b.tet_start:b.tet_stop],
                           np.random.default_rng([int(scene.seed), index]))
+            if not is_cohesive(body) else np.full(b.tet_stop - b.tet_start, np.inf)
             for index, (body, b) in enumerate(zip(scene.bodies, bodies))])
         criterion = np.concatenate([
             np.full(b.vertex_stop - b.vertex_start, (body.fracture or Fracture()).criterion.value, np.int32)
@@ -154,8 +161,11 @@ class Model:
             vertex_contact=np.concatenate([np.tile([b.material.restitution, b.material.friction],
                                                    (b.vertex_stop - b.vertex_start, 1)) for b in bodies]),
             vertex_support=np.concatenate(support), support_motions=motions,
-            vertex_omega=vertex_omega, tet_criterion=criterion[tets[:, 0]].astype(np.int32),
-            body_fracture=tuple(b.fracture for b in scene.bodies), body_debris=tuple(
+            vertex_omega=vertex_omega, tet_criterion=np.where(
+                np.array([is_cohesive(body) for body in scene.bodies])[tet_body], SPECTRAL,
+                criterion[tets[:, 0]]).astype(np.int32),
+            body_fracture=tuple(b.fracture for b in scene.bodies),
+            body_model=tuple(resolved_model(b.fracture, b.material) for b in scene.bodies), body_debris=tuple(
                 b.debris if b.fracture is not None else None for b in scene.bodies),
             name=scene.name, seed=int(scene.seed), gravity=np.array(scene.gravity, dtype=np.float64),
             ground=scene.ground, impactors=tuple(scene.impactors), air_drag=bool(scene.air_drag),

@@ -9,6 +9,7 @@ P is the exact gradient of the corotated energy psi = mu |F - R|^2 + lambda/2 tr
 """
 import taichi as ti
 
+from ..fracture import criteria
 from ..fracture.criteria import Criterion
 
 vec3 = ti.math.vec3
@@ -18,6 +19,7 @@ RANKINE = Criterion.RANKINE.value
 TRESCA = Criterion.TRESCA.value
 VON_MISES = Criterion.VON_MISES.value
 SEPARATION_TENSOR = Criterion.SEPARATION_TENSOR.value
+SPECTRAL = criteria.SPECTRAL   # the largest principal magnitude (cohesive and crushing screens)
 ROTATION_TOLERANCE = 1e-11   # rad; extraction stops when the correction is smaller
 
 
@@ -131,7 +133,8 @@ def principal_extremes(A):
 
 @ti.func
 def tet_equivalent_stress(sigma, criterion):
-    """The element's own equivalent stress: Rankine s1, Tresca s1 - s3, von Mises sqrt(3 J2). The nodal
+    """The element's own equivalent stress: Rankine s1, Tresca s1 - s3, von Mises sqrt(3 J2), SPECTRAL
+    max(s1, -s3) (bounds a cohesive face's effective traction and the crushing stress). The nodal
     stress is a weighted mean of its tets', and each criterion is convex, so the node's equivalent
     stress never exceeds the largest of its tets': a tet below its screen cannot make a node fail."""
     eq = 0.0
@@ -142,6 +145,8 @@ def tet_equivalent_stress(sigma, criterion):
         eq = s1
         if criterion == TRESCA:
             eq = s1 - s3
+        elif criterion == SPECTRAL:
+            eq = ti.max(s1, -s3)
     return eq
 
 

@@ -1,4 +1,4 @@
-"""Fracture along element faces: principal stress, failure criteria, node splitting, fragments."""
-from .criteria import Criterion, Fracture, StrengthScaling
+"""Fracture along element faces: cohesive crack faces or the brittle node split, failure criteria, fragments."""
+from .criteria import Criterion, Fracture, FractureModel, StrengthScaling
 
-__all__ = ["Criterion", "Fracture", "StrengthScaling"]
+__all__ = ["Criterion", "Fracture", "FractureModel", "StrengthScaling"]

@@ -24,6 +24,19 @@ class Criterion(enum.Enum):
     SEPARATION_TENSOR = 3
 
 
+SPECTRAL = 8   # the screen's measure for cohesive and crushing checks, max(s1, -s3) (beside Criterion's values)
+
+
+class FractureModel(enum.Enum):
+    """COHESIVE: extrinsic linear cohesive crack faces that spend the material's fracture energy G_f per
+    unit crack area (Camacho & Ortiz 1996; Ortiz & Pandolfi 1999), the default.
+    BRITTLE: the talk's zero-energy node split by one of the four criteria (SEED.md section 4), kept
+    for the resolution experiment."""
+
+    COHESIVE = "cohesive"
+    BRITTLE = "brittle"
+
+
 class StrengthScaling(enum.Enum):
     """NONE: the material's tensile strength at every resolution (the talk's experiment).
     CRACK_BAND: sigma_c(h) = min(f_t, sqrt(2 E G_f / h)) per element size h: an element coarser than
@@ -39,13 +52,20 @@ class StrengthScaling(enum.Enum):
 class Fracture:
     """How a body breaks.
 
-    criterion: which equivalent stress is compared with the strength.
-    scaling: StrengthScaling.NONE or CRACK_BAND.
-    direction_jitter: the crack normal is tilted by up to this many degrees, in [0, 90] (seeded).
-    strength_spread: coefficient of variation of a per-tet Weibull strength, in [0, 1) (0: uniform).
+    model: FractureModel.COHESIVE (cohesive crack faces, needs the material's fracture_energy), BRITTLE,
+        or None (the default): COHESIVE where the material has a fracture_energy (every preset does) and
+        the scaling is NONE, else BRITTLE (see `resolved_model`).
+    criterion: BRITTLE: which equivalent stress is compared with the strength. (COHESIVE faces activate
+        on their effective traction.)
+    scaling: BRITTLE: StrengthScaling.NONE or CRACK_BAND. (The cohesive law regularises by itself.)
+    direction_jitter: BRITTLE: the crack normal is tilted by up to this many degrees, in [0, 90] (seeded).
+        (COHESIVE cracks follow element faces.)
+    strength_spread: coefficient of variation of a Weibull strength, in [0, 1) (0: uniform); per tet
+        (BRITTLE) or per interior face (COHESIVE).
     check_every: substeps between fracture checks, >= 1.
     """
 
+    model: FractureModel | None = None
     criterion: Criterion = Criterion.RANKINE
     scaling: StrengthScaling = StrengthScaling.NONE
     direction_jitter: float = 0.0
@@ -53,6 +73,11 @@ class Fracture:
     check_every: int = 1
 
     def __post_init__(self):
+        if self.model is not None and not isinstance(self.model, FractureModel):
+            raise BadInput(f"model must be a sandbox.FractureModel (COHESIVE or BRITTLE) or None, got {self.model!r}")
+        if self.model is FractureModel.COHESIVE and self.scaling is not StrengthScaling.NONE:
+            raise BadInput("scaling applies to FractureModel.BRITTLE only: the cohesive law spends G_f per "
+                           "crack area at any element size (use model=sandbox.FractureModel.BRITTLE)")
         if not isinstance(self.criterion, Criterion):
             raise BadInput(f"criterion must be a sandbox.Criterion, got {self.criterion!r}")
         if not isinstance(self.scaling, StrengthScaling):
@@ -63,6 +88,18 @@ class Fracture:
             raise BadInput(f"strength_spread must be in [0, 1), got {self.strength_spread!r}")
         if not (isinstance(self.check_every, int) and 1 <= self.check_every <= 10_000):
             raise BadInput(f"check_every must be an integer in [1, 10000], got {self.check_every!r}")
+
+
+def resolved_model(fracture: Fracture | None, material) -> FractureModel | None:
+    """The model a body breaks by: its Fracture's, or by default COHESIVE when the material has a
+    fracture_energy and no strength scaling is asked for, else BRITTLE. None: unbreakable."""
+    if fracture is None:
+        return None
+    if fracture.model is not None:
+        return fracture.model
+    if material.fracture_energy is None or fracture.scaling is not StrengthScaling.NONE:
+        return FractureModel.BRITTLE
+    return FractureModel.COHESIVE
 
 
 def element_size(volume: np.ndarray) -> np.ndarray:

@@ -6,9 +6,10 @@ import numpy as np
 from ..mesh.tetmesh import boundary_faces, face_components, face_keys
 
 
-def fragment_labels(tets: np.ndarray) -> np.ndarray:
-    """Fragment id per tet: connected components over shared faces, numbered by first tet."""
-    labels = face_components(tets)
+def fragment_labels(tets: np.ndarray, joined: np.ndarray | None = None) -> np.ndarray:
+    """Fragment id per tet: connected components over shared faces (and the tet pairs `joined`, e.g.
+    across cohesive faces that still hold), numbered by first tet."""
+    labels = face_components(tets, joined)
     _, first = np.unique(labels, return_index=True)
     rank = np.empty(len(first), dtype=np.int64)
     rank[np.argsort(np.argsort(first))] = np.arange(len(first))
@@ -29,10 +30,14 @@ class CrackCounter:
         pos = np.minimum(np.searchsorted(self.rest_boundary, keys), len(self.rest_boundary) - 1)
         return self.rest_boundary[pos] != keys
 
-    def stats(self, faces: np.ndarray, origin: np.ndarray) -> tuple[int, float]:
-        """(broken faces, crack area [m^2] at rest) of the current boundary faces."""
+    def stats(self, faces: np.ndarray, origin: np.ndarray, holding: np.ndarray | None = None) -> tuple[int, float]:
+        """(broken faces, crack area [m^2] at rest) of the current boundary faces; `holding`: rest face
+        keys of faces that are open in the topology but still hold (active cohesive faces)."""
         rest_faces = origin[faces[self.crack_mask(faces, origin)]]
         keys, first = np.unique(face_keys(rest_faces), return_index=True)
+        if holding is not None and len(holding):
+            keep = ~np.isin(keys, holding)
+            keys, first = keys[keep], first[keep]
         f = self.rest_pos[rest_faces[first]]
         area = 0.5 * np.linalg.norm(np.cross(f[:, 1] - f[:, 0], f[:, 2] - f[:, 0]), axis=1).sum()
         return len(keys), float(area)

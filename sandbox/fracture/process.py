@@ -1,8 +1,13 @@
 """One fracture pass, as the step loop calls it when the screen flag is up:
 
-    detect (kernel) -> crushed tets become debris -> split the failing nodes, most severe first
-    -> separate thin joins -> small fragments become debris -> re-lump masses, recount fragments and
-    cracks -> upload the new topology.
+    detect (kernel) -> crushed tets become debris -> activate cohesive faces (COHESIVE) / split the
+    failing nodes, most severe first (BRITTLE) -> split vertices along activated faces and separate
+    thin joins -> small fragments become debris -> re-lump masses, recount fragments and cracks ->
+    upload the new topology and the active cohesive faces.
+Crushing: BRITTLE keeps the talk's rule (the criterion's stress past Debris.threshold x the strength);
+COHESIVE crushes by Mohr-Coulomb, s1 / f_t - s3 / f_c >= 1 where compression dominates
+(-s3 / f_c >= s1 / f_t; tension is the cohesive faces' business), and pays for the new surface
+(debris/convert.py: crushed_tet).
 """
 from __future__ import annotations
 
@@ -10,10 +15,11 @@ import math
 
 import numpy as np
 
-from ..debris.convert import debris_from_tet
+from ..debris.convert import crushed_tet, debris_from_tet, kinetic
 from ..fem import arrays as A
 from ..materials import srgb_to_linear
 from .criteria import Criterion
+from .cohesive import CohesiveFaces
 from .islands import CrackCounter, fragment_labels
 from .split import NodeSplitter
 
@@ -57,7 +63,9 @@ class Fracturing:
         self.particles = particles            # ParticleSystem receiving debris
         self.stress_energy = stress_energy    # () -> (stress, energy) per tet at the current state (a read-out)
         self.contact = contact                # BodyContact: told of every new surface
+        self.cohesive = CohesiveFaces(model)
         self.labels = fragment_labels(topology.tets)                  # per alive tet
+        self.crushing_energy = 0.0      # [J] taken out of the bodies by debris conversion (surface, heat, dust)
         self.cracks = CrackCounter(model.tets, model.rest_pos)
         self.broken_faces, self.crack_area = 0, 0.0
         self.first_fracture_time = None
@@ -73,6 +81,13 @@ class Fracturing:
         self.separation = any(f is not None and f.criterion is Criterion.SEPARATION_TENSOR for f in fractures)
         self.debris = list(model.body_debris)
         self.crush = np.array([d.threshold if d is not None else np.inf for d in self.debris])[model.tet_body]
+        self.crush[self.cohesive.tet_is_cohesive] = np.inf                 # Mohr-Coulomb instead
+        materials = [b.material for b in model.bodies]
+        self.f_t = np.array([m.tensile_strength for m in materials])[model.tet_body]
+        self.f_c = np.array([m.compressive_strength for m in materials])[model.tet_body]
+        self.fracture_energy = np.array([m.fracture_energy or 0.0 for m in materials])[model.tet_body]
+        crushes = self.cohesive.tet_is_cohesive & np.array([d is not None for d in self.debris])[model.tet_body]
+        self.mohr_coulomb = crushes & np.isfinite(self.f_c)
         self.debris_color = srgb_to_linear(np.array([b.material.interior_color for b in model.bodies]))
         cap, e = model.vertex_capacity, model.tet_count
         self.screen = Screen(e)
@@ -115,6 +130,12 @@ class Fracturing:
         np.minimum.at(strength, tets[alive].ravel(), np.repeat(model.tet_strength[alive], 4))
         self.node_strength_host = strength
         threshold = strength[tets].min(axis=1)
+        co = self.cohesive
+        if co.any:
+            # Cohesive tets: their weakest intact face, or half the compressive strength (Mohr-Coulomb
+            # crushing needs -s3 >= f_c / 2), against the screen's max(s1, -s3).
+            crush = np.where(self.mohr_coulomb, 0.5 * self.f_c, np.inf)
+            threshold = np.where(co.tet_is_cohesive, np.minimum(co.tet_threshold(alive), crush), threshold)
         threshold[~alive] = np.inf
         for index, f in enumerate(model.body_fracture):
             if f is not None and f.criterion is Criterion.SEPARATION_TENSOR:
@@ -161,16 +182,26 @@ class Fracturing:
     def process(self, time: float) -> int:
         """Crush, split and clean up; returns the number of vertices created plus tets converted."""
         failing_count = self.detect()
-        topo = self.topology
+        topo, co = self.topology, self.cohesive
         crushed = np.zeros(0, dtype=np.int64)
-        if np.isfinite(self.crush).any():
+        bound = None
+        if np.isfinite(self.crush).any() or self.mohr_coulomb.any():
             bound = A.read(self.tet_bound)
             crushed = np.flatnonzero(topo.alive & (bound >= self.crush * self.model.tet_strength))
-        if failing_count == 0 and len(crushed) == 0:
+        new_faces = broken = np.zeros(0, dtype=np.int64)
+        if co.any:
+            tet_sigma = A.read(self.tet_sigma)
+            if self.mohr_coulomb.any():
+                crushed = np.union1d(crushed, self._mohr_coulomb(tet_sigma, bound))
+            standing = topo.alive.copy()
+            standing[crushed] = False
+            new_faces = co.activate(tet_sigma, self.state.positions(topo.vertex_count), topo.tets, standing)
+            broken = co.poll_broken()
+        if failing_count == 0 and len(crushed) == 0 and len(new_faces) == 0 and len(broken) == 0:
             return 0
         cap = self.model.vertex_capacity
         if self.splitter is None:
-            self.splitter = NodeSplitter(topo.tets, topo.vertex_count, cap)
+            self.splitter = NodeSplitter(topo.tets, topo.vertex_count, cap, cut=co.cut if co.any else None)
         splitter = self.splitter
         start = splitter.vertex_count
         x, vel = np.zeros((cap, 3)), np.zeros((cap, 3))
@@ -180,6 +211,7 @@ class Fracturing:
         # A crushed tet may have been the face that held two parts of a piece together: its corners
         # are checked for thin joins with the split neighbourhoods.
         joins = {int(v) for t in crushed for v in topo.tets[t]}
+        joins |= {int(v) for v in co.corners_now(new_faces, splitter.tets).ravel()}
         touched = set()
         if failing_count:
             severity, normal = self.severities()
@@ -204,15 +236,33 @@ class Fracturing:
         for j in splitter.separate_thin_joins(sorted(touched | joins)):
             x[j], vel[j] = x[splitter.parent[j]], vel[splitter.parent[j]]
         created = splitter.vertex_count - start
-        if created or converted:
+        if created or converted or len(new_faces) or len(broken):
             topo.tets = splitter.tets.copy()
-            self.labels = fragment_labels(topo.alive_tets)
+            self.labels = self._fragment_labels()
             small = self._convert(self._small_fragments(), x, vel)
             if small:
-                self.labels = fragment_labels(topo.alive_tets)   # the alive tets were renumbered
+                self.labels = self._fragment_labels()   # the alive tets were renumbered
             converted += small
-            self._apply(start, x, vel, time)
+            self._apply(start, x, vel, time, new_faces)
         return created + converted
+
+    def _fragment_labels(self) -> np.ndarray:
+        """Per alive tet; tets across a cohesive face that still holds belong to one fragment."""
+        topo = self.topology
+        joined = None
+        if self.cohesive.any:
+            index = np.cumsum(topo.alive) - 1
+            joined = index[self.cohesive.joined_pairs(topo.alive)]
+        return fragment_labels(topo.alive_tets, joined)
+
+    def _mohr_coulomb(self, tet_sigma: np.ndarray, bound: np.ndarray) -> np.ndarray:
+        """Cohesive tets that crush: s1 / f_t - s3 / f_c >= 1 with compression dominating."""
+        cand = np.flatnonzero(self.topology.alive & self.mohr_coulomb & (bound >= 0.5 * self.f_c))
+        if not len(cand):
+            return cand
+        s = np.linalg.eigvalsh(tet_sigma[cand])
+        s1, s3 = s[:, 2] / self.f_t[cand], -s[:, 0] / self.f_c[cand]
+        return cand[(s1 + s3 >= 1.0) & (s3 >= s1)]
 
     def _small_fragments(self) -> np.ndarray:
         """Alive tets in fragments of at most their body's min_fragment_tets tets."""
@@ -228,9 +278,9 @@ class Fracturing:
         tets = [int(t) for t in tets if topo.alive[t] and self.debris[model.tet_body[t]] is not None]
         if not tets:
             return 0
-        spread = any(self.debris[model.tet_body[t]].spread > 0 for t in tets)
-        energy = self.stress_energy()[1] if spread else None
+        energy = self.stress_energy()[1]
         ps = self.particles
+        converted = []
         batch = []      # one upload for the whole pass: a launch per tet would dominate
         room = ps.room()
         for t in tets:
@@ -238,13 +288,26 @@ class Fracturing:
             corners = topo.tets[t]
             mass = float(model.tet_mass[t])
             volume = float(model.tet_rest_volume[t])
-            pieces = debris_from_tet(self.debris[body], tet_mass=mass, rest_volume=volume, x=x[corners],
-                                     v=vel[corners], rng=self.rng,
-                                     strain_energy=0.0 if energy is None else float(energy[t]))
+            if self.cohesive.tet_is_cohesive[t]:
+                made = crushed_tet(self.debris[body], tet_mass=mass, rest_volume=volume, x=x[corners],
+                                   v=vel[corners], rng=self.rng, strain_energy=float(energy[t]),
+                                   fracture_energy=float(self.fracture_energy[t]))
+                if made is None:
+                    continue                      # cannot pay for its surface: it stays
+                pieces, spent, _ = made
+            else:
+                pieces = debris_from_tet(self.debris[body], tet_mass=mass, rest_volume=volume, x=x[corners],
+                                         v=vel[corners], rng=self.rng, strain_energy=float(energy[t]))
+                spent = None
             if len(pieces.radius) > room:
                 ps.note_dropped()
                 pieces = debris_from_tet(self.debris[body], tet_mass=mass, rest_volume=volume, x=x[corners],
                                          v=vel[corners], rng=self.rng, count=0)
+                spent = None
+            if spent is None:
+                spent = kinetic(np.full(4, mass / 4.0), vel[corners]) + float(energy[t]) \
+                    - kinetic(pieces.mass, pieces.vel)
+            self.crushing_energy += spent
             room -= len(pieces.radius)
             tint = 1.0 + 0.08 * self.rng.uniform(-1.0, 1.0, size=(len(pieces.radius), 1))
             batch.append((pieces, np.clip(self.debris_color[body] * tint, 0.0, 1.0)))
@@ -253,12 +316,13 @@ class Fracturing:
             self.dust_momentum += pieces.dust_momentum
             topo.alive[t] = False
             self.splitter.remove_tet(t)
+            converted.append(t)
         if batch:
             ps.add(np.concatenate([p.pos for p, _ in batch]), np.concatenate([p.vel for p, _ in batch]),
                    np.concatenate([p.radius for p, _ in batch]), np.concatenate([p.mass for p, _ in batch]),
                    np.concatenate([c for _, c in batch]))
-        self.converted += len(tets)
-        return len(tets)
+        self.converted += len(converted)
+        return len(converted)
 
     def _publish_surfaces(self) -> None:
         """The topology's boundary triangles to debris (against body surfaces) and to contact between
@@ -280,7 +344,7 @@ class Fracturing:
         # Rodrigues' rotation of n about an axis perpendicular to it.
         return n * math.cos(angle) + np.cross(axis, n) * math.sin(angle)
 
-    def _apply(self, start: int, x: np.ndarray, vel: np.ndarray, time: float) -> None:
+    def _apply(self, start: int, x: np.ndarray, vel: np.ndarray, time: float, new_faces: np.ndarray) -> None:
         """The host topology after a pass: new vertices inherit origin and pinning from their source
         (itself maybe new); masses re-lumped (converted tets' mass went to debris); then one upload."""
         topo, splitter = self.topology, self.splitter
@@ -294,10 +358,17 @@ class Fracturing:
         topo.vertex_count = splitter.vertex_count
         topo.origin, topo.pinned = origin, pinned
         topo.relump()
+        co = self.cohesive
+        holding = None
+        if co.any:
+            tet_label = np.full(topo.tet_count, -1, dtype=np.int64)
+            tet_label[topo.alive] = self.labels
+            co.sync(new_faces, topo.tets, topo.origin, topo.alive, tet_label)
+            holding = co.rest_keys[co.active[co.state[co.active] == 1]]
         self._refresh()
         topo.update_faces()
         self._publish_surfaces()
-        self.broken_faces, self.crack_area = self.cracks.stats(topo.faces, topo.origin)
+        self.broken_faces, self.crack_area = self.cracks.stats(topo.faces, topo.origin, holding)
         topo.upload()
         self.state.set_positions(x[: topo.vertex_count])
         self.state.set_velocities(vel[: topo.vertex_count])

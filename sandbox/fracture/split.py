@@ -1,8 +1,9 @@
 """Node splitting on the host (Parker & O'Brien 2009; AMD FEMFX): cracks run along element faces.
 
-A failing node is duplicated; its incident tets go to the original or to the copy by the side of the
-crack plane their centroid is on. A post-pass separates tets that would still hang together at a
-vertex only through that vertex or an edge. Tets are never added; vertices are appended up to the
+BRITTLE: a failing node is duplicated; its incident tets go to the original or to the copy by the side
+of the crack plane their centroid is on. A post-pass separates tets that would still hang together at
+a vertex only through that vertex or an edge. COHESIVE: the same post-pass, with the activated faces
+no longer joining their tets, splits the vertices along them. Tets are never added; vertices are appended up to the
 capacity fixed at build.
 """
 from __future__ import annotations
@@ -13,8 +14,9 @@ import numpy as np
 class NodeSplitter:
     """Tet -> vertex indices, with vertex -> incident tets kept up to date as nodes split."""
 
-    def __init__(self, tets: np.ndarray, vertex_count: int, capacity: int):
+    def __init__(self, tets: np.ndarray, vertex_count: int, capacity: int, cut=None):
         self.tets = np.array(tets, dtype=np.int32)
+        self.cut = cut              # (tet a, tet b) -> True when their shared face no longer joins them
         self.vertex_count = int(vertex_count)
         self.capacity = int(capacity)
         self.parent: dict[int, int] = {}              # new vertex -> the vertex it was copied from
@@ -80,7 +82,8 @@ class NodeSplitter:
         return created
 
     def _face_groups(self, v: int, tets: list[int]) -> list[list[int]]:
-        """Connected groups of `tets` (all containing v), joined when two share a face (3 vertices)."""
+        """Connected groups of `tets` (all containing v), joined when two share a face (3 vertices) that
+        is not `cut`."""
         parent = list(range(len(tets)))
 
         def find(a):
@@ -92,7 +95,7 @@ class NodeSplitter:
         rows = [set(self.tets[t].tolist()) for t in tets]
         for a in range(len(tets)):
             for b in range(a + 1, len(tets)):
-                if len(rows[a] & rows[b]) == 3:
+                if len(rows[a] & rows[b]) == 3 and not (self.cut is not None and self.cut(tets[a], tets[b])):
                     parent[find(a)] = find(b)
         groups: dict[int, list[int]] = {}
         for a, t in enumerate(tets):

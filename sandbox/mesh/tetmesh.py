@@ -28,8 +28,9 @@ def tet_quality(vertices: np.ndarray, tets: np.ndarray) -> np.ndarray:
     return 12.0 * np.cbrt(3.0 * vol) ** 2 / l2 * np.sign(vol)
 
 
-def face_components(tets: np.ndarray) -> np.ndarray:
-    """Connected component label per tet, tets being connected through shared faces."""
+def face_components(tets: np.ndarray, joined: np.ndarray | None = None) -> np.ndarray:
+    """Connected component label per tet, tets being connected through shared faces (and the extra
+    tet pairs `joined`, (P, 2), if given)."""
     from scipy.sparse import coo_matrix
     from scipy.sparse.csgraph import connected_components
 
@@ -43,6 +44,8 @@ def face_components(tets: np.ndarray) -> np.ndarray:
     order = np.argsort(inverse, kind="stable")
     same = inverse[order][1:] == inverse[order][:-1]
     a, b = owner[order][:-1][same], owner[order][1:][same]
+    if joined is not None and len(joined):
+        a, b = np.concatenate([a, joined[:, 0]]), np.concatenate([b, joined[:, 1]])
     graph = coo_matrix((np.ones(len(a)), (a, b)), shape=(e, e))
     return connected_components(graph, directed=False)[1]
 
