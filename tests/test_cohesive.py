@@ -56,27 +56,33 @@ def test_a_notched_prism_pulled_apart_spends_g_f_per_broken_area_and_conserves_e
     assert e["balance"] == pytest.approx(e0, rel=0.01)
 
 
-def expanding_prism(elements, rate=20.0, seed=0):
+def expanding_prism(elements, rate=20.0, seed=0, spread=0.2):
     """A free concrete prism 1 x 0.1 x 0.1 m with the expanding velocity field v_x = rate x (FRACTURE.md's
-    fragmentation benchmark; Zhou & Molinari 2004 in 1D), damped as the preset, 5% face strength spread."""
+    fragmentation benchmark; Zhou & Molinari 2004 in 1D), damped as the preset, with the scenes' 20%
+    Weibull spread of face strengths."""
     scene = sb.Scene(name="expanding_prism", duration=1.0, gravity=(0.0, 0.0, 0.0), seed=seed)
     scene.add_body(sb.shapes.Box(size=(1.0, 0.1, 0.1)), material=CONCRETE, elements=elements,
                    velocity=lambda p: np.stack([rate * p[:, 0], 0 * p[:, 0], 0 * p[:, 0]], axis=1),
-                   fracture=sb.Fracture(strength_spread=0.05), debris=None)
+                   fracture=sb.Fracture(strength_spread=spread), debris=None)
     return scene
 
 
-def test_the_fracture_energy_of_an_expanding_prism_converges_between_1k_and_4k_tets():
-    """Strain rate 20/s (400 J of kinetic energy): after 0.5 ms the energy the cracks spent agrees
-    within 5% between 1k and 4k tets (the brittle split's crack area grows as 1/h instead), and it is
-    of the order of the 1D cohesive result (3 kJ/m^2 x 0.01 m^2 = 30 J: FRACTURE.md) - a band of 0.5x
-    to 3x, since in 3D cracks also run obliquely and partly open faces spend energy too."""
-    spent = []
+def test_an_expanding_prism_breaks_alike_at_1k_and_4k_tets():
+    """Strain rate 20/s (400 J of kinetic energy), after 0.5 ms: the fragments holding at least 0.5% of
+    the mass (pieces below ~5 tets of the coarse mesh cannot be compared) agree within 15%, and the
+    energy the cracks spent within 5%, between 1k and 4k tets (the brittle split's crack area grows as
+    1/h instead: FRACTURE.md). The energy is of the order of the 1D cohesive result (3 kJ/m^2 x
+    0.01 m^2 = 30 J): a band of 0.5x to 3x, since in 3D cracks also run obliquely and partly open faces
+    spend energy too. Measured: 16 / 14 fragments, 40 / 41 J."""
+    fragments, spent = [], []
     for elements in (1024, 4096):
         sim = sb.Simulation(expanding_prism(elements))
         sim.advance(0.0005)
         m = sim.metrics()
-        assert m["fragments"] >= 3
+        share = np.array(m["fragment_masses"]) / m["total_mass"]
+        fragments.append(int((share >= 0.005).sum()))
         spent.append(m["energy"]["dissipated"]["fracture"])
+    assert fragments[0] >= 5
+    assert fragments[1] == pytest.approx(fragments[0], rel=0.15)
     assert spent[1] == pytest.approx(spent[0], rel=0.05)
     assert 15.0 < spent[1] < 90.0
