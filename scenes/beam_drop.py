@@ -1,4 +1,4 @@
-"""A concrete beam dropped from 1.5 m onto rigid ground shatters where it lands (impact stress ~ rho c v >> strength)."""
+"""A concrete beam dropped from 1.5 m onto a concrete floor breaks where it lands."""
 import sandbox as sb
 
 DEFAULT_ELEMENTS = 2048
@@ -6,7 +6,8 @@ DEFAULT_ELEMENTS = 2048
 
 def build(params: sb.SceneParams) -> sb.Scene:
     scene = sb.Scene(name="beam_drop", duration=1.0, seed=params.seed)
-    scene.add_ground(friction=0.6, restitution=0.0)
+    # An impedance floor of concrete: the landing stress is rho c v / 2, not the rigid ground's rho c v.
+    scene.add_ground(friction=0.6, restitution=0.0, material=sb.materials.CONCRETE)
     # Tilted a little so one end lands first.
     scene.add_body(sb.shapes.Box(size=(2.4, 0.3, 0.3), center=(0.0, 0.0, 1.65)), material=sb.materials.CONCRETE,
                    elements=params.elements, velocity=(0.0, 0.0, -1.0), angular_velocity=(0.0, 0.6, 0.0),
@@ -16,4 +17,5 @@ def build(params: sb.SceneParams) -> sb.Scene:
 
 
 def check(result) -> None:
-    sb.check_broken(result, "the beam should crack on landing")
+    m = sb.check_broken(result, "the beam should crack on landing")
+    assert m["largest_fragment_fraction"] > 0.1, "the beam should keep large pieces"

@@ -1,4 +1,4 @@
-"""A 1.5 t vehicle-sized crash block at 72 km/h hits a concrete road barrier at 15 degrees and breaks it."""
+"""A 1.5 t vehicle-sized crash block at 72 km/h hits a concrete road barrier at 15 degrees and cracks it."""
 import math
 
 import numpy as np
@@ -38,4 +38,6 @@ def build(params: sb.SceneParams) -> sb.Scene:
 
 def check(result) -> None:
     m = sb.check_broken(result, "the impact should crack the barrier")
-    assert m["fragments"] >= 3, "pieces should break off the barrier (the vehicle is one more fragment)"
+    # Cohesive fracture: the barrier cracks through where it is hit (0.3 to 0.4 m^2 at 256 to 1024
+    # elements) but keeps its pieces together within 0.6 s; the brittle model broke pieces off.
+    assert m["crack_area"] > 0.1, f"the barrier should crack through, crack area {m['crack_area']:.3f} m^2"

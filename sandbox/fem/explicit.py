@@ -47,6 +47,7 @@ class ExplicitStepper:
         # Energy ledger, summed since the start [J]: damping per tet; per vertex, what the ground took and
         # minus the work of the body-contact and cohesive forces.
         self.damping_work = A.new(None, model.tet_count, fill=0.0)   # (E,)
+        self.damping_stress = A.new(A.mat3, model.tet_count, fill=0.0)  # (E,) [Pa] the last substep's
         self.ledger = A.new(A.vec3, model.vertex_capacity, fill=0.0)  # (C,) (ground, contact, cohesive)
         self.energy = A.new(None, model.tet_count)               # (E,) [J] read-out
         self._contact_until = -1          # substep up to which the contact pair lists hold
@@ -93,8 +94,8 @@ class ExplicitStepper:
             m.criterion, sc.threshold, sc.flag, im.count, im.table, im.impulse, im.path, t.vertex_contact, c.count,
             c.thickness, c.cv_vertex, c.cv_normal, c.cv_offset, c.cand_face, t.face, t.vertex_omega, c.depth_state,
             c.slip, c.contact_force, t.vertex_support, t.vertex_rest, self.supports.path, t.face_offset, t.face_adj,
-            self.footprint, self.damping_work, co.count, co.vertex, co.param, co.history, self.cohesive_force,
-            self.ledger)
+            self.footprint, self.damping_work, self.damping_stress, co.count, co.vertex, co.param, co.history,
+            self.cohesive_force, self.ledger)
 
     def _launch_parallel(self, state, n: int) -> int:
         """n substeps of a few parallel kernels each (contact, forces, footprints on an impedance ground,
@@ -133,7 +134,7 @@ class ExplicitStepper:
         m, t = self.tets, self.topology
         kernels.compute_corner_forces(m.tet_count, state.dt, state.x, state.v, t.tet, m.Dm_inv, t.tet_rest_volume,
                                       m.lame, m.beta, state.rotation, iterations, self.corner_force, m.criterion,
-                                      screen.threshold, screen.flag, self.damping_work, store)
+                                      screen.threshold, screen.flag, self.damping_work, self.damping_stress, store)
 
     # ------------------------------------------------------------------------------------ read-outs
     # None of these changes the state: the rotation is converged from the warm start, not stored.

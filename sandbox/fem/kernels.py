@@ -34,11 +34,12 @@ def tet_corner_forces(e, dt, x: ti.template(), v: ti.template(), tet: ti.templat
                       rest_volume: ti.template(), lame: ti.template(), beta: ti.template(),
                       rotation: ti.template(), iterations, corner_force: ti.template(),
                       criterion: ti.template(), screen: ti.template(), flag: ti.template(),
-                      damping_work: ti.template(), store: ti.template()):
+                      damping_work: ti.template(), damping_stress: ti.template(), store: ti.template()):
     """Elastic + Rayleigh stiffness-damping forces of tet e into its four corner slots; raises `flag`
     when the stress may pass the fracture threshold `screen` of a node of the tet. `store`: keep the
-    rotation as the next warm start and add dt x the damping power W beta eps_dot : C : eps_dot [J] to
-    `damping_work` (the step does; a read-out does not)."""
+    rotation as the next warm start and book the damping's work at the substep's mean strain rate:
+    dt W (sigma_d + sigma_d_previous) : eps_dot / 2 [J] into `damping_work`, sigma_d kept in
+    `damping_stress` (the step does; a read-out does not)."""
     F = deformation(e, x, tet, Dm_inv)
     q = extract_rotation(F, rotation[e], iterations)
     if ti.static(store):
@@ -58,7 +59,8 @@ def tet_corner_forces(e, dt, x: ti.template(), v: ti.template(), tet: ti.templat
         damping = beta[e] * local_stress(rate_sym, lam, mu)
         sigma += damping
         if ti.static(store):
-            damping_work[e] += dt * rest_volume[e] * (damping * rate_sym).sum()
+            damping_work[e] += 0.5 * dt * rest_volume[e] * ((damping + damping_stress[e]) * rate_sym).sum()
+            damping_stress[e] = damping
     H = corner_forces_of(rest_volume[e], R @ sigma, Dm_inv[e])
     f0 = vec3(0.0)
     for j in ti.static(range(3)):
@@ -103,7 +105,7 @@ def vertex_update(i, dt, gravity, ground_height, ground_friction, ground_restitu
             spent[1] -= dt * fc.dot(mean)
             spent[2] -= dt * fq.dot(mean)
             if has_ground != 0:
-                free = vi.dot(vi)
+                free = vi
                 if ground_impedance > 0.0:
                     if xi[2] < ground_height:
                         xi, vi = contact.compliant_ground(x[i], vi, mass[i], footprint[i], dt, ground_height,
@@ -111,7 +113,9 @@ def vertex_update(i, dt, gravity, ground_height, ground_friction, ground_restitu
                 else:
                     xi, vi = contact.ground_response(xi, vi, 0.0, ground_height, ground_friction,
                                                      ground_restitution)
-                spent[0] += 0.5 * mass[i] * (free - vi.dot(vi))
+                # The ground's impulse m (v' - v_free) at the mean of the start and end velocity: a vertex
+                # held at rest takes nothing, a landing one its approach energy.
+                spent[0] -= mass[i] * (vi - free).dot(0.5 * (v[i] + vi))
             ledger[i] = spent
         v[i] = vi
         x[i] = xi
@@ -133,6 +137,7 @@ def vertex_impactor_contact(i, x: ti.template(), v: ti.template(), mass: ti.temp
             if pinned[i] == 0:
                 xi, vi = xc, vc
         if pinned[i] == 0:
+            # Kinetic energy lost at the contact (over-states a sustained contact: see README).
             ledger[i][1] += 0.5 * mass[i] * (v[i].dot(v[i]) - vi.dot(vi))
         v[i] = vi
         x[i] = xi
@@ -141,10 +146,11 @@ def vertex_impactor_contact(i, x: ti.template(), v: ti.template(), mass: ti.temp
 @ti.kernel
 def compute_corner_forces(tet_count: ti.i32, dt: float, x: V3, v: V3, tet: I4, Dm_inv: M3, rest_volume: F1,
                           lame: L2, beta: F1, rotation: Q4, iterations: ti.i32, corner_force: V3,
-                          criterion: I1, screen: F1, flag: I1, damping_work: F1, store: ti.template()):
+                          criterion: I1, screen: F1, flag: I1, damping_work: F1, damping_stress: M3,
+                          store: ti.template()):
     for e in range(tet_count):
         tet_corner_forces(e, dt, x, v, tet, Dm_inv, rest_volume, lame, beta, rotation, iterations, corner_force,
-                          criterion, screen, flag, damping_work, store)
+                          criterion, screen, flag, damping_work, damping_stress, store)
 
 
 @ti.kernel
@@ -211,7 +217,7 @@ def step_serial(substeps: ti.i32, first_step: ti.i32, check_every: ti.i32, tet_c
                 acc: T2, path: P2, vertex_contact: L2, contact_count: ti.i32, thickness: float, cv_vertex: I1,
                 cv_normal: V3, cv_offset: I1, cand_face: I1, face: I3, vertex_omega: F1, depth_state: L2, slip: V3,
                 contact_force: V3, support: I1, rest: V3, motion: P2, face_offset: I1, face_adj: I1,
-                footprint: F1, damping_work: F1, cohesive_count: ti.i32, cohesive_vertex: I6, cohesive_param: V4,
+                footprint: F1, damping_work: F1, damping_stress: M3, cohesive_count: ti.i32, cohesive_vertex: I6, cohesive_param: V4,
                 cohesive_history: V4, cohesive_force: V3, ledger: V3) -> ti.i32:
     """Up to `substeps` whole substeps in one serial launch (small meshes are dominated by launch
     cost). Stops early once the fracture flag is up at a check: a substep count (from the run's start,
@@ -222,7 +228,7 @@ def step_serial(substeps: ti.i32, first_step: ti.i32, check_every: ti.i32, tet_c
     while done < substeps and stop == 0:
         for e in range(tet_count):
             tet_corner_forces(e, dt, x, v, tet, Dm_inv, rest_volume, lame, beta, rotation, iterations, corner_force,
-                              criterion, screen, flag, damping_work, True)
+                              criterion, screen, flag, damping_work, damping_stress, True)
         for c in range(cohesive_count):
             interface.face_force(c, x, cohesive_vertex, cohesive_param, cohesive_history, cohesive_force, flag)
         for c in range(contact_count):

@@ -4,7 +4,9 @@ Every interior face of a body with FractureModel.COHESIVE is a candidate with a 
 material's tensile strength with a seeded Weibull spread per face), a critical opening
 delta_c = 2 G_f / sigma_c and a stiffness cap k = E / h (h the mean height of its two tets over it).
 A fracture pass activates the faces whose effective traction from the mean stress of their two tets,
-sqrt(<t_n>^2 + |t_s|^2 / beta^2) with t = sigma n, reaches sigma_c (Camacho & Ortiz 1996); the
+sqrt(<t_n>^2 + |t_s|^2 / beta^2) with t = sigma n, reaches sigma_c; under compression the shear
+counts only past its friction, (|t_s| - mu |t_n|)+ (Camacho & Ortiz 1996, eq. 43; mu the material's
+friction), so a crushed contact zone does not shatter in shear at the tensile strength. The
 vertices along them split where their tets are no longer joined through a face that holds (Pandolfi &
 Ortiz 2002). The step then applies the cohesive law of fem/interface.py to every active face. A face
 whose opening has passed delta_c at all three corners is broken: only broken faces count as cracks
@@ -84,6 +86,7 @@ class CohesiveFaces:
         E = np.array([m.E for m in materials])[body]
         strength = np.array([m.tensile_strength for m in materials])[body]
         g_f = np.array([m.fracture_energy or 0.0 for m in materials])[body]
+        self.friction = np.array([m.friction for m in materials])[body]
         for index in np.flatnonzero(cohesive):
             spread = model.body_fracture[index].strength_spread
             mine = np.flatnonzero(body == index)
@@ -133,7 +136,9 @@ class CohesiveFaces:
         t = np.einsum("fij,fj->fi", sigma, n)
         tn = np.sum(t * n, axis=1)
         ts = t - tn[:, None] * n
-        effective = np.sqrt(np.maximum(tn, 0.0) ** 2 + np.sum(ts * ts, axis=1) / BETA2)
+        shear = np.linalg.norm(ts, axis=1)
+        shear = np.where(tn < 0.0, np.maximum(shear + self.friction[cand] * tn, 0.0), shear)
+        effective = np.sqrt(np.maximum(tn, 0.0) ** 2 + shear * shear / BETA2)
         new = cand[effective >= self.sigma_c[cand]]
         self.state[new] = ACTIVE
         return new
