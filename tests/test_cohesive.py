@@ -53,6 +53,8 @@ def test_a_notched_prism_pulled_apart_spends_g_f_per_broken_area_and_conserves_e
     assert m["fragments"] == 2
     assert m["crack_area"] == pytest.approx(0.1 * 0.02, rel=0.05)
     assert e["dissipated"]["fracture"] == pytest.approx(CONCRETE.fracture_energy * m["crack_area"], rel=0.02)
+    # The ledger books the cohesive forces' work; the faces' own account from their histories agrees.
+    assert sim.fracture.cohesive.dissipated() == pytest.approx(e["dissipated"]["fracture"], rel=0.02)
     assert e["balance"] == pytest.approx(e0, rel=0.01)
 
 

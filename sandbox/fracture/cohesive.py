@@ -207,7 +207,8 @@ class CohesiveFaces:
         return self.area[faces] / 3.0 * corner_dissipation(dmax, s, d, k).sum(axis=1)
 
     def dissipated(self) -> float:
-        """Fracture energy spent so far [J]."""
+        """Fracture energy spent so far by the faces' own account, from their histories [J] (the
+        metrics book the cohesive forces' work instead; the two agree to the integrator's error)."""
         if not self.count:
             return self.spent_removed
         return self.spent_removed + float(self.spent_per_face(self.active, self._history()[:, :3]).sum())

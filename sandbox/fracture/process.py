@@ -19,7 +19,7 @@ from ..debris.convert import crushed_tet, debris_from_tet, kinetic
 from ..fem import arrays as A
 from ..materials import srgb_to_linear
 from .criteria import Criterion
-from .cohesive import CohesiveFaces
+from .cohesive import ACTIVE, CohesiveFaces
 from .islands import CrackCounter, fragment_labels
 from .split import NodeSplitter
 
@@ -364,7 +364,7 @@ class Fracturing:
             tet_label = np.full(topo.tet_count, -1, dtype=np.int64)
             tet_label[topo.alive] = self.labels
             co.sync(new_faces, topo.tets, topo.origin, topo.alive, tet_label)
-            holding = co.rest_keys[co.active[co.state[co.active] == 1]]
+            holding = co.rest_keys[co.active[co.state[co.active] == ACTIVE]]
         self._refresh()
         topo.update_faces()
         self._publish_surfaces()
