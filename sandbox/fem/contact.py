@@ -202,6 +202,11 @@ def contact_impulse(imp: ti.template(), acc: ti.template(), k, x, v, inv_m, e_ot
                 wt = inv_m + dynamic * (imp[k, INV_MASS] + rt.dot(Iw @ rt))
                 P = jn * n - coulomb_friction(vt, wt, mu, jn)
                 v = v + inv_m * P
+                if dynamic == 0.0:
+                    # A kinematic impactor keeps its path: book the work it receives, v_imp . (-P).
+                    received = -v_imp.dot(P)
+                    ti.atomic_add(acc[k, GAINED], received)
+                    ti.atomic_add(acc[k, DRIVEN], received)
                 if dynamic > 0.0:
                     for a in ti.static(range(3)):
                         ti.atomic_add(acc[k, a], -P[a])
@@ -235,15 +240,13 @@ def integrate_impactor(imp: ti.template(), acc: ti.template(), k, dt, gravity, h
                        ground_friction, ground_restitution, path: ti.template(), step):
     """Apply the impulses of this substep, gravity, the pivot rod and the ground; then move. The energy
     the contact impulses (J, L) gave the impactor, v.J + |J|^2 / 2m + w.L + L.I^-1 L / 2, adds to
-    acc[k, GAINED] (a kinematic impactor: v.J, the work it receives, to acc[k, DRIVEN] too)."""
+    acc[k, GAINED] (a kinematic impactor's, v_imp . J, is booked per contact in contact_impulse, to
+    acc[k, DRIVEN] too)."""
     R = rotation(imp, k)
     c = row3(imp, k, POS)
     J = vec3(acc[k, 0], acc[k, 1], acc[k, 2])
     L = vec3(acc[k, 3], acc[k, 4], acc[k, 5])
     if imp[k, KINEMATIC] != 0.0:
-        received = row3(imp, k, VEL).dot(J)
-        acc[k, GAINED] += received
-        acc[k, DRIVEN] += received
         target = path[step, k]
         set3(imp, k, VEL, (target - c) / dt)
         set3(imp, k, POS, target)
