@@ -157,7 +157,8 @@ class Simulation:
         """Static equilibrium by dynamic relaxation with kinetic damping (Cundall 1976).
 
         Steps without advancing `time`, zeroing every velocity each time the kinetic energy peaks,
-        until it falls below `tolerance` x the elastic energy. Returns the pseudo-time spent [s].
+        until it falls below `tolerance` x the elastic energy. Returns the pseudo-time spent [s]. The
+        energy ledger starts over from the settled state.
         """
         start = self.state.step
         previous, spent = 0.0, 0.0
@@ -172,6 +173,7 @@ class Simulation:
                 kinetic = 0.0
             previous = kinetic
         self.state.rewind_clock(start)     # pseudo-time does not move kinematic impactors
+        self.stepper.reset_ledger()        # the run's energy accounting starts from the settled state
         self.contact.stale = True
         self._check_stable()
         return spent

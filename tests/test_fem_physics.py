@@ -42,6 +42,8 @@ def test_hanging_bar_elongation(cpu):
     # Linear tets represent the linear stress field of the bar exactly; what is left is the lumping of
     # gravity to vertices and the settle tolerance: 1% is generous (measured 3e-5).
     assert elongation == pytest.approx(material.density * G * length**2 / (2 * material.E), rel=1e-2)
+    # Settling zeroes velocities without booking them: the energy ledger starts over from here.
+    assert sim.metrics()["energy"]["dissipated"]["damping"] == 0.0
 
 
 def cantilever_sag(elements):

@@ -143,6 +143,11 @@ class ExplicitStepper:
         self.compute_corner_forces(state, EXACT_ITERATIONS, screen_off, store=False)
         return A.read(self.corner_force).reshape(-1, 4, 3)
 
+    def reset_ledger(self) -> None:
+        """Start the energy ledger over (after `Simulation.settle`, whose velocity resets book nothing)."""
+        for arr in (self.damping_work, self.damping_stress, self.ledger):
+            arr.fill(0.0)
+
     def spent(self) -> dict:
         """Energy the step has taken out so far [J]: Rayleigh damping, the ground, body and impactor
         contact (the vertices' side; the impactors' side is theirs), and minus the cohesive forces' work
