@@ -15,7 +15,9 @@ def build(params: sb.SceneParams) -> sb.Scene:
                    material=sb.materials.GLASS, elements=params.elements, name="pane",
                    pinned=lambda p: (abs(p[:, 0]) > WIDTH / 2 - 0.02) | (p[:, 2] < base + 0.02)
                    | (p[:, 2] > base + HEIGHT - 0.02),
-                   fracture=sb.Fracture(strength_spread=0.3, direction_jitter=20.0),
+                   # Glass's process zone (l_ch = 0.28 mm) is far below any element here: the cohesive law
+                   # cannot be resolved, so the pane keeps the talk's brittle split and its radial shards.
+                   fracture=sb.Fracture(model=sb.FractureModel.BRITTLE, strength_spread=0.3, direction_jitter=20.0),
                    debris=sb.Debris(m=1.0, min_fragment_tets=2))
     # Contact is per vertex: the ball must be wider than the mesh spacing, or it slips between vertices.
     scene.add_impactor(sb.shapes.Sphere(radius=0.06), material=sb.materials.STEEL,
