@@ -77,7 +77,7 @@ def bench_cohesive(elements: int = 16384, arch: str = "cpu", seconds: float = 1.
 
     sim = Simulation(_wall_scene(elements), arch=arch)
     plain = _time_steps(sim, seconds / 2)
-    co, fr, topo = sim.fracture.cohesive, sim.fracture, sim.topology
+    co, topo = sim.fracture.cohesive, sim.topology
     faces = np.random.default_rng(0).choice(len(co.tet0), size=max(1, int(share * len(co.tet0))), replace=False)
     faces = np.sort(faces)
     co.state[faces] = ACTIVE
