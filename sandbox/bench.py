@@ -82,7 +82,7 @@ def bench_cohesive(elements: int = 16384, arch: str = "cpu", seconds: float = 1.
     faces = np.sort(faces)
     co.state[faces] = ACTIVE
     tet_label = np.zeros(topo.tet_count, dtype=np.int64)
-    co.sync(faces, topo.tets, topo.origin, topo.alive, tet_label)
+    co.sync(faces, topo.tets, topo.origin, topo.alive, tet_label, topo.mass, sim.dt)
     sim.fracture.screen.set(np.full(topo.tet_count, np.inf))        # time the forces, not passes
     with_faces = _time_steps(sim, seconds / 2)
     plain_ms, faces_ms = 1e3 * plain[0] / plain[1], 1e3 * with_faces[0] / with_faces[1]

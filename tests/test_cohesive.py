@@ -9,7 +9,7 @@ import numpy as np
 import pytest
 
 import sandbox as sb
-from sandbox.fracture.cohesive import corner_dissipation, envelope_work, secant
+from sandbox.fracture.cohesive import corner_dissipation, envelope, envelope_work, secant
 from structured import write_box
 
 CONCRETE = sb.materials.CONCRETE
@@ -17,17 +17,23 @@ UNDAMPED = dataclasses.replace(CONCRETE, damping=0.0)
 
 
 def test_the_law_spends_g_f_once_open_and_nothing_before():
-    """Per unit area: 0 at no opening, G_f = sigma_c delta_c / 2 at delta_c and beyond, growing in
-    between (the envelope lies above the unloading secant), and the secant never above the cap."""
+    """Per unit area: nothing on the elastic rising branch (slope k up to sigma_c), G_f = sigma_c delta_c / 2
+    at delta_c and beyond, growing in between (the envelope lies above the unloading secant), and no
+    secant above k (what keeps the explicit step stable)."""
     sigma_c, g_f, k = 2.9e6, 140.0, 1e12
     delta_c = 2 * g_f / sigma_c
-    d = np.linspace(0.0, 1.5 * delta_c, 301)
+    d = np.linspace(0.0, 1.5 * delta_c, 3001)
     spent = corner_dissipation(d, sigma_c, delta_c, k)
-    assert spent[0] == 0.0
+    assert np.all(np.abs(spent[d <= sigma_c / k]) < 1e-12 * g_f)
     assert np.all(np.diff(spent) >= -1e-9 * g_f)
     assert spent[d >= delta_c] == pytest.approx(g_f, rel=1e-12)
     assert np.all(secant(d, sigma_c, delta_c, k) <= k)
-    assert envelope_work(delta_c, sigma_c, delta_c) == pytest.approx(g_f, rel=1e-12)
+    assert envelope_work(delta_c, sigma_c, delta_c, k) == pytest.approx(g_f, rel=1e-12)
+    # The envelope integrates to what envelope_work says (trapezoids, 3000 intervals: 1e-5).
+    t = envelope(d, sigma_c, delta_c, k)
+    assert t.max() == pytest.approx(sigma_c, rel=1e-3)
+    trapezoid = np.concatenate([[0.0], np.cumsum(0.5 * (t[1:] + t[:-1]) * np.diff(d))])
+    assert trapezoid == pytest.approx(envelope_work(d, sigma_c, delta_c, k), abs=1e-5 * g_f)
 
 
 def notched_prism(tmp_path, cells, rate, notch_depth=0.08, seconds=1.0, material=UNDAMPED):
@@ -88,3 +94,52 @@ def test_an_expanding_prism_breaks_alike_at_1k_and_4k_tets():
     assert fragments[1] == pytest.approx(fragments[0], rel=0.15)
     assert spent[1] == pytest.approx(spent[0], rel=0.05)
     assert 15.0 < spent[1] < 90.0
+
+
+def test_a_slowly_bent_notched_beam_stays_stable_and_its_faces_only_spend():
+    """A notched concrete beam (0.5 x 0.05 x 0.1 m, notch half the depth, span 0.4 m, damping off) bent
+    by a rigid plate pushed down at up to 20 mm/s, on frictionless static rollers. Its faces sit at small
+    openings for thousands of substeps, where the purely extrinsic law's tangent stiffness T / delta is
+    unbounded: that once pumped the kinetic energy up a thousandfold within 10 ms. Now the kinetic energy
+    stays below a fifth of G_f x ligament (the quasi-static run's ringing: measured 0.07), the energy the
+    faces spent never falls (at most by 1% of G_f x ligament, the integrator's error), it agrees with their
+    own account from the histories within 10% (measured 6%: a face whose stiffness was lowered after it
+    opened, as its vertices split, has its account redrawn on the new law), and the crack runs up the
+    ligament."""
+    cells, plate, v_max, ramp = (20, 2, 8), 0.025, 0.02, 0.005
+    length, width, depth, span, notch, radius = 0.5, 0.05, 0.1, 0.4, 0.05, 0.01
+
+    def push(t):    # the plate's travel [m]: the speed ramps up as a half cosine over `ramp`
+        if t < ramp:
+            return v_max * (t / 2 - ramp / (2 * np.pi) * np.sin(np.pi * t / ramp))
+        return v_max * (t - ramp / 2)
+
+    import tempfile
+    from pathlib import Path
+    with tempfile.TemporaryDirectory() as tmp:
+        path = write_box(Path(tmp) / "beam.vtu", (length, width, depth), cells, center=(0, 0, depth / 2),
+                         notch=(0.0, notch))
+        scene = sb.Scene(name="bend", duration=1.0, gravity=(0.0, 0.0, 0.0))
+        scene.add_body(sb.shapes.TetFile(path), material=UNDAMPED, elements=None,
+                       pinned=lambda p: (np.abs(p[:, 0]) <= plate + 1e-9) & (p[:, 2] >= depth - 1e-9),
+                       support_motion=lambda t: (0.0, 0.0, -push(t)), fracture=sb.Fracture(strength_spread=0.05),
+                       debris=None)
+        roller = dataclasses.replace(sb.materials.STEEL, friction=0.0)
+        for x in (-span / 2, span / 2):
+            scene.add_impactor(sb.shapes.Cylinder(radius=radius, height=0.1, axis="y"), material=roller,
+                               kinematic=True, path=lambda t, x=x: (x, 0.0, -radius))
+        sim = sb.Simulation(scene)
+    g_f_area = CONCRETE.fracture_energy * width * (depth - notch)
+    spent, kinetic = [0.0], []
+    for k in range(1, 13):
+        sim.advance_to(0.002 * k)
+        e = sim.metrics()["energy"]
+        spent.append(e["dissipated"]["fracture"])
+        kinetic.append(e["kinetic"])
+    m = sim.metrics()
+    assert max(kinetic) < 0.2 * g_f_area
+    assert np.all(np.diff(spent) > -0.01 * g_f_area)
+    assert spent[-1] > 0.5 * g_f_area
+    assert sim.fracture.cohesive.dissipated() == pytest.approx(spent[-1], rel=0.10)
+    assert m["crack_area"] > 0.1 * width * (depth - notch)
+    print("kinetic", max(kinetic), "spent", spent[-1], "of G_f A", g_f_area, "crack", m["crack_area"])

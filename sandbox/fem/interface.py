@@ -1,14 +1,19 @@
 """The cohesive law of an activated crack face, as the step evaluates it (Taichi functions).
 
-Extrinsic linear cohesive law (Camacho & Ortiz 1996; Ortiz & Pandolfi 1999, eqs. 29-33): per face
-corner, the opening d = x(side 1) - x(side 0) is split along the face's current normal n into
-d_n = d.n and d_s = d - d_n n, and reduced to the effective opening delta = sqrt(<d_n>^2 + beta^2 |d_s|^2).
-On the loading envelope (delta >= delta_max, the history) the effective traction falls linearly from
-sigma_c at delta = 0 to 0 at delta_c = 2 G_f / sigma_c; below it the face unloads to the origin with the
-secant T(delta_max) / delta_max, capped at the stiffness k (about E / h) so that the explicit step stays
-stable at the mesh's own dt. The traction vector is T / delta (beta^2 d_s + <d_n> n), the gradient
-of a potential in delta, and a closing face (d_n < 0) gets the penalty k d_n n. Each corner carries a
-third of the face's rest area.
+Linear cohesive law (Camacho & Ortiz 1996; Ortiz & Pandolfi 1999, eqs. 29-33): per face corner, the
+opening d = x(side 1) - x(side 0) is split along the face's current normal n into d_n = d.n and
+d_s = d - d_n n, and reduced to the effective opening delta = sqrt(<d_n>^2 + beta^2 |d_s|^2). The
+envelope rises with the stiffness k (about E / h) to the peak sigma_c at delta_0 = sigma_c / k, then
+falls linearly to 0 at delta_c = 2 G_f / sigma_c: its area is G_f. Below the history delta_max the face
+unloads to the origin on the secant T(delta_max) / delta_max. The traction vector is
+T / delta (beta^2 d_s + <d_n> n), and a closing face (d_n < 0) gets the penalty k d_n n while the
+corner is within a tenth of the face's size (REACH). Each corner carries a third of the face's rest area.
+
+Why the rising branch: the purely extrinsic law (T = sigma_c at delta = 0) has the tangent stiffness
+T / delta in the direction of the traction, unbounded near delta = 0, and a face held at a small
+opening (slow loading, shear under compression) then pumps energy into the explicit step. Bounding
+every secant by k keeps the step stable at the mesh's own dt; it costs the continuity of the traction at
+activation, sigma_c^2 / (2 k) per unit area of recoverable energy (1% of G_f for concrete at h = 1 cm).
 """
 import taichi as ti
 
@@ -16,14 +21,15 @@ vec3 = ti.math.vec3
 
 BETA = 1.0              # shear-to-normal weight of the effective opening (Ortiz & Pandolfi: beta ~ 1)
 BETA2 = BETA * BETA
+REACH = 0.1             # the closing penalty acts on corners opened less than this x sqrt(2 x face area)
 
 
 @ti.func
 def face_force(c, x: ti.template(), vertex: ti.template(), param: ti.template(), history: ti.template(),
                force: ti.template(), flag: ti.template()):
     """Cohesive and closing forces of active face c into `force` (both sides), its history updated.
-    vertex[c]: (side 0 corners, side 1 corners); param[c] = (area / 3 [m^2], sigma_c [Pa], delta_c [m],
-    k [Pa/m]); history[c] = (delta_max per corner [m], broken mark). Raises `flag` when the face
+    vertex[c]: (side 0 corners, side 1 corners); param[c] = (area / 3 [m^2], peak sigma_c [Pa],
+    delta_c [m], k [Pa/m]); history[c] = (delta_max per corner [m], broken mark). Raises `flag` when the face
     first passes delta_c at all three corners (a fracture pass then separates the fragments)."""
     ids = vertex[c]
     p = param[c]
@@ -34,6 +40,9 @@ def face_force(c, x: ti.template(), vertex: ti.template(), param: ti.template(),
     m2 = 0.5 * (x[ids[2]] + x[ids[5]])
     n = (m1 - m0).cross(m2 - m0)
     n /= ti.max(n.norm(), 1e-300)
+    # The closing penalty acts within REACH x the face's size: a corner torn far open (its face still
+    # held by the others) has no meaningful normal, and k d_n there would be an enormous force.
+    reach2 = REACH * REACH * 6.0 * area
     broken = 1
     for j in ti.static(range(3)):
         a, b = ids[j], ids[j + 3]
@@ -43,16 +52,16 @@ def face_force(c, x: ti.template(), vertex: ti.template(), param: ti.template(),
         dnp = ti.max(dn, 0.0)
         delta = ti.sqrt(dnp * dnp + BETA2 * ds.dot(ds))
         dmax = h[j]
-        secant = k
         if delta > dmax:
-            # Loading envelope: T = sigma_c (1 - delta / delta_c).
             dmax = delta
             h[j] = delta
-            secant = sigma_c * ti.max(1.0 - delta / delta_c, 0.0) / delta
-        elif dmax > 0.0:
-            secant = ti.min(sigma_c * ti.max(1.0 - dmax / delta_c, 0.0) / dmax, k)
+        # The envelope's secant at dmax: k on the rising branch, T(dmax) / dmax past it (both <= k).
+        d0 = sigma_c / k
+        secant = k
+        if dmax > d0:
+            secant = sigma_c * ti.max((delta_c - dmax) / (delta_c - d0), 0.0) / dmax
         t = secant * (BETA2 * ds + dnp * n)
-        if dn < 0.0:
+        if dn < 0.0 and d.dot(d) < reach2:
             t += k * dn * n
         if dmax < delta_c:
             broken = 0

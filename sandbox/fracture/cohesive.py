@@ -2,7 +2,7 @@
 
 Every interior face of a body with FractureModel.COHESIVE is a candidate with a strength sigma_c (the
 material's tensile strength with a seeded Weibull spread per face), a critical opening
-delta_c = 2 G_f / sigma_c and a stiffness cap k = E / h (h the mean height of its two tets over it).
+delta_c = 2 G_f / sigma_c and a stiffness k = E / h (h the mean height of its two tets over it).
 A fracture pass activates the faces whose effective traction from the mean stress of their two tets,
 sqrt(<t_n>^2 + |t_s|^2 / beta^2) with t = sigma n, reaches sigma_c; under compression the shear
 counts only past its friction, (|t_s| - mu |t_n|)+ (Camacho & Ortiz 1996, eq. 43; mu the material's
@@ -13,10 +13,11 @@ whose opening has passed delta_c at all three corners is broken: only broken fac
 and separate fragments.
 
 Per corner, the energy spent is path independent given the history delta_max (loading on the
-envelope T(d) = sigma_c (1 - d / delta_c), unloading on the capped secant S):
+envelope of fem/interface.py: T = k d up to sigma_c, then linearly down to 0 at delta_c; unloading on the
+secant S = T(delta_max) / delta_max):
     D(delta_max) = integral_0^delta_max T - S delta_max^2 / 2,   D = G_f once delta_max >= delta_c.
 Device arrays (K = candidate faces, the first `count` active, in activation order):
-    vertex (K,) ivec6: side 0 then side 1 corner vertices;  param (K,) vec4: (area / 3 [m^2], sigma_c [Pa],
+    vertex (K,) ivec6: side 0 then side 1 corner vertices;  param (K,) vec4: (area / 3 [m^2], peak traction [Pa],
     delta_c [m], k [Pa/m]);  history (K,) vec4: (delta_max per corner [m], broken mark)
 """
 from __future__ import annotations
@@ -27,29 +28,40 @@ import numpy as np
 
 from ..errors import BadInput
 from ..fem import arrays as A
-from ..fem.interface import BETA2
+from ..fem.interface import BETA2, REACH
 from ..mesh.tetmesh import TET_FACES, face_keys
 from .criteria import FractureModel, weibull_shape
 
 INTACT, ACTIVE, BROKEN = 0, 1, 2
+STIFFNESS_ROOM = 0.5    # most dt^2 sum(k A / 3) / m of the cohesive springs on a vertex (see _limit_stiffness)
 ivec6 = A.ti.types.vector(6, A.ti.i32)
 
 
-def envelope_work(d, sigma_c, delta_c):
-    """Integral of the envelope sigma_c (1 - d / delta_c) from 0 to d (d <= delta_c) [J/m^2]."""
+def envelope_work(d, sigma_c, delta_c, k):
+    """Integral of the envelope from 0 to d [J/m^2]: k d up to delta_0 = sigma_c / k, then the line from
+    (delta_0, sigma_c) to (delta_c, 0); its whole area is G_f = sigma_c delta_c / 2 whatever k."""
+    d0 = sigma_c / k
     d = np.minimum(d, delta_c)
-    return sigma_c * (d - d * d / (2.0 * delta_c))
+    rising = 0.5 * k * np.minimum(d, d0) ** 2
+    e = np.maximum(d - d0, 0.0)
+    falling = sigma_c * (e - e * e / (2.0 * (delta_c - d0)))
+    return rising + falling
+
+
+def envelope(d, sigma_c, delta_c, k):
+    """The envelope's traction at effective opening d [Pa]."""
+    d0 = sigma_c / k
+    return np.where(d <= d0, k * d, sigma_c * np.clip((delta_c - d) / (delta_c - d0), 0.0, 1.0))
 
 
 def secant(dmax, sigma_c, delta_c, k):
-    """Unloading stiffness at history dmax: T(dmax) / dmax capped at k [Pa/m]."""
-    t = sigma_c * np.maximum(1.0 - dmax / delta_c, 0.0)
-    return np.where(dmax > 0.0, np.minimum(t / np.maximum(dmax, 1e-300), k), k)
+    """Unloading stiffness at history dmax: T(dmax) / dmax, k on the rising branch [Pa/m]."""
+    return np.where(dmax > sigma_c / k, envelope(dmax, sigma_c, delta_c, k) / np.maximum(dmax, 1e-300), k)
 
 
 def corner_dissipation(dmax, sigma_c, delta_c, k):
     """Energy spent per unit area at history dmax [J/m^2]: G_f = sigma_c delta_c / 2 once broken."""
-    spent = envelope_work(dmax, sigma_c, delta_c) - 0.5 * secant(dmax, sigma_c, delta_c, k) * dmax * dmax
+    spent = envelope_work(dmax, sigma_c, delta_c, k) - 0.5 * secant(dmax, sigma_c, delta_c, k) * dmax * dmax
     return np.where(dmax >= delta_c, 0.5 * sigma_c * delta_c, spent)
 
 
@@ -95,10 +107,12 @@ class CohesiveFaces:
                 rng = np.random.default_rng([int(model.seed), int(index), 7])
                 strength[mine] *= rng.weibull(k, size=len(mine)) / math.gamma(1 + 1 / k)
         self.sigma_c = strength
-        self.delta_c = 2.0 * g_f / np.maximum(strength, 1e-300)
         volume = model.tet_rest_volume
         height = 1.5 * (volume[self.tet0] + volume[self.tet1]) / np.maximum(self.area, 1e-300)  # mean 3V/A
+        self.g_f = g_f
         self.stiffness = E / height
+        self.peak, self.delta_c = np.empty(n), np.empty(n)
+        self._shape_law(np.arange(n))
         self.state = np.zeros(n, dtype=np.int8)
         self.pair = {}
         for f, (t0, t1) in enumerate(zip(self.tet0.tolist(), self.tet1.tolist())):
@@ -109,6 +123,29 @@ class CohesiveFaces:
         self.vertex = A.new(ivec6, n)
         self.param = A.new(A.vec4, n)
         self.history = A.new(A.vec4, n, fill=0.0)
+
+    def _shape_law(self, f: np.ndarray) -> None:
+        """The law's peak and delta_c of faces f from their stiffness: the peak is sigma_c, or sqrt(k G_f)
+        where the element is coarser than l_ch = E G_f / sigma_c^2 (glass), so that the rising branch
+        (slope k) ends by delta_c / 2; the envelope's area stays G_f."""
+        self.peak[f] = np.minimum(self.sigma_c[f], np.sqrt(self.stiffness[f] * self.g_f[f]))
+        self.delta_c[f] = 2.0 * self.g_f[f] / np.maximum(self.peak[f], 1e-300)
+
+    def _limit_stiffness(self, f: np.ndarray, ids: np.ndarray, mass: np.ndarray, dt: float) -> None:
+        """Lower the stiffness of active faces f (corner vertices ids (F, 6)) where the springs on a
+        vertex would outrun the explicit step: per vertex, dt^2 sum(k A / 3) / m <= STIFFNESS_ROOM, the
+        room the elastic step (omega dt ~ 1 at cfl 0.5) leaves below omega dt = 2. A split vertex that
+        keeps one tet has a fraction of an interior vertex's mass and would otherwise go unstable under
+        the faces around it. Never raised again, so a face's law only ever softens."""
+        spring = np.repeat((self.stiffness[f] * self.area[f] / 3.0)[:, None], 6, axis=1)
+        load = np.bincount(ids.ravel(), weights=spring.ravel(), minlength=len(mass))
+        room = STIFFNESS_ROOM * mass / np.maximum(load * dt * dt, 1e-300)
+        scale = np.minimum(1.0, room[ids].min(axis=1))
+        lowered = scale < 1.0
+        if lowered.any():
+            g = f[lowered]
+            self.stiffness[g] *= scale[lowered]
+            self._shape_law(g)
 
     @property
     def any(self) -> bool:
@@ -173,10 +210,11 @@ class CohesiveFaces:
         return np.stack([self.tet0[f], self.tet1[f]], axis=1)
 
     def sync(self, new: np.ndarray, tets: np.ndarray, origin: np.ndarray, alive: np.ndarray,
-             tet_label: np.ndarray) -> None:
+             tet_label: np.ndarray, mass: np.ndarray, dt: float) -> None:
         """Rebuild the device list after a pass: drop faces with a dead tet and broken faces between
-        two fragments (body contact takes over), append the newly activated ones, and point every
-        face at its current vertices. `tet_label`: fragment per tet (dead: -1)."""
+        two fragments (body contact takes over), append the newly activated ones, point every face at
+        its current vertices and keep its springs within the step (`_limit_stiffness`; mass: the
+        vertices' lumped masses [kg], dt the substep [s]). `tet_label`: fragment per tet (dead: -1)."""
         h = self._history()
         old = self.active
         drop = ~(alive[self.tet0[old]] & alive[self.tet1[old]])
@@ -195,15 +233,17 @@ class CohesiveFaces:
         row1 = tets[self.tet1[f]]
         match = origin[row1][:, None, :] == origin[side0][:, :, None]          # (K, 3, 4)
         side1 = np.take_along_axis(row1, np.argmax(match, axis=2), axis=1)
-        A.upload(self.vertex, np.concatenate([side0, side1], axis=1).astype(np.int32))
-        A.upload(self.param, np.stack([self.area[f] / 3.0, self.sigma_c[f], self.delta_c[f], self.stiffness[f]],
+        ids = np.concatenate([side0, side1], axis=1)
+        self._limit_stiffness(f, ids, mass, dt)
+        A.upload(self.vertex, ids.astype(np.int32))
+        A.upload(self.param, np.stack([self.area[f] / 3.0, self.peak[f], self.delta_c[f], self.stiffness[f]],
                                       axis=1))
         A.upload(self.history, history)
 
     # ----------------------------------------------------------------------------------- energy
     def spent_per_face(self, faces: np.ndarray, dmax: np.ndarray) -> np.ndarray:
         """Energy spent by each face [J] from its corner histories (F, 3)."""
-        s, d, k = (a[faces][:, None] for a in (self.sigma_c, self.delta_c, self.stiffness))
+        s, d, k = (a[faces][:, None] for a in (self.peak, self.delta_c, self.stiffness))
         return self.area[faces] / 3.0 * corner_dissipation(dmax, s, d, k).sum(axis=1)
 
     def dissipated(self) -> float:
@@ -215,7 +255,7 @@ class CohesiveFaces:
 
     def stored(self, x: np.ndarray) -> float:
         """Recoverable energy in the active faces at positions x [J]: S delta^2 / 2 per corner and
-        the closing penalty k <-d_n>^2 / 2."""
+        the closing penalty k <-d_n>^2 / 2 within its reach."""
         if not self.count:
             return 0.0
         ids = A.read(self.vertex, self.count)
@@ -229,9 +269,10 @@ class CohesiveFaces:
         dn = np.einsum("fkj,fj->fk", d, n)
         ds2 = np.sum(d * d, axis=2) - dn * dn
         delta2 = np.maximum(dn, 0.0) ** 2 + BETA2 * np.maximum(ds2, 0.0)
-        s, dc, k = (v[f][:, None] for v in (self.sigma_c, self.delta_c, self.stiffness))
+        s, dc, k = (v[f][:, None] for v in (self.peak, self.delta_c, self.stiffness))
         dmax = np.maximum(h[:, :3], np.sqrt(delta2))
-        energy = 0.5 * secant(dmax, s, dc, k) * delta2 + 0.5 * k * np.minimum(dn, 0.0) ** 2
+        near = np.sum(d * d, axis=2) < REACH * REACH * 2.0 * self.area[f][:, None]
+        energy = 0.5 * secant(dmax, s, dc, k) * delta2 + 0.5 * k * np.minimum(dn, 0.0) ** 2 * near
         return float((self.area[f][:, None] / 3.0 * energy).sum())
 
     def broken(self) -> tuple[int, float]:

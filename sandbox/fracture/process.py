@@ -363,7 +363,7 @@ class Fracturing:
         if co.any:
             tet_label = np.full(topo.tet_count, -1, dtype=np.int64)
             tet_label[topo.alive] = self.labels
-            co.sync(new_faces, topo.tets, topo.origin, topo.alive, tet_label)
+            co.sync(new_faces, topo.tets, topo.origin, topo.alive, tet_label, topo.mass, self.state.dt)
             holding = co.rest_keys[co.active[co.state[co.active] == ACTIVE]]
         self._refresh()
         topo.update_faces()
