@@ -124,6 +124,73 @@ def bench_step(elements: int, policy: str, arch: str, seconds: float = 1.0) -> d
     }
 
 
+class NumpyReference:
+    """The same model's explicit step in plain NumPy (vectorised over tets): corotated Hooke stress with the
+    rotation of an SVD polar decomposition, Rayleigh stiffness damping, lumped masses, symplectic Euler,
+    pinned vertices held. No ground, contact or fracture: the element work only, what a user writing
+    the step in NumPy would get. `sandbox bench` times it beside the Taichi step on the same mesh, and
+    tests/test_fem_single_tet.py checks its forces against the step's."""
+
+    def __init__(self, model):
+        import numpy as np
+
+        self.tets = model.tets
+        self.Dm_inv = model.tet_Dm_inv
+        self.volume = model.tet_rest_volume
+        self.lam, self.mu = model.tet_lame[:, 0], model.tet_lame[:, 1]
+        self.beta = model.tet_beta
+        self.mass = model.vertex_mass
+        self.gravity = np.asarray(model.gravity, dtype=np.float64)
+        self.free = ~np.asarray(model.vertex_pinned, dtype=bool)
+
+    def forces(self, x, v):
+        """Elastic + damping force per vertex (V, 3) [N]."""
+        import numpy as np
+
+        t = self.tets
+        F = np.einsum("eij,ejk->eik", np.stack([x[t[:, j]] - x[t[:, 0]] for j in (1, 2, 3)], axis=2), self.Dm_inv)
+        U, _, Vt = np.linalg.svd(F)
+        flip = np.linalg.det(U) * np.linalg.det(Vt) < 0.0
+        U[flip, :, 2] *= -1.0
+        R = U @ Vt
+        S = np.swapaxes(R, 1, 2) @ F
+        eye = np.eye(3)
+        eps = 0.5 * (S + np.swapaxes(S, 1, 2)) - eye
+        L = np.einsum("eij,ejk->eik", np.stack([v[t[:, j]] - v[t[:, 0]] for j in (1, 2, 3)], axis=2), self.Dm_inv)
+        rate = np.swapaxes(R, 1, 2) @ L
+        eps = eps + self.beta[:, None, None] * 0.5 * (rate + np.swapaxes(rate, 1, 2))
+        sigma = (self.lam * np.trace(eps, axis1=1, axis2=2))[:, None, None] * eye + 2.0 * self.mu[:, None, None] * eps
+        H = -self.volume[:, None, None] * (R @ sigma) @ np.swapaxes(self.Dm_inv, 1, 2)
+        corner = np.concatenate([-H.sum(axis=2), H[:, :, 0], H[:, :, 1], H[:, :, 2]])   # (4E, 3)
+        index = t.T.ravel()
+        return np.stack([np.bincount(index, weights=corner[:, k], minlength=len(x)) for k in range(3)], axis=1)
+
+    def step(self, x, v, dt):
+        f = self.forces(x, v)
+        v = v + dt * (f / self.mass[:, None] + self.gravity)
+        v[~self.free] = 0.0
+        return x + dt * v, v
+
+
+def bench_numpy_reference(elements: int, seconds: float = 1.0) -> dict:
+    """Time NumpyReference on the benchmark wall of about `elements` tets."""
+    import numpy as np
+
+    from .fem.model import Model
+
+    model = Model.build(_wall_scene(elements))
+    ref = NumpyReference(model)
+    x, v = model.rest_pos.copy(), np.zeros_like(model.rest_pos)
+    x, v = ref.step(x, v, 1e-6)
+    steps, start = 0, time.perf_counter()
+    while time.perf_counter() - start < seconds:
+        x, v = ref.step(x, v, 1e-6)
+        steps += 1
+    wall = time.perf_counter() - start
+    return {"elements": model.tet_count, "steps": steps, "ms_per_step": 1e3 * wall / steps,
+            "million_element_steps_per_s": model.tet_count * steps / wall / 1e6}
+
+
 def _stack_scene(elements: int, contact: bool):
     """Two concrete blocks of elements / 2 tets each, the upper resting on the lower (on the ground)."""
     from . import materials, shapes
@@ -239,7 +306,7 @@ def run(elements=DEFAULT_ELEMENTS, arch: str = "cpu", json_path=None, seconds: f
 
     check_output(json_path, "--json")
     rt = runtime.ensure(arch)
-    results = []
+    results, references = [], []
     echo(f"explicit step, concrete wall, arch={rt.actual}, precision={rt.precision}")
     echo(f"{'tets':>8} {'policy':>9} {'dt [s]':>10} {'ms/step':>9} {'M el-steps/s':>13} {'sim s / wall s':>15}")
     for n in elements:
@@ -250,6 +317,13 @@ def run(elements=DEFAULT_ELEMENTS, arch: str = "cpu", json_path=None, seconds: f
             results.append(r)
             echo(f"{r['elements']:>8} {r['policy']:>9} {r['dt']:>10.3g} {r['ms_per_step']:>9.3f} "
                  f"{r['million_element_steps_per_s']:>13.2f} {r['realtime_factor']:>15.2e}")
+        if not rt.is_gpu:
+            r = bench_numpy_reference(n, seconds)
+            best = max(x["million_element_steps_per_s"] for x in results if x["elements"] == r["elements"])
+            r["sandbox_speedup"] = best / r["million_element_steps_per_s"]
+            references.append(r)
+            echo(f"{r['elements']:>8} {'numpy':>9} {'':>10} {r['ms_per_step']:>9.3f} "
+                 f"{r['million_element_steps_per_s']:>13.2f}   (the same step in NumPy: sandbox {r['sandbox_speedup']:.1f}x)")
     report = {
         "benchmark": "explicit_step",
         "arch": rt.actual,
@@ -257,6 +331,7 @@ def run(elements=DEFAULT_ELEMENTS, arch: str = "cpu", json_path=None, seconds: f
         "machine": {"platform": platform.platform(), "processor": platform.processor(),
                     "python": platform.python_version()},
         "results": results,
+        "numpy_reference": references,    # bench.NumpyReference: the same step in NumPy, same meshes
     }
     if fracture:
         f = bench_fracture(arch=arch, seconds=seconds)

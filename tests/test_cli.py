@@ -42,6 +42,9 @@ def test_bench_writes_json(tmp_path, capsys):
     policies = {r["policy"] for r in data["results"]}
     assert policies == {"serial", "parallel"}
     assert all(r["million_element_steps_per_s"] > 0 and r["dt"] > 0 for r in data["results"])
+    # The same step in NumPy, timed beside it on the same mesh.
+    (ref,) = data["numpy_reference"]
+    assert ref["elements"] == data["results"][0]["elements"] and ref["sandbox_speedup"] > 0
     assert "M el-steps/s" in capsys.readouterr().out
 
 

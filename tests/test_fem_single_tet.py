@@ -1,4 +1,5 @@
-"""A single tetrahedron: forces at rest, under rotation, and against the energy gradient."""
+"""A single tetrahedron: forces at rest, under rotation, and against the energy gradient; a mesh against
+the benchmark's NumPy reference of the same step."""
 import numpy as np
 import pytest
 
@@ -96,3 +97,26 @@ def test_mass_is_density_times_volume(cpu):
     snap = sim.snapshot()
     assert snap["vertex_mass"].sum() == pytest.approx(MAT.density * volume, rel=1e-12)
     assert np.allclose(snap["vertex_mass"], MAT.density * volume / 4.0, rtol=1e-12)
+
+
+def test_the_benchmark_s_numpy_reference_computes_the_step_s_forces(cpu):
+    """`sandbox bench` compares the step with NumpyReference, the same model written in NumPy (SVD polar
+    rotation, damping on the corotated strain rate). On a rotated, strained and moving 256-tet concrete
+    box its vertex forces equal the step's within 1e-8 of the largest (the two rotations agree to
+    about 1e-12; the sums run in different orders)."""
+    from conftest import box_scene
+    from sandbox.bench import NumpyReference
+
+    sim = sb.Simulation(box_scene(material=sb.materials.CONCRETE, elements=256, size=(0.4, 0.3, 0.2)))
+    rng = np.random.default_rng(3)
+    rest = sim.model.rest_pos
+    x = rest @ random_rotation(rng).T + 1e-4 * rng.normal(size=rest.shape)
+    v = 0.5 * rng.normal(size=rest.shape)
+    sim.state.set_positions(x)
+    sim.state.set_velocities(v)
+    corner = sim.corner_forces()
+    ours = np.zeros_like(x)
+    np.add.at(ours, sim.model.tets.ravel(), corner.reshape(-1, 3))
+    theirs = NumpyReference(sim.model).forces(x, v)
+    assert sim.model.tet_beta.max() > 0.0
+    assert np.abs(ours - theirs).max() < 1e-8 * np.abs(ours).max()

@@ -179,6 +179,20 @@ def impactor_sdf(imp: ti.template(), k, x):
 def contact_impulse(imp: ti.template(), acc: ti.template(), k, x, v, inv_m, e_other, mu_other, radius):
     """Push the point x (a sphere of `radius`, inverse mass inv_m, velocity v) out of impactor k and
     exchange the contact impulse. Returns the corrected position and velocity."""
+    # Broad phase: outside the impactor's bounding sphere (|size| bounds a box's half-diagonal and a
+    # cylinder's (radius, half height) corner; a sphere's size[0] is its radius) nothing touches.
+    c = row3(imp, k, POS)
+    size = row3(imp, k, SIZE)
+    reach = size.norm() + radius
+    if ti.cast(imp[k, SHAPE], ti.i32) == SPHERE:
+        reach = size[0] + radius
+    if (x - c).dot(x - c) <= reach * reach:
+        x, v = _contact_impulse(imp, acc, k, x, v, inv_m, e_other, mu_other, radius)
+    return x, v
+
+
+@ti.func
+def _contact_impulse(imp: ti.template(), acc: ti.template(), k, x, v, inv_m, e_other, mu_other, radius):
     phi, n, R = impactor_sdf(imp, k, x)
     phi -= radius
     if phi < 0.0:

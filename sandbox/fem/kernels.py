@@ -9,7 +9,7 @@ import taichi as ti
 
 from . import body_contact, contact, interface
 from .tetmath import (corner_forces_of, corotated_strain_stress, deformation, extract_rotation, local_stress,
-                      quat_to_matrix, tet_equivalent_stress, von_mises)
+                      quat_to_matrix, tet_equivalent_stress)
 
 vec3 = ti.math.vec3
 mat3 = ti.math.mat3
@@ -28,6 +28,10 @@ I3 = ti.types.ndarray(dtype=ti.types.vector(3, ti.i32), ndim=1)
 I6 = ti.types.ndarray(dtype=ti.types.vector(6, ti.i32), ndim=1)
 V4 = ti.types.ndarray(dtype=ti.math.vec4, ndim=1)
 
+# The step's rotation update stops after a Newton correction below this [rad]: the error left is of
+# the order of its square (1e-8 rad), the stress error that times the strain; read-outs converge fully.
+STEP_ACCEPT = 1e-4
+
 
 @ti.func
 def tet_corner_forces(e, dt, x: ti.template(), v: ti.template(), tet: ti.template(), Dm_inv: ti.template(),
@@ -41,15 +45,16 @@ def tet_corner_forces(e, dt, x: ti.template(), v: ti.template(), tet: ti.templat
     dt W (sigma_d + sigma_d_previous) : eps_dot / 2 [J] into `damping_work`, sigma_d kept in
     `damping_stress` (the step does; a read-out does not)."""
     F = deformation(e, x, tet, Dm_inv)
-    q = extract_rotation(F, rotation[e], iterations)
+    q = extract_rotation(F, rotation[e], iterations, STEP_ACCEPT if ti.static(store) else 0.0)
     if ti.static(store):
         rotation[e] = q
     R = quat_to_matrix(q)
     lam, mu = lame[e][0], lame[e][1]
     _, sigma = corotated_strain_stress(F, R, lam, mu)
     if screen[e] < 1e300:
-        # Cheap invariant bound first (s1 <= p + 2q/3, s1 - s3 <= 2q/sqrt 3), exact value only near it.
-        if ti.abs(sigma.trace() / 3.0) + 1.1547005383792517 * von_mises(sigma) >= screen[e]:
+        # A bound of every criterion first, without a root (each is at most sqrt(2) |sigma|_F: Tresca's
+        # (s1 - s3)^2 <= 2 (s1^2 + s3^2)), the exact value only near it.
+        if screen[e] <= 0.0 or 2.0 * (sigma * sigma).sum() >= screen[e] * screen[e]:
             if tet_equivalent_stress(sigma, criterion[e]) >= screen[e]:
                 flag[0] = 1
     # Stiffness-proportional damping: beta times the stress of the corotated strain rate.
@@ -263,7 +268,7 @@ def compute_stress_energy(tet_count: ti.i32, x: V3, tet: I4, Dm_inv: M3, rest_vo
     rotation is converged from the warm start but not stored, so reading never changes the run."""
     for e in range(tet_count):
         F = deformation(e, x, tet, Dm_inv)
-        R = quat_to_matrix(extract_rotation(F, rotation[e], iterations))
+        R = quat_to_matrix(extract_rotation(F, rotation[e], iterations, 0.0))
         lam, mu = lame[e][0], lame[e][1]
         eps, sigma = corotated_strain_stress(F, R, lam, mu)
         J = F.determinant()

@@ -42,7 +42,7 @@ def quat_mul(a, b):
 
 
 @ti.func
-def extract_rotation(F, q, iterations: ti.i32):
+def extract_rotation(F, q, iterations: ti.i32, accept: float):
     """The rotation R of the polar decomposition F = R S, warm-started from the quaternion q.
 
     Newton's method on skew(R^T F) = 0 with R <- R exp([d]x): with S = R^T F and
@@ -50,6 +50,9 @@ def extract_rotation(F, q, iterations: ti.i32):
     iterations per substep when warm-started). Where that matrix is not positive definite (a badly
     inverted tet) it takes the always-convergent step of Mueller et al. (MIG 2016) instead,
     d = 2 a / |tr S|. R is always a proper rotation, so inverted tets are pushed back.
+    A correction smaller than `accept` [rad] ends the loop after it is applied: Newton's error after
+    it is of the order of its square, so the check iteration that would follow is skipped (0: iterate
+    to ROTATION_TOLERANCE).
     """
     for _ in range(iterations):
         R = quat_to_matrix(q)
@@ -66,11 +69,14 @@ def extract_rotation(F, q, iterations: ti.i32):
         angle = d.norm()
         if angle < ROTATION_TOLERANCE:
             break
-        axis = d / angle
-        half = 0.5 * ti.min(angle, 1.0)
-        dq = ti.math.vec4(ti.cos(half), ti.sin(half) * axis[0], ti.sin(half) * axis[1], ti.sin(half) * axis[2])
-        q = quat_mul(q, dq)       # local-frame increment: R <- R exp([d]x)
+        # R <- R exp([d]x), with the quaternion (1, d / 2) normalised (a rotation by 2 atan(|d| / 2):
+        # the same direction, shorter by |d|^3 / 12, which Newton's next step absorbs; no trigonometry).
+        # Steps are capped at 1 rad.
+        h = 0.5 * d * (ti.min(angle, 1.0) / angle)
+        q = quat_mul(q, ti.math.vec4(1.0, h[0], h[1], h[2]))
         q = q / q.norm()
+        if angle < accept:
+            break
     return q
 
 
