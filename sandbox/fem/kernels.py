@@ -58,8 +58,8 @@ def tet_corner_forces(e, dt, x: ti.template(), v: ti.template(), tet: ti.templat
             if tet_equivalent_stress(sigma, criterion[e]) >= screen[e]:
                 flag[0] = 1
     # Stiffness-proportional damping: beta times the stress of the corotated strain rate.
-    rate = R.transpose() @ deformation(e, v, tet, Dm_inv)
     if beta[e] > 0.0:
+        rate = R.transpose() @ deformation(e, v, tet, Dm_inv)
         rate_sym = 0.5 * (rate + rate.transpose())
         damping = beta[e] * local_stress(rate_sym, lam, mu)
         sigma += damping
