@@ -83,7 +83,8 @@ class NodeSplitter:
 
     def _face_groups(self, v: int, tets: list[int]) -> list[list[int]]:
         """Connected groups of `tets` (all containing v), joined when two share a face (3 vertices) that
-        is not `cut`."""
+        is not `cut`. Two tets around v share a face through v when they share an edge opposite v in it:
+        each tet's three such edges, as keys, pair the tets (at most two per face)."""
         parent = list(range(len(tets)))
 
         def find(a):
@@ -92,10 +93,12 @@ class NodeSplitter:
                 a = parent[a]
             return a
 
-        rows = [set(self.tets[t].tolist()) for t in tets]
-        for a in range(len(tets)):
-            for b in range(a + 1, len(tets)):
-                if len(rows[a] & rows[b]) == 3 and not (self.cut is not None and self.cut(tets[a], tets[b])):
+        first: dict[tuple[int, int], int] = {}
+        for a, (t, row) in enumerate(zip(tets, self.tets[tets].tolist())):
+            p, q, r = (u for u in row if u != v)
+            for edge in ((p, q) if p < q else (q, p), (p, r) if p < r else (r, p), (q, r) if q < r else (r, q)):
+                b = first.setdefault(edge, a)
+                if b != a and not (self.cut is not None and self.cut(tets[b], t)):
                     parent[find(a)] = find(b)
         groups: dict[int, list[int]] = {}
         for a, t in enumerate(tets):

@@ -37,12 +37,14 @@ def face_components(tets: np.ndarray, joined: np.ndarray | None = None) -> np.nd
     e = len(tets)
     if e == 0:
         return np.zeros(0, dtype=np.int64)
-    faces = np.sort(tets[:, TET_FACES].reshape(-1, 3), axis=1)
+    faces = tets[:, TET_FACES].reshape(-1, 3)
     owner = np.repeat(np.arange(e), 4)
-    _, inverse = np.unique(faces, axis=0, return_inverse=True)
-    inverse = inverse.ravel()
-    order = np.argsort(inverse, kind="stable")
-    same = inverse[order][1:] == inverse[order][:-1]
+    if tets.max() < 1 << 21:
+        keys = face_keys(faces)           # one int64 per face: sorting them is ~10x faster than rows
+    else:
+        keys = np.unique(np.sort(faces, axis=1), axis=0, return_inverse=True)[1].ravel()
+    order = np.argsort(keys, kind="stable")
+    same = keys[order][1:] == keys[order][:-1]
     a, b = owner[order][:-1][same], owner[order][1:][same]
     if joined is not None and len(joined):
         a, b = np.concatenate([a, joined[:, 0]]), np.concatenate([b, joined[:, 1]])
