@@ -191,6 +191,33 @@ def bench_numpy_reference(elements: int, seconds: float = 1.0) -> dict:
             "million_element_steps_per_s": model.tet_count * steps / wall / 1e6}
 
 
+
+def bench_particles(count: int = 100_000, seconds: float = 1.0) -> dict:
+    """One debris step (gravity, the particle hash, particle collisions, the ground) for `count` particles
+    of 5 mm radius in a loose block (12 mm apart, jittered) above the ground, moving at random."""
+    import numpy as np
+    import taichi as ti
+
+    from .debris.system import ParticleSystem
+    from .scene import Ground
+
+    rng = np.random.default_rng(0)
+    ps = ParticleSystem(count, 1)
+    side = int(np.ceil(count ** (1 / 3)))
+    grid = np.stack(np.meshgrid(*[np.arange(side)] * 3, indexing="ij"), -1).reshape(-1, 3)[:count] * 0.012
+    ps.add(grid + 0.01 + 0.001 * rng.random((count, 3)), 0.1 * rng.normal(size=(count, 3)), np.full(count, 0.005),
+           np.full(count, 1e-3), np.ones((count, 3)))
+    ground, gravity, dt = Ground(), (0.0, 0.0, -9.81), 1e-4
+    for _ in range(3):
+        ps.step(dt, gravity, ground, False)     # compile and warm up
+    ti.sync()
+    steps, start = 0, time.perf_counter()
+    while time.perf_counter() - start < seconds or steps < 3:
+        ps.step(dt, gravity, ground, False)
+        steps += 1
+    ti.sync()
+    return {"particles": count, "steps": steps, "ms_per_step": 1e3 * (time.perf_counter() - start) / steps}
+
 def _stack_scene(elements: int, contact: bool):
     """Two concrete blocks of elements / 2 tets each, the upper resting on the lower (on the ground)."""
     from . import materials, shapes
@@ -347,6 +374,9 @@ def run(elements=DEFAULT_ELEMENTS, arch: str = "cpu", json_path=None, seconds: f
         echo(f"cohesive faces, {c['elements']} tets: step {c['step_ms']:.3f} ms with none active, "
              f"{c['step_active_ms']:.3f} ms with {c['active_faces']} of {c['candidate_faces']} active "
              f"({100 * c['overhead']:+.0f}%)")
+    p = bench_particles(seconds=seconds)
+    report["particles"] = p
+    echo(f"debris particles, {p['particles']}: {p['ms_per_step']:.1f} ms per particle step")
     if contact:
         c = bench_contact(arch=arch, seconds=seconds)
         report["contact"] = c

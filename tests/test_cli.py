@@ -45,6 +45,7 @@ def test_bench_writes_json(tmp_path, capsys):
     # The same step in NumPy, timed beside it on the same mesh.
     (ref,) = data["numpy_reference"]
     assert ref["elements"] == data["results"][0]["elements"] and ref["sandbox_speedup"] > 0
+    assert data["particles"]["particles"] == 100_000 and data["particles"]["ms_per_step"] > 0
     assert "M el-steps/s" in capsys.readouterr().out
 
 

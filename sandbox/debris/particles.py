@@ -25,8 +25,9 @@ def cell_of(p, cell_size):
 
 @ti.func
 def cell_hash(c, table_size):
+    """Bucket of cell c (Teschner et al. 2003's primes); table_size is a power of two (system._table)."""
     h = (c[0] * 73856093) ^ (c[1] * 19349663) ^ (c[2] * 83492791)
-    return (h % table_size + table_size) % table_size
+    return h & (table_size - 1)
 
 
 @ti.func
@@ -62,7 +63,7 @@ def integrate_particles(n: ti.i32, dt: float, gravity: vec3, drag: ti.i32, pos: 
 
 @ti.kernel
 def build_hash(n: ti.i32, table_size: ti.i32, cell_size: float, pos: V3, cell_count: I1, cell_start: I1,
-               cell_fill: I1, sorted_index: I1):
+               cell_fill: I1, sorted_index: I1, sorted_cell: I3):
     for c in range(table_size):
         cell_count[c] = 0
     for i in range(n):
@@ -70,44 +71,39 @@ def build_hash(n: ti.i32, table_size: ti.i32, cell_size: float, pos: V3, cell_co
     bucket_starts(table_size, cell_count, cell_start, cell_fill)
     ti.loop_config(serialize=True)      # each bucket lists its particles in index order
     for i in range(n):
-        h = cell_hash(cell_of(pos[i], cell_size), table_size)
-        slot = ti.atomic_add(cell_fill[h], 1)
+        c = cell_of(pos[i], cell_size)
+        slot = ti.atomic_add(cell_fill[cell_hash(c, table_size)], 1)
         sorted_index[slot] = i
+        sorted_cell[slot] = c
 
 
 @ti.kernel
 def collide_particles(n: ti.i32, table_size: ti.i32, cell_size: float, restitution: float, pos: V3, vel: V3,
-                      radius: F1, mass: F1, cell_count: I1, cell_start: I1, sorted_index: I1, dpos: V3, dvel: V3):
+                      radius: F1, mass: F1, cell_count: I1, cell_start: I1, sorted_index: I1, sorted_cell: I3,
+                      dpos: V3, dvel: V3):
     for i in range(n):
         xi, vi, ri, mi = pos[i], vel[i], radius[i], mass[i]
         base = cell_of(xi, cell_size)
         dx = vec3(0.0)
         dv = vec3(0.0)
-        hashes = ti.Vector([0] * 27, dt=ti.i32)
         for a in ti.static(range(27)):
-            hashes[a] = cell_hash(base + ti.Vector([a // 9 - 1, (a // 3) % 3 - 1, a % 3 - 1]), table_size)
-        for a in ti.static(range(27)):
-            # Two neighbour cells may share a bucket: visit each bucket once, or a pair would be
-            # counted twice from one side and once from the other (momentum would not balance).
-            seen = 0
-            for b in ti.static(range(a)):
-                if hashes[b] == hashes[a]:
-                    seen = 1
-            h = hashes[a]
-            if seen == 0:
-                for k in range(cell_start[h], cell_start[h] + cell_count[h]):
-                    j = sorted_index[k]
-                    if j != i:
-                        d = xi - pos[j]
-                        dist = d.norm()
-                        overlap = ri + radius[j] - dist
-                        if overlap > 0.0 and dist > 1e-12:
-                            nrm = d / dist
-                            share = mass[j] / (mi + mass[j])
-                            dx += share * overlap * nrm
-                            vn = (vi - vel[j]).dot(nrm)
-                            if vn < 0.0:
-                                dv -= share * (1.0 + restitution) * vn * nrm
+            here = base + ti.Vector([a // 9 - 1, (a // 3) % 3 - 1, a % 3 - 1])
+            h = cell_hash(here, table_size)
+            for k in range(cell_start[h], cell_start[h] + cell_count[h]):
+                j = sorted_index[k]
+                # Only the particles of this very cell: two neighbour cells may share a bucket, and a
+                # pair must count once from each side (or momentum would not balance).
+                if j != i and all(sorted_cell[k] == here):
+                    d = xi - pos[j]
+                    dist = d.norm()
+                    overlap = ri + radius[j] - dist
+                    if overlap > 0.0 and dist > 1e-12:
+                        nrm = d / dist
+                        share = mass[j] / (mi + mass[j])
+                        dx += share * overlap * nrm
+                        vn = (vi - vel[j]).dot(nrm)
+                        if vn < 0.0:
+                            dv -= share * (1.0 + restitution) * vn * nrm
         dpos[i] = dx
         dvel[i] = dv
 

@@ -4,7 +4,8 @@ Device arrays (P = the particle budget):
     pos, vel (P,) vec3 [m], [m/s];  radius (P,) [m];  mass (P,) [kg]
     ledger (P,) vec3 [J]: kinetic energy taken out by air drag, contacts and the ground, so far
     dpos, dvel, touched, hit_face, hit_impulse, hit_weight: per-step scratch of the collision passes
-    cell_count, cell_start, cell_fill, sorted_index: the particle hash (cells of the largest diameter)
+    cell_count, cell_start, cell_fill, sorted_index, sorted_cell: the particle hash (cells of the largest
+    diameter; each listed particle with its cell)
     face_cell_count, face_cell_start, face_cell_fill, face_entries: the hash of the bodies' boundary
         triangles (`Topology.face`), for particles against body surfaces
 """
@@ -47,6 +48,7 @@ class ParticleSystem:
         self.table_size = _table(cap)
         self.cell_count, self.cell_start = A.new(i32, self.table_size), A.new(i32, self.table_size)
         self.cell_fill, self.sorted_index = A.new(i32, self.table_size), A.new(i32, cap)
+        self.sorted_cell = A.new(A.ti.types.vector(3, i32), cap)   # the cell of each listed particle
         faces = 4 * tet_count
         self.face_table = _table(faces)
         self.face_cell_count, self.face_cell_start = A.new(i32, self.face_table), A.new(i32, self.face_table)
@@ -114,9 +116,10 @@ class ParticleSystem:
         k.integrate_particles(n, dt, A.vec3(*gravity), int(drag), self.pos, self.vel, self.radius, self.mass,
                               self.ledger)
         k.build_hash(n, self.table_size, cell, self.pos, self.cell_count, self.cell_start, self.cell_fill,
-                     self.sorted_index)
+                     self.sorted_index, self.sorted_cell)
         k.collide_particles(n, self.table_size, cell, RESTITUTION, self.pos, self.vel, self.radius, self.mass,
-                            self.cell_count, self.cell_start, self.sorted_index, self.dpos, self.dvel)
+                            self.cell_count, self.cell_start, self.sorted_index, self.sorted_cell, self.dpos,
+                            self.dvel)
         k.apply_corrections(self.serial, n, self.pos, self.vel, self.radius, self.mass, RESTITUTION, FRICTION,
                             self.dpos, self.dvel, impactors.count, impactors.table, impactors.impulse, self.touched,
                             self.ledger)
