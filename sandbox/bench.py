@@ -180,23 +180,36 @@ def bench_numpy_reference(elements: int, seconds: float = 1.0) -> dict:
 
     model = Model.build(_wall_scene(elements))
     ref = NumpyReference(model)
-    x, v = model.rest_pos.copy(), np.zeros_like(model.rest_pos)
-    x, v = ref.step(x, v, 1e-6)
-    steps, start = 0, time.perf_counter()
-    while time.perf_counter() - start < seconds:
-        x, v = ref.step(x, v, 1e-6)
-        steps += 1
-    wall = time.perf_counter() - start
+    state = [model.rest_pos.copy(), np.zeros_like(model.rest_pos)]
+
+    def step():
+        state[:] = ref.step(*state, 1e-6)
+
+    wall, steps = _repeat(step, seconds)
     return {"elements": model.tet_count, "steps": steps, "ms_per_step": 1e3 * wall / steps,
             "million_element_steps_per_s": model.tet_count * steps / wall / 1e6}
 
+
+def _repeat(call, seconds: float, warm_up: int = 1, at_least: int = 3) -> tuple[float, int]:
+    """Wall seconds and count of calling `call()` for about `seconds` (at least `at_least` times), after
+    `warm_up` untimed calls; Taichi's queue is drained before and after."""
+    import taichi as ti
+
+    for _ in range(warm_up):
+        call()
+    ti.sync()
+    count, start = 0, time.perf_counter()
+    while time.perf_counter() - start < seconds or count < at_least:
+        call()
+        count += 1
+    ti.sync()
+    return time.perf_counter() - start, count
 
 
 def bench_particles(count: int = 100_000, seconds: float = 1.0) -> dict:
     """One debris step (gravity, the particle hash, particle collisions, the ground) for `count` particles
     of 5 mm radius in a loose block (12 mm apart, jittered) above the ground, moving at random."""
     import numpy as np
-    import taichi as ti
 
     from .debris.system import ParticleSystem
     from .scene import Ground
@@ -207,16 +220,10 @@ def bench_particles(count: int = 100_000, seconds: float = 1.0) -> dict:
     grid = np.stack(np.meshgrid(*[np.arange(side)] * 3, indexing="ij"), -1).reshape(-1, 3)[:count] * 0.012
     ps.add(grid + 0.01 + 0.001 * rng.random((count, 3)), 0.1 * rng.normal(size=(count, 3)), np.full(count, 0.005),
            np.full(count, 1e-3), np.ones((count, 3)))
-    ground, gravity, dt = Ground(), (0.0, 0.0, -9.81), 1e-4
-    for _ in range(3):
-        ps.step(dt, gravity, ground, False)     # compile and warm up
-    ti.sync()
-    steps, start = 0, time.perf_counter()
-    while time.perf_counter() - start < seconds or steps < 3:
-        ps.step(dt, gravity, ground, False)
-        steps += 1
-    ti.sync()
-    return {"particles": count, "steps": steps, "ms_per_step": 1e3 * (time.perf_counter() - start) / steps}
+    ground = Ground()
+    wall, steps = _repeat(lambda: ps.step(1e-4, (0.0, 0.0, -9.81), ground, False), seconds, warm_up=3)
+    return {"particles": count, "steps": steps, "ms_per_step": 1e3 * wall / steps}
+
 
 def _stack_scene(elements: int, contact: bool):
     """Two concrete blocks of elements / 2 tets each, the upper resting on the lower (on the ground)."""

@@ -212,6 +212,30 @@ def test_particles_collide_with_each_other(cpu):
     assert np.allclose(v.sum(axis=0), 0.0, atol=1e-12)     # momentum conserved
 
 
+
+def test_an_overlap_is_resolved_once_even_where_neighbour_cells_share_a_bucket(cpu):
+    """Two overlapping particles at rest, in a system of two (a 16-bucket hash: the 27 cells around each
+    share buckets). One step pushes them apart to exactly touching, in inverse proportion to their
+    masses (the centre of mass stays): each pair counts once from each side, whichever buckets its
+    cells fall in. 200 random placements; rounding only (1e-12 m)."""
+    from sandbox.debris.system import ParticleSystem
+
+    rng = np.random.default_rng(5)
+    for _ in range(200):
+        ps = ParticleSystem(2, tet_count=0)
+        assert ps.table_size == 16
+        r = rng.uniform(0.01, 0.02, size=2)
+        m = rng.uniform(0.5, 2.0, size=2)
+        a = rng.uniform(-1.0, 1.0, size=3)
+        u = rng.normal(size=3)
+        b = a + 0.7 * r.sum() * u / np.linalg.norm(u)
+        ps.add(np.array([a, b]), np.zeros((2, 3)), r, m, np.ones((2, 3)))
+        center = (m[0] * a + m[1] * b) / m.sum()
+        ps.step(1e-6, (0, 0, 0), None, drag=False)
+        x = ps.positions()
+        assert np.linalg.norm(x[1] - x[0]) == pytest.approx(r.sum(), abs=1e-12)
+        assert np.allclose((m[:, None] * x).sum(axis=0) / m.sum(), center, atol=1e-12)
+
 def test_air_drag_slows_small_particles_more(cpu):
     from sandbox.debris.system import ParticleSystem
 

@@ -123,8 +123,7 @@ def apply_corrections(serial: ti.template(), n: ti.i32, pos: V3, vel: V3, radius
         vel[i] = v
         hit = 0
         for k in range(imp_count):
-            phi, _normal, _rotation = contact.impactor_sdf(imp, k, x)
-            if phi < radius[i]:
+            if contact.touches(imp, k, x, radius[i]):
                 hit = 1
         touched[i] = hit
     ti.loop_config(serialize=serial)

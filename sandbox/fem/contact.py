@@ -179,16 +179,32 @@ def impactor_sdf(imp: ti.template(), k, x):
 def contact_impulse(imp: ti.template(), acc: ti.template(), k, x, v, inv_m, e_other, mu_other, radius):
     """Push the point x (a sphere of `radius`, inverse mass inv_m, velocity v) out of impactor k and
     exchange the contact impulse. Returns the corrected position and velocity."""
-    # Broad phase: outside the impactor's bounding sphere (|size| bounds a box's half-diagonal and a
-    # cylinder's (radius, half height) corner; a sphere's size[0] is its radius) nothing touches.
-    c = row3(imp, k, POS)
+    if near(imp, k, x, radius):
+        x, v = _contact_impulse(imp, acc, k, x, v, inv_m, e_other, mu_other, radius)
+    return x, v
+
+
+@ti.func
+def near(imp: ti.template(), k, x, radius):
+    """Broad phase: whether a sphere of `radius` at x reaches impactor k's bounding sphere (|size| bounds
+    a box's half-diagonal and a cylinder's (radius, half height) corner; a sphere's size[0] is its
+    radius). Outside it, nothing touches and the signed distance need not be evaluated."""
     size = row3(imp, k, SIZE)
     reach = size.norm() + radius
     if ti.cast(imp[k, SHAPE], ti.i32) == SPHERE:
         reach = size[0] + radius
-    if (x - c).dot(x - c) <= reach * reach:
-        x, v = _contact_impulse(imp, acc, k, x, v, inv_m, e_other, mu_other, radius)
-    return x, v
+    d = x - row3(imp, k, POS)
+    return d.dot(d) <= reach * reach
+
+
+@ti.func
+def touches(imp: ti.template(), k, x, radius):
+    """Whether a sphere of `radius` at x overlaps impactor k."""
+    hit = False
+    if near(imp, k, x, radius):
+        phi, _normal, _rotation = impactor_sdf(imp, k, x)
+        hit = phi < radius
+    return hit
 
 
 @ti.func

@@ -194,8 +194,7 @@ def collide_vertices_impactors(serial: ti.template(), vertex_count: ti.i32, x: V
     for i in range(vertex_count):
         hit = 0
         for k in range(imp_count):
-            phi, _normal, _rotation = contact.impactor_sdf(imp, k, x[i])
-            if phi < 0.0:
+            if contact.touches(imp, k, x[i], 0.0):
                 hit = 1
         touched[i] = hit
     ti.loop_config(serialize=serial)
