@@ -16,6 +16,7 @@ from .debris import Debris
 from .fracture import Criterion, Fracture, FractureModel, StrengthScaling
 from .materials import Material
 from .mesh import MeshError, TetMesh
+from .pieces import Pieces
 from .scene import LADDER, Body, Camera, Ground, Impactor, Scene, SceneParams
 from .scenes import check_broken, load_scene, scene_names
 from .run import RunResult, run
@@ -23,7 +24,7 @@ from .errors import BadInput, SandboxError, SceneError, SimulationUnstable
 from .simulation import Simulation
 
 __all__ = [
-    "BadInput", "SandboxError", "SceneError", "Criterion", "Debris", "Fracture", "FractureModel", "StrengthScaling", "LADDER", "Body", "RunResult", "run", "Camera", "Ground", "Impactor", "Material", "MeshError", "Scene", "SceneParams", "Simulation",
+    "BadInput", "SandboxError", "SceneError", "Criterion", "Debris", "Fracture", "FractureModel", "StrengthScaling", "LADDER", "Body", "RunResult", "run", "Camera", "Ground", "Impactor", "Material", "MeshError", "Pieces", "Scene", "SceneParams", "Simulation",
     "SimulationUnstable", "TetMesh", "check_broken", "load_scene", "materials", "scene_names", "shapes",
 ]
 __version__ = "0.1.0"

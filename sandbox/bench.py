@@ -305,6 +305,47 @@ def bench_render(elements: int = 16384, particles: int = 100_000, size=(1280, 72
             "encode_ms": encode / frames, "total_ms": (raster + shade + encode) / frames}
 
 
+def bench_pieces(elements: int = 256, pieces: int = 4000, size=(1280, 720), seconds: float = 1.0,
+                 arch: str = "cpu", seed: int = 0) -> dict:
+    """Milliseconds per frame (the snapshot's poses, the frame's triangles, rasterize and shade; no
+    encoding) of the wall at `elements` tets drawn plain, with `pieces` render pieces intact, and with
+    every tet's pieces apart from its neighbours' (each vertex moved by up to 1 cm: the cut faces
+    between tets all show, the worst case of a shattered wall)."""
+    import numpy as np
+
+    from .render.draw import SceneDrawer
+    from .render.renderer import Renderer
+    from .scene import with_pieces
+    from .simulation import Simulation
+
+    width, height = size
+    renderer = Renderer(width, height)
+    out = {"elements": None, "pieces": None, "size": list(size)}
+    for label, count, jitter in (("plain", 0, 0.0), ("intact", pieces, 0.0), ("apart", pieces, 0.01)):
+        scene = with_pieces(_wall_scene(elements), count)
+        scene.add_camera(eye=(3.5, -4.5, 2.2), target=(0.0, 0.0, 0.7), fov=40)
+        sim = Simulation(scene, arch=arch)
+        if jitter:
+            x = sim.model.rest_pos + np.random.default_rng(seed).uniform(-jitter, jitter, sim.model.rest_pos.shape)
+            sim.state.set_positions(x)
+        drawer = SceneDrawer(sim)
+        view = drawer.view(width, height)
+        triangles = []
+
+        def frame():
+            f = drawer.frame(sim.snapshot(stress=False))
+            triangles.append(len(f.corners))
+            renderer.render(f, view)
+
+        wall, count_ = _repeat(frame, seconds)
+        out["elements"], out["pieces"] = sim.model.tet_count, sim.metrics()["pieces"] or out["pieces"]
+        out[f"{label}_ms"] = 1e3 * wall / count_
+        out[f"{label}_triangles"] = triangles[-1]
+    out["intact_ratio"] = out["intact_ms"] / out["plain_ms"]
+    out["apart_ratio"] = out["apart_ms"] / out["plain_ms"]
+    return out
+
+
 def bench_play(elements=(256, 1024), scene: str = "wall_impact", frames: int = 240, size=(800, 450),
                arch: str = "cpu") -> list[dict]:
     """The `sandbox play` loop without a screen (the image is still packed for the window): frames per
@@ -397,6 +438,13 @@ def run(elements=DEFAULT_ELEMENTS, arch: str = "cpu", json_path=None, seconds: f
         echo(f"render {r['size'][0]}x{r['size'][1]}, {r['elements']} tets ({r['triangles']} triangles) + "
              f"{r['particles']} particles: rasterize {r['rasterize_ms']:.1f} ms, shade {r['shade_ms']:.1f} ms, "
              f"encode {r['encode_ms']:.1f} ms, total {r['total_ms']:.1f} ms/frame")
+    if render:
+        r = bench_pieces(arch=arch, seconds=seconds)
+        report["pieces"] = r
+        echo(f"render pieces {r['size'][0]}x{r['size'][1]}, {r['elements']} tets: plain {r['plain_ms']:.0f} ms "
+             f"({r['plain_triangles']} triangles); {r['pieces']} pieces intact {r['intact_ms']:.0f} ms "
+             f"({r['intact_triangles']} triangles, {r['intact_ratio']:.2f}x), every tet apart {r['apart_ms']:.0f} ms "
+             f"({r['apart_triangles']} triangles, {r['apart_ratio']:.2f}x)")
     if play:
         report["play"] = bench_play(arch=arch)
         for p in report["play"]:

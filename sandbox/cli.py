@@ -32,6 +32,7 @@ def _ints(minimum: int, what: str):
 
 _int_list = _ints(5, "element counts")
 _seed_list = _ints(0, "seeds")
+_piece_list = _ints(0, "piece counts")
 
 
 def _name_list(text: str) -> list[str]:
@@ -93,6 +94,8 @@ def build_parser() -> argparse.ArgumentParser:
     render.add_argument("--no-hud", action="store_true", help="hide the text overlay")
     render.add_argument("--check", action="store_true", help="run the scene's check(result); exit 1 if it fails")
     render.add_argument("--arch", choices=("cpu", "cuda", "vulkan", "auto"), default="cpu")
+    render.add_argument("--pieces", type=_nonnegative_int, metavar="N",
+                        help="draw each breakable body as N pre-split pieces (0: none; default: as the scene says)")
 
     sub.add_parser("scenes", help="list the scenes with their descriptions")
 
@@ -120,6 +123,9 @@ def build_parser() -> argparse.ArgumentParser:
     compare.add_argument("--fps", type=_positive(int), default=30)
     compare.add_argument("--out", help="output folder (default recordings/<scene>_compare/)")
     compare.add_argument("--jobs", type=_positive(int), help="worker processes (default: the number of cores)")
+    compare.add_argument("--pieces", type=_piece_list, default=None,
+                         help="comma-separated render-piece counts per breakable body, an axis (0: none; default: "
+                              "as the scene says)")
     play = sub.add_parser("play", help="the live simulation in a window: click to shoot, h for the keys")
     play.add_argument("scene", nargs="?", default=DEFAULT_SCENE, help=f"name under scenes/ or a path (default {DEFAULT_SCENE})")
     play.add_argument("--elements", type=_positive(int),
@@ -151,7 +157,8 @@ def main(argv=None) -> int:
             from .compare import compare
 
             compare(args.scene, elements=args.elements, scalings=args.scaling, fractures=args.fracture,
-                    seeds=args.seeds, seconds=args.seconds, size=args.size, fps=args.fps, out=args.out, jobs=args.jobs)
+                    seeds=args.seeds, seconds=args.seconds, size=args.size, fps=args.fps, out=args.out, jobs=args.jobs,
+                    pieces=args.pieces or (None,))
             return 0
         if args.command == "play":
             return _play(args)
@@ -177,6 +184,13 @@ def _render(args) -> int:
     except BadInput as exc:
         raise BadInput(f"scene {args.scene}: {exc}") from None
     scene = build_scene(module, params)
+    if args.pieces is not None:
+        from .pieces import COUNTS
+        from .scene import with_pieces
+
+        if args.pieces > COUNTS[1]:
+            raise BadInput(f"--pieces must be in [0, {COUNTS[1]}], got {args.pieces}")
+        scene = with_pieces(scene, args.pieces)
     out = Path(args.out) if args.out else Path("recordings") / f"{scene.name}.mp4"
     if out.suffix.lower() != ".mp4" and args.still is None:
         raise BadInput(f"--out must end in .mp4, got {str(out)!r}")

@@ -49,10 +49,12 @@ class RunSpec:
     size: tuple[int, int]
     fps: int
     out: str
+    pieces: int | None = None      # render pieces per breakable body; None: as the scene says
 
     @property
     def key(self) -> str:
-        return f"{self.elements}_{self.fracture}_{self.scaling}_s{self.seed}"
+        tail = "" if self.pieces is None else f"_p{self.pieces}"
+        return f"{self.elements}_{self.fracture}_{self.scaling}_s{self.seed}{tail}"
 
     @property
     def variant(self) -> str:
@@ -75,15 +77,17 @@ def run_one(spec: RunSpec) -> dict:
     """One run, in a worker process: the summary metrics, or the error that stopped it."""
     start = time.perf_counter()
     record = {"key": spec.key, "elements_requested": spec.elements, "fracture": spec.fracture,
-              "scaling": spec.scaling, "variant": spec.variant, "seed": spec.seed}
+              "scaling": spec.scaling, "variant": spec.variant, "seed": spec.seed, "pieces": spec.pieces}
     try:
         from .run import run
-        from .scene import SceneParams
+        from .scene import SceneParams, with_pieces
         from .scenes import build_scene, load_scene
 
         scene = with_scaling(build_scene(load_scene(spec.scene), SceneParams(elements=spec.elements,
                                                                              seed=spec.seed)), spec.scaling,
                              spec.fracture)
+        if spec.pieces is not None:
+            scene = with_pieces(scene, spec.pieces)
         out = Path(spec.out)
         result = run(scene, video=out / f"{spec.key}.mp4", metrics=out / f"{spec.key}.json", size=spec.size,
                      fps=spec.fps, seconds=spec.seconds, progress=False, hud=False)
@@ -103,7 +107,8 @@ def _row(record: dict) -> dict:
     return {
         "run": record["key"], "elements_requested": record["elements_requested"], "elements": m.get("elements"),
         "fracture": record["fracture"], "scaling": record["scaling"], "variant": record["variant"],
-        "seed": record["seed"], "status": record["status"],
+        "seed": record["seed"], "pieces": record.get("pieces"), "drawn_pieces": m.get("pieces"),
+        "status": record["status"],
         "fragments": m.get("fragments"), "largest_fragment_fraction": m.get("largest_fragment_fraction"),
         "gs_m": gs.get("m"), "crack_area": m.get("crack_area"), "broken_faces": m.get("broken_faces"),
         "first_fracture_time": m.get("first_fracture_time"), "debris_particles": m.get("debris_particles"),
@@ -151,6 +156,10 @@ def tile_videos(records: list[dict], out_path: Path, size: tuple[int, int], fps:
                         last[i] = cv2.cvtColor(frame, cv2.COLOR_BGR2RGB)   # a finished run holds its last frame
                 tile = last[i].copy()
                 label = f"{record['elements_requested']} tets / {LABEL.get(record['variant'], record['variant'])}"
+                if record.get("pieces"):
+                    label = f"{record['elements_requested']} tets + {record['pieces']} pieces"
+                if record.get("wall_s"):
+                    label += f" / {record['wall_s']:.0f} s"
                 if record["status"] == "failed":
                     label += " / FAILED"
                 cv2.rectangle(tile, (0, 0), (w, 18), (0, 0, 0), -1)
@@ -243,9 +252,10 @@ def plot(records: list[dict], rows: list[dict], out: Path, law_m: float = 0.8) -
 
 def compare(scene: str, elements=(64, 256, 1024, 4096, 16384), scalings=SCALINGS, seeds=(0,), seconds=None,
             size=(320, 180), fps: int = 30, out=None, jobs: int | None = None, echo=print,
-            fractures=FRACTURES) -> dict:
-    """Run every (elements x variant x seed) combination and write the comparison into `out`; the
-    variants are the fracture models, the brittle one at every scaling (`variants`)."""
+            fractures=FRACTURES, pieces=(None,)) -> dict:
+    """Run every (elements x variant x seed x pieces) combination and write the comparison into `out`; the
+    variants are the fracture models, the brittle one at every scaling (`variants`); `pieces` are render
+    piece counts per breakable body (None: as the scene says, 0: none)."""
     from .scenes import load_scene
 
     from .scene import SceneParams
@@ -262,16 +272,23 @@ def compare(scene: str, elements=(64, 256, 1024, 4096, 16384), scalings=SCALINGS
         if f not in FRACTURES:
             raise BadInput(f"fracture must be among {', '.join(FRACTURES)}, got {f!r}")
     pairs = variants(fractures, scalings)
+    from .pieces import COUNTS
+
+    pieces = tuple(dict.fromkeys(pieces))
+    for p in pieces:
+        if p is not None and (isinstance(p, bool) or not isinstance(p, int) or not 0 <= p <= COUNTS[1]):
+            raise BadInput(f"pieces must be integers in [0, {COUNTS[1]}], got {p!r}")
     from .run import check_output
 
     out = check_output(Path(out) if out is not None else Path("recordings") / f"{name}_compare", "--out",
                        folder=True)
     jobs = jobs or os.cpu_count() or 1
-    specs = [RunSpec(scene, int(n), f, s, int(seed), seconds, tuple(size), fps, str(out))
-             for n in elements for f, s in pairs for seed in seeds]
+    specs = [RunSpec(scene, int(n), f, s, int(seed), seconds, tuple(size), fps, str(out), p)
+             for n in elements for f, s in pairs for seed in seeds for p in pieces]
+    axis = "" if pieces == (None,) else f" x pieces {', '.join(map(str, pieces))}"
     echo(f"compare {name}: {len(specs)} runs ({', '.join(map(str, elements))} elements x "
          f"{', '.join(LABEL[f'{f}/{s}'] for f, s in pairs)} "
-         f"x seeds {', '.join(map(str, seeds))}) on {jobs} worker(s) -> {out}")
+         f"x seeds {', '.join(map(str, seeds))}{axis}) on {jobs} worker(s) -> {out}")
     records = {}
     start = time.perf_counter()
     import multiprocessing
@@ -284,11 +301,13 @@ def compare(scene: str, elements=(64, 256, 1024, 4096, 16384), scalings=SCALINGS
                 record = future.result()
             except Exception as exc:   # the worker itself died
                 record = {"key": spec.key, "elements_requested": spec.elements, "fracture": spec.fracture,
-                          "scaling": spec.scaling, "variant": spec.variant, "seed": spec.seed, "status": "failed",
+                          "scaling": spec.scaling, "variant": spec.variant, "seed": spec.seed,
+                          "pieces": spec.pieces, "status": "failed",
                           "error": f"worker died: {exc}", "wall_s": 0.0}
             records[spec.key] = record
             status = record["status"] if record["status"] != "failed" else f"FAILED ({record['error']})"
-            echo(f"  [{len(records)}/{len(specs)}] {spec.elements} tets, {LABEL[spec.variant]}, seed {spec.seed}: "
+            with_p = "" if spec.pieces is None else f", {spec.pieces} pieces"
+            echo(f"  [{len(records)}/{len(specs)}] {spec.elements} tets{with_p}, {LABEL[spec.variant]}, seed {spec.seed}: "
                  f"{status} in {record['wall_s']:.0f} s")
     ordered = [records[s.key] for s in specs]
     for rec in ordered:
@@ -312,17 +331,17 @@ def compare(scene: str, elements=(64, 256, 1024, 4096, 16384), scalings=SCALINGS
         writer.writeheader()
         writer.writerows(rows)
     echo("")
-    echo(f"{'elements':>9} {'variant':>20} {'seed':>4} {'status':>8} {'frags':>6} {'largest':>8} {'G-S m':>6} "
-         f"{'crack m^2':>9} {'t_first':>8} {'G_f J':>8} {'crush J':>8}")
+    echo(f"{'elements':>9} {'pieces':>6} {'variant':>20} {'seed':>4} {'status':>8} {'frags':>6} {'largest':>8} "
+         f"{'G-S m':>6} {'crack m^2':>9} {'t_first':>8} {'G_f J':>8} {'crush J':>8} {'wall s':>7}")
 
     def fmt(v, spec):
         return format(v, spec) if isinstance(v, (int, float)) else "-"
 
     for r in rows:
-        echo(f"{r['elements_requested']:>9} {LABEL[r['variant']]:>20} {r['seed']:>4} {r['status']:>8} "
-             f"{fmt(r['fragments'], 'd'):>6} {fmt(r['largest_fragment_fraction'], '.3f'):>8} {fmt(r['gs_m'], '.2f'):>6} "
-             f"{fmt(r['crack_area'], '.3f'):>9} {fmt(r['first_fracture_time'], '.4f'):>8} "
-             f"{fmt(r['fracture_energy'], '.1f'):>8} {fmt(r['crushing_energy'], '.1f'):>8}")
+        echo(f"{r['elements_requested']:>9} {fmt(r['drawn_pieces'], 'd'):>6} {LABEL[r['variant']]:>20} {r['seed']:>4} "
+             f"{r['status']:>8} {fmt(r['fragments'], 'd'):>6} {fmt(r['largest_fragment_fraction'], '.3f'):>8} "
+             f"{fmt(r['gs_m'], '.2f'):>6} {fmt(r['crack_area'], '.3f'):>9} {fmt(r['first_fracture_time'], '.4f'):>8} "
+             f"{fmt(r['fracture_energy'], '.1f'):>8} {fmt(r['crushing_energy'], '.1f'):>8} {r['wall_s']:>7.0f}")
     for v in verdicts:
         res = ", ".join(map(str, v["resolutions"])) or "none"
         echo(f"verdict, {LABEL[v['variant']]}: over {res} elements the fragment count varies "

@@ -63,6 +63,7 @@ def summary(sim: Simulation, *, status: str, wall_seconds: float, timeline: list
         "crack_area": m["crack_area"], "first_fracture_time": m["first_fracture_time"],
         "debris_particles": m["debris_particles"], "debris_mass": m["debris_mass"], "dust_mass": m["dust_mass"],
         "debris_dropped": m["debris_dropped"], "converted_tets": m["converted_tets"],
+        "pieces": m["pieces"], "pieces_drawn": m["pieces_drawn"],
         "total_mass": m["total_mass"], "mass_error": m["mass_error"], "energy": m["energy"],
         "linear_momentum": m["linear_momentum"], "angular_momentum": m["angular_momentum"],
         "impactor_momentum": m["impactor_momentum"],

@@ -10,6 +10,7 @@ import numpy as np
 from .debris import Debris
 from .fracture import Fracture
 from .materials import Material
+from .pieces import Pieces
 from .mesh.generate import check_element_count
 from .mesh.tetmesh import TetMesh
 from .shapes import Box, Cylinder, MeshFile, Sphere, TetFile, _vec3
@@ -50,6 +51,7 @@ class Body:
     fracture: Fracture | None = field(default_factory=Fracture)        # None: unbreakable
     debris: Debris | None = field(default_factory=Debris)              # None: no debris particles
     support_motion: Callable[[float], tuple] | None = None   # t [s] -> (dx, dy, dz) [m] of the pinned vertices
+    pieces: Pieces | None = None      # pre-split render pieces drawn in place of the tets' surface
 
     def __post_init__(self):
         if not isinstance(self.shape, SHAPES):
@@ -64,6 +66,8 @@ class Body:
             raise BadInput(f"fracture must be a sandbox.Fracture or None, got {self.fracture!r}")
         if self.debris is not None and not isinstance(self.debris, Debris):
             raise BadInput(f"debris must be a sandbox.Debris or None, got {self.debris!r}")
+        if self.pieces is not None and not isinstance(self.pieces, Pieces):
+            raise BadInput(f"pieces must be a sandbox.Pieces or None, got {self.pieces!r}")
         if self.pinned is not None and not callable(self.pinned):
             raise BadInput(f"pinned must be a function of rest positions (N, 3) -> bool (N,), got {self.pinned!r}")
         if not callable(self.velocity):
@@ -108,6 +112,18 @@ class Body:
             raise BadInput(f"velocity of body {self.name!r}: the field must return finite velocities of shape "
                            f"{rest.shape}, got shape {v.shape}")
         return v
+
+
+def with_pieces(scene: "Scene", count: int, seed: int = 0) -> "Scene":
+    """A copy of `scene` whose breakable bodies draw `count` render pieces (keeping a body's own Pieces
+    settings but its count), or none with count 0."""
+    from dataclasses import replace
+
+    if count == 0:
+        return replace(scene, bodies=[replace(b, pieces=None) for b in scene.bodies])
+    return replace(scene, bodies=[
+        replace(b, pieces=replace(b.pieces, count=count) if b.pieces is not None else Pieces(count=count, seed=seed))
+        if b.fracture is not None else b for b in scene.bodies])
 
 
 @dataclass(frozen=True, kw_only=True)
@@ -259,13 +275,14 @@ class Scene:
     def add_body(self, shape, *, material: Material, elements: int | None, pinned=None,
                  velocity=(0.0, 0.0, 0.0), angular_velocity=(0.0, 0.0, 0.0), name: str | None = None,
                  fracture: Fracture | None = Fracture(), debris: Debris | None = Debris(),
-                 support_motion=None) -> Body:
+                 support_motion=None, pieces: Pieces | None = None) -> Body:
         """Add a deformable body; returns its (frozen) description. `fracture=None`: unbreakable;
         `debris=None`: no element turns into particles; `support_motion=lambda t: (dx, dy, dz)` moves the
-        pinned vertices by that displacement [m] from rest (a shaking ground, a press plate)."""
+        pinned vertices by that displacement [m] from rest (a shaking ground, a press plate);
+        `pieces=sb.Pieces(count=...)` draws the body as that many pre-split pieces carried by its tets."""
         body = Body(shape=shape, material=material, elements=elements, pinned=pinned, velocity=velocity,
                     angular_velocity=angular_velocity, name=name or f"body{len(self.bodies)}",
-                    fracture=fracture, debris=debris, support_motion=support_motion)
+                    fracture=fracture, debris=debris, support_motion=support_motion, pieces=pieces)
         self.bodies.append(body)
         return body
 

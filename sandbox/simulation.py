@@ -238,7 +238,39 @@ class Simulation:
             "particle_mass": ps.host_mass.copy(),
             "particle_color": ps.host_color.copy(),
             **self._impactor_snapshot(),
+            **self._piece_snapshot(),
         }
+
+    def pieces(self, body=0):
+        """The render pieces of `body` (its index or name): a PieceSet with each piece's rest mesh
+        (`.mesh(i)`), volume, centroid and the tet it is bound to; None if the body has no pieces."""
+        names = [b.name for b in self.model.bodies]
+        if isinstance(body, str):
+            if body not in names:
+                raise BadInput(f"body must be one of {', '.join(map(repr, names))}, got {body!r}")
+            body = names.index(body)
+        if isinstance(body, bool) or not isinstance(body, (int, np.integer)) or not 0 <= body < len(names):
+            raise BadInput(f"body must be a name or an index in [0, {len(names) - 1}], got {body!r}")
+        return self.model.body_pieces[body]
+
+    def _piece_snapshot(self) -> dict:
+        """piece_pos (P, 3) [m], piece_quat (P, 4) (w, x, y, z) and piece_body (P,) of every body's pieces
+        in body order; piece_tet (P,): the row of `tets` each is bound to, -1 (and piece_alive False) once
+        that tet has turned into debris."""
+        from .pieces import pose, quaternion
+
+        sets = [p for p in self.model.body_pieces if p is not None]
+        if not sets:
+            return {"piece_pos": np.zeros((0, 3)), "piece_quat": np.zeros((0, 4)), "piece_body": np.zeros(0, np.int32),
+                    "piece_alive": np.zeros(0, bool), "piece_tet": np.zeros(0, np.int64)}
+        x, topo = self.state.positions(self.topology.vertex_count), self.topology
+        row = np.where(topo.alive, np.cumsum(topo.alive) - 1, -1)
+        poses = [pose(p, x, topo.tets, self.model.tet_Dm_inv) for p in sets]
+        tet = np.concatenate([row[p.tet] for p in sets])
+        return {"piece_pos": np.concatenate([c for c, _ in poses]),
+                "piece_quat": np.concatenate([quaternion(R) for _, R in poses]),
+                "piece_body": np.concatenate([np.full(p.count, p.body, np.int32) for p in sets]),
+                "piece_alive": tet >= 0, "piece_tet": tet}
 
     def _energy(self, x, v, m, px, pv, pm, elastic, impactor_kinetic, impactor_gravity) -> dict:
         """The energy ledger [J]: what the bodies, particles and impactors hold now, what fracture,
@@ -314,6 +346,9 @@ class Simulation:
             "dust_mass": fr.dust_mass,
             "debris_dropped": ps.dropped,
             "converted_tets": fr.converted,
+            # Render pieces (sandbox/pieces.py): how many there are, and how many are still drawn.
+            "pieces": int(sum(p.count for p in self.model.body_pieces if p is not None)),
+            "pieces_drawn": int(sum(topo.alive[p.tet].sum() for p in self.model.body_pieces if p is not None)),
             "energy": self._energy(x, v, m, px, pv, pm, energy, ik, ig),
             # Bodies, particles and dust (dust leaves the simulation with its momentum at conversion).
             "linear_momentum": ((m[:, None] * v).sum(axis=0) + (pm[:, None] * pv).sum(axis=0)

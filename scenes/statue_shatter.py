@@ -1,4 +1,4 @@
-"""A terracotta vase loaded from an OBJ surface (shipped in scenes/assets) dropped from 1 m shatters on the floor."""
+"""A terracotta vase loaded from an OBJ surface (shipped in scenes/assets), drawn as 1500 pre-split pieces, dropped from 1 m shatters on the floor."""
 from pathlib import Path
 
 import numpy as np
@@ -44,7 +44,9 @@ def build(params: sb.SceneParams) -> sb.Scene:
     scene.add_body(sb.shapes.MeshFile(ASSET, center=(0.0, 0.0, 0.42)), material=TERRACOTTA,
                    elements=params.elements, velocity=(0.0, 0.0, -4.4), angular_velocity=(0.0, 4.0, 0.0),
                    name="vase", fracture=sb.Fracture(strength_spread=0.3, direction_jitter=15.0),
-                   debris=sb.Debris(m=1.0, min_fragment_tets=2))
+                   debris=sb.Debris(m=1.0, min_fragment_tets=2),
+                   # Drawn as 1500 Voronoi pieces of the OBJ surface, carried by the tets (SEED.md section 5).
+                   pieces=sb.Pieces(count=1500, seed=params.seed))
     scene.add_camera(eye=(1.6, -1.9, 1.0), target=(0.0, 0.0, 0.25), fov=40)
     return scene
 

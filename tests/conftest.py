@@ -4,6 +4,20 @@ import pytest
 import sandbox as sb
 
 
+@pytest.fixture(scope="session", autouse=True)
+def _piece_cache(tmp_path_factory):
+    """Render pieces are cached under a temporary folder, never in the user's home."""
+    import os
+
+    old = os.environ.get("SANDBOX_CACHE")
+    os.environ["SANDBOX_CACHE"] = str(tmp_path_factory.mktemp("cache"))
+    yield
+    if old is None:
+        os.environ.pop("SANDBOX_CACHE", None)
+    else:
+        os.environ["SANDBOX_CACHE"] = old
+
+
 @pytest.fixture(scope="session")
 def cpu():
     """The CPU Taichi runtime in double precision, shared by the whole test session."""

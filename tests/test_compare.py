@@ -3,8 +3,10 @@ import csv
 import json
 
 import cv2
+import pytest
 
 from sandbox.compare import compare
+from sandbox.errors import BadInput
 
 
 def test_a_small_compare_writes_every_output_and_reports_a_failed_run(tmp_path):
@@ -56,3 +58,19 @@ def test_compare_cli_rejects_bad_input_with_exit_2(capsys):
     assert "scaling must be among none, crack_band" in capsys.readouterr().err
     assert main(["compare", "heavy_drop", "--fracture", "plastic", "--seconds", "0.1"]) == 2
     assert "fracture must be among cohesive, brittle" in capsys.readouterr().err
+
+
+def test_pieces_are_an_axis_that_changes_the_picture_not_the_physics(tmp_path):
+    """`compare --pieces 0,300`: one run per count, keyed and labelled by it; pieces are drawn only, so
+    both runs report the same fragments, crack area and energies (bitwise), and the JSON says how many
+    pieces each drew."""
+    report = compare("heavy_drop", elements=(64,), fractures=("cohesive",), scalings=("none",), seconds=0.1,
+                     size=(96, 54), fps=20, out=tmp_path, jobs=2, echo=lambda s: None, pieces=(0, 300))
+    runs = {r["pieces"]: r for r in report["runs"]}
+    assert set(runs) == {0, 300} and all(r["status"] == "ok" for r in runs.values())
+    assert runs[0]["run"].endswith("_p0") and runs[300]["run"].endswith("_p300")
+    assert runs[0]["drawn_pieces"] == 0 and 250 <= runs[300]["drawn_pieces"] <= 300
+    for key in ("fragments", "crack_area", "broken_faces", "fracture_energy", "debris_particles"):
+        assert runs[0][key] == runs[300][key], key
+    with pytest.raises(BadInput, match="pieces must be integers in"):
+        compare("heavy_drop", elements=(64,), pieces=(-1,), out=tmp_path / "x", echo=lambda s: None)

@@ -77,6 +77,7 @@ class Model:
     body_contact: bool          # contact between bodies and fragments
     particle_budget: int        # most debris particles alive at once
     camera: object              # the scene's Camera or None (for the renderer)
+    body_pieces: tuple = ()     # per body: its PieceSet (render pieces, sandbox/pieces.py), or None
 
     @property
     def tet_mass(self) -> np.ndarray:
@@ -97,10 +98,14 @@ class Model:
 
     @classmethod
     def build(cls, scene) -> "Model":
-        positions, tets, bodies, pinned, vel = [], [], [], [], []
+        from ..pieces import make_pieces
+
+        positions, tets, bodies, pinned, vel, pieces = [], [], [], [], [], []
         v0 = e0 = 0
         for index, body in enumerate(scene.bodies):
             mesh = tetrahedralize(body.shape, body.elements)
+            pieces.append(None if body.pieces is None else make_pieces(
+                body.shape, mesh, body.pieces, body=index, name=body.name or f"body{index}", tet_offset=e0))
             mask = body.pinned_mask(mesh.vertices)
             velocity = body.initial_velocity(mesh)
             velocity[mask] = 0.0
@@ -170,7 +175,7 @@ class Model:
             name=scene.name, seed=int(scene.seed), gravity=np.array(scene.gravity, dtype=np.float64),
             ground=scene.ground, impactors=tuple(scene.impactors), air_drag=bool(scene.air_drag),
             gravity_mode=scene.gravity_mode, body_contact=bool(scene.body_contact),
-            particle_budget=int(scene.particle_budget), camera=scene.camera,
+            particle_budget=int(scene.particle_budget), camera=scene.camera, body_pieces=tuple(pieces),
         )
 
     def stable_dt(self, cfl: float) -> float:

@@ -41,20 +41,27 @@ class Surface:
 
     def corner_normals(self, corners: np.ndarray) -> np.ndarray:
         """(F, 3, 3) unit normals: smooth within the crease angle, flat on crack faces."""
-        fn = np.cross(corners[:, 1] - corners[:, 0], corners[:, 2] - corners[:, 0])  # area-weighted
-        unit = fn / np.maximum(np.linalg.norm(fn, axis=1, keepdims=True), 1e-30)
-        corner, other = self._pairs
-        face = corner // 3
-        keep = np.einsum("ij,ij->i", unit[face], unit[other]) > math.cos(math.radians(CREASE_DEGREES))
-        keep &= ~self.crack[other]
-        acc = np.zeros((3 * len(fn), 3))
-        for k in range(3):
-            acc[:, k] = np.bincount(corner[keep], weights=fn[other[keep], k], minlength=3 * len(fn))
-        acc = acc.reshape(-1, 3, 3)
-        acc[self.crack] = unit[self.crack][:, None, :]
-        norm = np.linalg.norm(acc, axis=2, keepdims=True)
-        flat = np.broadcast_to(unit[:, None, :], acc.shape)
-        return np.where(norm > 1e-30, acc / np.maximum(norm, 1e-30), flat)
+        return smooth_normals(corners, self._pairs, self.crack)
+
+
+def smooth_normals(corners: np.ndarray, pairs, flat: np.ndarray) -> np.ndarray:
+    """(F, 3, 3) unit corner normals of triangles `corners`: each corner averages the area-weighted
+    normals of the faces around its vertex (`pairs`, from `_corner_face_pairs`) within CREASE_DEGREES
+    of its own face; the faces marked `flat` keep their own normal and do not smooth their neighbours."""
+    fn = np.cross(corners[:, 1] - corners[:, 0], corners[:, 2] - corners[:, 0])  # area-weighted
+    unit = fn / np.maximum(np.linalg.norm(fn, axis=1, keepdims=True), 1e-30)
+    corner, other = pairs
+    face = corner // 3
+    keep = np.einsum("ij,ij->i", unit[face], unit[other]) > math.cos(math.radians(CREASE_DEGREES))
+    keep &= ~flat[other]
+    acc = np.zeros((3 * len(fn), 3))
+    for k in range(3):
+        acc[:, k] = np.bincount(corner[keep], weights=fn[other[keep], k], minlength=3 * len(fn))
+    acc = acc.reshape(-1, 3, 3)
+    acc[flat] = unit[flat][:, None, :]
+    norm = np.linalg.norm(acc, axis=2, keepdims=True)
+    flat_normal = np.broadcast_to(unit[:, None, :], acc.shape)
+    return np.where(norm > 1e-30, acc / np.maximum(norm, 1e-30), flat_normal)
 
 
 def _corner_face_pairs(faces: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
