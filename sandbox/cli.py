@@ -42,6 +42,25 @@ def _name_list(text: str) -> list[str]:
     return values
 
 
+def _param(text: str) -> tuple[str, str]:
+    """An argparse type: NAME=VALUE (a scene parameter; compare splits VALUE at commas)."""
+    name, eq, value = text.partition("=")
+    name = name.strip()
+    if not eq or not name.isidentifier() or not value.strip():
+        raise argparse.ArgumentTypeError(f"--param must be NAME=VALUE like speed=40, got {text!r}")
+    return name, value.strip()
+
+
+def _params(pairs) -> dict:
+    """--param pairs as a dict; a name given twice is bad input."""
+    out = {}
+    for name, value in pairs or ():
+        if name in out:
+            raise BadInput(f"--param {name} given twice")
+        out[name] = value
+    return out
+
+
 def _size(text: str) -> tuple[int, int]:
     try:
         w, h = (int(v) for v in text.lower().split("x"))
@@ -94,10 +113,13 @@ def build_parser() -> argparse.ArgumentParser:
     render.add_argument("--no-hud", action="store_true", help="hide the text overlay")
     render.add_argument("--check", action="store_true", help="run the scene's check(result); exit 1 if it fails")
     render.add_argument("--arch", choices=("cpu", "cuda", "vulkan", "auto"), default="cpu")
+    render.add_argument("--param", type=_param, action="append", metavar="NAME=VALUE",
+                        help="set a scene parameter (repeatable; `sandbox scenes --params` lists them)")
     render.add_argument("--pieces", type=_nonnegative_int, metavar="N",
                         help="draw each breakable body as N pre-split pieces (0: none; default: as the scene says)")
 
-    sub.add_parser("scenes", help="list the scenes with their descriptions")
+    scenes = sub.add_parser("scenes", help="list the scenes with their descriptions")
+    scenes.add_argument("--params", action="store_true", help="also list each scene's parameters and defaults")
 
     bench = sub.add_parser("bench", help="measure the explicit step (million element-steps per second)")
     bench.add_argument("--elements", type=_int_list, default=None, help="comma-separated (default 1024,4096,16384,65536)")
@@ -123,6 +145,8 @@ def build_parser() -> argparse.ArgumentParser:
     compare.add_argument("--fps", type=_positive(int), default=30)
     compare.add_argument("--out", help="output folder (default recordings/<scene>_compare/)")
     compare.add_argument("--jobs", type=_positive(int), help="worker processes (default: the number of cores)")
+    compare.add_argument("--param", type=_param, action="append", metavar="NAME=V1,V2",
+                         help="sweep a scene parameter over comma-separated values (repeatable: a cartesian product)")
     compare.add_argument("--pieces", type=_piece_list, default=None,
                          help="comma-separated render-piece counts per breakable body, an axis (0: none; default: "
                               "as the scene says)")
@@ -134,6 +158,7 @@ def build_parser() -> argparse.ArgumentParser:
     play.add_argument("--frames", type=_positive(int), help="quit after N frames (for automation)")
     play.add_argument("--fps", type=_positive(int), default=24, help="frame rate aimed at (default 24)")
     play.add_argument("--seed", type=_nonnegative_int, default=0)
+    play.add_argument("--param", type=_param, action="append", metavar="NAME=VALUE", help="set a scene parameter")
     play.add_argument("--arch", choices=("cpu", "cuda", "vulkan", "auto"), default="cpu")
     return parser
 
@@ -143,7 +168,7 @@ def main(argv=None) -> int:
     try:
         args = parser.parse_args(argv)
         if args.command == "scenes":
-            return _scenes()
+            return _scenes(args.params)
         if args.command == "bench":
             from . import bench
 
@@ -158,7 +183,8 @@ def main(argv=None) -> int:
 
             compare(args.scene, elements=args.elements, scalings=args.scaling, fractures=args.fracture,
                     seeds=args.seeds, seconds=args.seconds, size=args.size, fps=args.fps, out=args.out, jobs=args.jobs,
-                    pieces=args.pieces or (None,))
+                    pieces=args.pieces or (None,),
+                    params={k: [v.strip() for v in value.split(",") if v.strip()] for k, value in _params(args.param).items()})
             return 0
         if args.command == "play":
             return _play(args)
@@ -180,7 +206,7 @@ def _render(args) -> int:
     module = load_scene(args.scene)
     elements = args.elements or getattr(module, "DEFAULT_ELEMENTS", 4096)
     try:
-        params = SceneParams(elements=elements, seed=args.seed)
+        params = SceneParams(elements=elements, seed=args.seed, values=_params(args.param))
     except BadInput as exc:
         raise BadInput(f"scene {args.scene}: {exc}") from None
     scene = build_scene(module, params)
@@ -226,7 +252,7 @@ def _play(args) -> int:
     from .interactive import Player, speed_text
 
     player = Player(args.scene, elements=args.elements, size=args.size, arch=args.arch, seed=args.seed,
-                    frames=args.frames, fps=args.fps)
+                    frames=args.frames, fps=args.fps, params=_params(args.param))
     s = player.run()          # opens the window first; a scene whose build fails raises before a frame
     print(f"played {s['frames']} frames in {s['wall_s']:.1f} s ({s['fps']:.1f} fps) at {s['elements']} tets; "
           f"simulated {s['simulated_s']:.3f} s ({speed_text(s['sim_wall_ratio'])}), {s['shots']} shots")
@@ -235,15 +261,20 @@ def _play(args) -> int:
     return 0
 
 
-def _scenes() -> int:
-    from .scenes import describe, load_scene, scene_names
+def _scenes(params: bool = False) -> int:
+    from .scenes import describe, load_scene, scene_names, scene_parameters
 
     names = scene_names()
     width = max((len(n) for n in names), default=0)
     for name in names:
         try:
-            text = describe(load_scene(name))
+            module = load_scene(name)
+            text = describe(module)
+            rows = scene_parameters(module) if params else []
         except BadInput as exc:
-            text = f"(broken: {exc})"
+            text, rows = f"(broken: {exc})", []
         print(f"{name:<{width}}  {text}")
+        for row in rows:
+            setting = f"--param {row['name']}={row['default']}"
+            print(f"{'':<{width}}    {setting:<30} {row['description']}")
     return 0

@@ -50,15 +50,27 @@ class RunSpec:
     fps: int
     out: str
     pieces: int | None = None      # render pieces per breakable body; None: as the scene says
+    params: tuple = ()             # (name, value text) scene parameters (--param)
 
     @property
     def key(self) -> str:
         tail = "" if self.pieces is None else f"_p{self.pieces}"
+        tail += "".join(f"_{k}{_slug(v)}" for k, v in self.params)
         return f"{self.elements}_{self.fracture}_{self.scaling}_s{self.seed}{tail}"
+
+    @property
+    def setting(self) -> str:
+        """The scene parameters as NAME=VALUE text ('' for none)."""
+        return " ".join(f"{k}={v}" for k, v in self.params)
 
     @property
     def variant(self) -> str:
         return f"{self.fracture}/{self.scaling}"
+
+
+def _slug(text: str) -> str:
+    """A parameter value as part of a file name."""
+    return "".join(c if c.isalnum() or c in ".-" else "_" for c in text)[:40]
 
 
 def with_scaling(scene, scaling: str, fracture: str = "brittle"):
@@ -77,15 +89,15 @@ def run_one(spec: RunSpec) -> dict:
     """One run, in a worker process: the summary metrics, or the error that stopped it."""
     start = time.perf_counter()
     record = {"key": spec.key, "elements_requested": spec.elements, "fracture": spec.fracture,
-              "scaling": spec.scaling, "variant": spec.variant, "seed": spec.seed, "pieces": spec.pieces}
+              "scaling": spec.scaling, "variant": spec.variant, "seed": spec.seed, "pieces": spec.pieces,
+              "params": dict(spec.params), "setting": spec.setting}
     try:
         from .run import run
         from .scene import SceneParams, with_pieces
         from .scenes import build_scene, load_scene
 
-        scene = with_scaling(build_scene(load_scene(spec.scene), SceneParams(elements=spec.elements,
-                                                                             seed=spec.seed)), spec.scaling,
-                             spec.fracture)
+        params = SceneParams(elements=spec.elements, seed=spec.seed, values=dict(spec.params))
+        scene = with_scaling(build_scene(load_scene(spec.scene), params), spec.scaling, spec.fracture)
         if spec.pieces is not None:
             scene = with_pieces(scene, spec.pieces)
         out = Path(spec.out)
@@ -108,6 +120,8 @@ def _row(record: dict) -> dict:
         "run": record["key"], "elements_requested": record["elements_requested"], "elements": m.get("elements"),
         "fracture": record["fracture"], "scaling": record["scaling"], "variant": record["variant"],
         "seed": record["seed"], "pieces": record.get("pieces"), "drawn_pieces": m.get("pieces"),
+        "setting": record.get("setting", ""),
+        **{f"param_{k}": v for k, v in (record.get("params") or {}).items()},
         "status": record["status"],
         "fragments": m.get("fragments"), "largest_fragment_fraction": m.get("largest_fragment_fraction"),
         "gs_m": gs.get("m"), "crack_area": m.get("crack_area"), "broken_faces": m.get("broken_faces"),
@@ -118,13 +132,13 @@ def _row(record: dict) -> dict:
     }
 
 
-def verdict(rows: list[dict], variant: str) -> dict:
+def verdict(rows: list[dict], variant: str, setting: str = "") -> dict:
     """How much fragments, fitted m, crack area and fracture energy vary across the (up to) three finest
-    resolutions: max / min of the seed means."""
-    ok = [r for r in rows if r["variant"] == variant and r["status"] == "ok"]
+    resolutions: max / min of the seed means (of one variant at one setting of the scene parameters)."""
+    ok = [r for r in rows if r["variant"] == variant and r["status"] == "ok" and r.get("setting", "") == setting]
     counts = sorted({r["elements_requested"] for r in ok})[-3:]
     fracture, scaling = variant.split("/")
-    out = {"variant": variant, "fracture": fracture, "scaling": scaling, "resolutions": counts}
+    out = {"variant": variant, "fracture": fracture, "scaling": scaling, "setting": setting, "resolutions": counts}
     for key in ("fragments", "gs_m", "crack_area", "fracture_energy"):
         means = [np.mean([r[key] for r in ok if r["elements_requested"] == n and r[key] is not None] or [np.nan])
                  for n in counts]
@@ -158,6 +172,8 @@ def tile_videos(records: list[dict], out_path: Path, size: tuple[int, int], fps:
                 label = f"{record['elements_requested']} tets / {LABEL.get(record['variant'], record['variant'])}"
                 if record.get("pieces"):
                     label = f"{record['elements_requested']} tets + {record['pieces']} pieces"
+                if record.get("setting"):
+                    label += f" / {record['setting']}"
                 if record.get("wall_s"):
                     label += f" / {record['wall_s']:.0f} s"
                 if record["status"] == "failed":
@@ -250,12 +266,34 @@ def plot(records: list[dict], rows: list[dict], out: Path, law_m: float = 0.8) -
     return paths
 
 
+def _settings(module, params: dict) -> list[tuple]:
+    """Every combination of the swept scene parameters as ((name, value text), ...), each value checked
+    by building the scene with it (an unknown name or a bad value is a BadInput before any run)."""
+    import itertools
+
+    from .scene import SceneParams
+    from .scenes import build_scene
+
+    params, names = dict(params), list(params)
+    for name in names:
+        values = params[name]
+        if isinstance(values, (str, int, float)):
+            values = [values]
+        params[name] = [str(v) for v in values]
+        if not params[name]:
+            raise BadInput(f"--param {name}: give at least one value")
+        for value in params[name]:
+            build_scene(module, SceneParams(elements=64, values={name: value}))
+    return [tuple(zip(names, combo)) for combo in itertools.product(*(params[n] for n in names))]
+
+
 def compare(scene: str, elements=(64, 256, 1024, 4096, 16384), scalings=SCALINGS, seeds=(0,), seconds=None,
             size=(320, 180), fps: int = 30, out=None, jobs: int | None = None, echo=print,
-            fractures=FRACTURES, pieces=(None,)) -> dict:
+            fractures=FRACTURES, pieces=(None,), params: dict | None = None) -> dict:
     """Run every (elements x variant x seed x pieces) combination and write the comparison into `out`; the
     variants are the fracture models, the brittle one at every scaling (`variants`); `pieces` are render
-    piece counts per breakable body (None: as the scene says, 0: none)."""
+    piece counts per breakable body (None: as the scene says, 0: none); `params` maps scene parameter
+    names to the values to sweep (text or typed), every combination run (a cartesian product)."""
     from .scenes import load_scene
 
     from .scene import SceneParams
@@ -283,9 +321,11 @@ def compare(scene: str, elements=(64, 256, 1024, 4096, 16384), scalings=SCALINGS
     out = check_output(Path(out) if out is not None else Path("recordings") / f"{name}_compare", "--out",
                        folder=True)
     jobs = jobs or os.cpu_count() or 1
-    specs = [RunSpec(scene, int(n), f, s, int(seed), seconds, tuple(size), fps, str(out), p)
-             for n in elements for f, s in pairs for seed in seeds for p in pieces]
+    settings = _settings(module, params or {})
+    specs = [RunSpec(scene, int(n), f, s, int(seed), seconds, tuple(size), fps, str(out), p, setting)
+             for n in elements for f, s in pairs for seed in seeds for p in pieces for setting in settings]
     axis = "" if pieces == (None,) else f" x pieces {', '.join(map(str, pieces))}"
+    axis += "".join(f" x {k} {', '.join(map(str, v))}" for k, v in (params or {}).items())
     echo(f"compare {name}: {len(specs)} runs ({', '.join(map(str, elements))} elements x "
          f"{', '.join(LABEL[f'{f}/{s}'] for f, s in pairs)} "
          f"x seeds {', '.join(map(str, seeds))}{axis}) on {jobs} worker(s) -> {out}")
@@ -302,11 +342,12 @@ def compare(scene: str, elements=(64, 256, 1024, 4096, 16384), scalings=SCALINGS
             except Exception as exc:   # the worker itself died
                 record = {"key": spec.key, "elements_requested": spec.elements, "fracture": spec.fracture,
                           "scaling": spec.scaling, "variant": spec.variant, "seed": spec.seed,
-                          "pieces": spec.pieces, "status": "failed",
+                          "pieces": spec.pieces, "params": dict(spec.params), "setting": spec.setting,
+                          "status": "failed",
                           "error": f"worker died: {exc}", "wall_s": 0.0}
             records[spec.key] = record
             status = record["status"] if record["status"] != "failed" else f"FAILED ({record['error']})"
-            with_p = "" if spec.pieces is None else f", {spec.pieces} pieces"
+            with_p = ("" if spec.pieces is None else f", {spec.pieces} pieces") + (f", {spec.setting}" if spec.params else "")
             echo(f"  [{len(records)}/{len(specs)}] {spec.elements} tets{with_p}, {LABEL[spec.variant]}, seed {spec.seed}: "
                  f"{status} in {record['wall_s']:.0f} s")
     ordered = [records[s.key] for s in specs]
@@ -319,7 +360,8 @@ def compare(scene: str, elements=(64, 256, 1024, 4096, 16384), scalings=SCALINGS
     tiled = out / "compare.mp4"
     tiled_frames = tile_videos(ordered, tiled, tuple(size), fps, frames) if frames else 0
     plots = plot(ordered, rows, out, law_m)
-    verdicts = [verdict(rows, f"{f}/{s}") for f, s in pairs]
+    verdicts = [verdict(rows, f"{f}/{s}", " ".join(f"{k}={v}" for k, v in setting))
+                for f, s in pairs for setting in settings]
     report = {"scene": name, "seconds": seconds, "fps": fps, "size": list(size), "jobs": jobs,
               "wall_s": time.perf_counter() - start, "tiled_video": str(tiled) if tiled_frames else None,
               "tiled_frames": tiled_frames, "plots": [str(p) for p in plots], "verdicts": verdicts,
@@ -344,7 +386,8 @@ def compare(scene: str, elements=(64, 256, 1024, 4096, 16384), scalings=SCALINGS
              f"{fmt(r['fracture_energy'], '.1f'):>8} {fmt(r['crushing_energy'], '.1f'):>8} {r['wall_s']:>7.0f}")
     for v in verdicts:
         res = ", ".join(map(str, v["resolutions"])) or "none"
-        echo(f"verdict, {LABEL[v['variant']]}: over {res} elements the fragment count varies "
+        at = f" at {v['setting']}" if v["setting"] else ""
+        echo(f"verdict, {LABEL[v['variant']]}{at}: over {res} elements the fragment count varies "
              f"{fmt(v['fragments_ratio'], '.2f')}x (max/min), the crack area {fmt(v['crack_area_ratio'], '.2f')}x, "
              f"the fracture energy {fmt(v['fracture_energy_ratio'], '.2f')}x and the fitted m "
              f"{fmt(v['gs_m_ratio'], '.2f')}x")

@@ -56,7 +56,7 @@ class Player:
 
     def __init__(self, scene="wall_impact", *, elements: int | None = None, size=(800, 450), arch: str = "cpu",
                  seed: int = 0, window=None, frames: int | None = None, out_dir="recordings",
-                 fps: int = TARGET_FPS, echo=print, pace: bool = True):
+                 fps: int = TARGET_FPS, echo=print, pace: bool = True, params: dict | None = None):
         from .scenes import load_scene
 
         if frames is not None and (not isinstance(frames, int) or frames < 1):
@@ -66,6 +66,7 @@ class Player:
         self.module = load_scene(scene)
         self.elements = elements or min(getattr(self.module, "DEFAULT_ELEMENTS", PLAY_ELEMENTS), PLAY_ELEMENTS)
         self.size, self.arch, self.seed, self.fps = tuple(size), arch, seed, fps
+        self.params = dict(params or {})          # scene parameters (--param), the same at every rebuild
         self.frames_limit, self.out_dir, self.echo, self.pace = frames, Path(out_dir), echo, pace
         self.window = window
         self.controls = None
@@ -88,7 +89,7 @@ class Player:
         from .scenes import build_scene
         from .simulation import Simulation
 
-        scene = build_scene(self.module, SceneParams(elements=elements, seed=self.seed))
+        scene = build_scene(self.module, SceneParams(elements=elements, seed=self.seed, values=self.params))
         sim = Simulation(scene, arch=self.arch, spare_impactors=SHOTS)
         self.sim, self.scene = sim, scene
         self.elements = elements

@@ -69,8 +69,55 @@ def summary(sim: Simulation, *, status: str, wall_seconds: float, timeline: list
         "impactor_momentum": m["impactor_momentum"],
         "fragment_masses": m["fragment_masses"], "min_tet_quality": m["min_tet_quality"],
         **size_distribution(sim),
+        "params": {k: _param_value(v) for k, v in getattr(sim.scene, "params", {}).items()},
+        "provenance": provenance(sim),
         "timeline": timeline,
     }
+
+
+def _param_value(value):
+    """A scene parameter as JSON: numbers and text as they are, a material by its name, vectors as lists."""
+    from .materials import Material
+
+    if isinstance(value, Material):
+        return value.name
+    return list(value) if isinstance(value, tuple) else value
+
+
+def provenance(sim: Simulation) -> dict:
+    """Where a result came from: sandbox's version and git commit (in a checkout; `dirty` if it has
+    uncommitted changes), Taichi's version, the arch and precision actually used, the command line and
+    the scene file with its SHA-256."""
+    import hashlib
+    import subprocess
+
+    from . import __version__
+
+    out = {"sandbox": __version__, "git_commit": None, "git_dirty": None, "taichi": None,
+           "arch": sim.runtime.actual, "precision": sim.runtime.precision, "command": list(sys.argv),
+           "scene_file": getattr(sim.scene, "source", None) or None, "scene_sha256": None}
+    try:
+        import taichi
+
+        out["taichi"] = ".".join(map(str, taichi.__version__))
+    except Exception:   # the version is for the record only
+        pass
+    root = Path(__file__).resolve().parent.parent
+    if (root / ".git").exists():
+        try:
+            git = ["git", "-C", str(root)]
+            out["git_commit"] = subprocess.run(git + ["rev-parse", "HEAD"], capture_output=True, text=True,
+                                               timeout=5, check=True).stdout.strip() or None
+            out["git_dirty"] = bool(subprocess.run(git + ["status", "--porcelain", "--untracked-files=no"],
+                                                   capture_output=True, text=True, timeout=5).stdout.strip())
+        except (OSError, subprocess.SubprocessError):
+            pass
+    if out["scene_file"]:
+        try:
+            out["scene_sha256"] = hashlib.sha256(Path(out["scene_file"]).read_bytes()).hexdigest()
+        except OSError:
+            pass
+    return out
 
 
 def size_distribution(sim: Simulation) -> dict:

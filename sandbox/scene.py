@@ -22,15 +22,90 @@ LADDER = (64, 256, 1024, 4096, 16384)
 
 @dataclass(frozen=True, kw_only=True)
 class SceneParams:
-    """What a scene script's `build` is called with: the element count asked for and the seed."""
+    """What a scene script's `build` is called with: the element count asked for, the seed, and free
+    parameters set from outside (`values`, from `--param NAME=VALUE`), read with `params.get(name,
+    default)`. A value given as text is converted to the type of the default (number, integer, bool,
+    a material preset's name, comma-separated numbers for a vector). `used` records every parameter the
+    build read, with the value in effect; `unused()` lists the names given that it never read."""
 
     elements: int = 4096
     seed: int = 0
+    values: dict = field(default_factory=dict)
+    used: dict = field(default_factory=dict, init=False, repr=False, compare=False)
 
     def __post_init__(self):
         check_element_count(self.elements)
         if not isinstance(self.seed, int) or self.seed < 0:
             raise BadInput(f"seed must be an integer >= 0, got {self.seed!r}")
+        if not isinstance(self.values, dict) or not all(isinstance(k, str) and k.isidentifier() for k in self.values):
+            raise BadInput(f"values must map parameter names (identifiers) to values, got {self.values!r}")
+        object.__setattr__(self, "values", dict(self.values))
+
+    def get(self, name: str, default):
+        """The free parameter `name`: the value set from outside, converted to the type of `default`,
+        else `default`."""
+        value = convert_param(name, self.values[name], default) if name in self.values else default
+        self.used[name] = value
+        return value
+
+    def unused(self) -> list[str]:
+        return [k for k in self.values if k not in self.used]
+
+
+def convert_param(name: str, value, default):
+    """`value` (text from the command line, or a typed value) as the type of `default`, or BadInput."""
+    if not isinstance(value, str):
+        if isinstance(default, float) and isinstance(value, int) and not isinstance(value, bool):
+            return float(value)
+        if type(value) is not type(default) and not (isinstance(default, tuple) and isinstance(value, (list, tuple))):
+            raise BadInput(f"parameter {name}: expected a {type(default).__name__} like the default "
+                           f"{_shown(default)}, got {value!r}")
+        return tuple(value) if isinstance(default, tuple) else value
+    text = value.strip()
+    try:
+        if isinstance(default, bool):
+            words = {"true": True, "yes": True, "on": True, "1": True, "false": False, "no": False, "off": False, "0": False}
+            return words[text.lower()]
+        if isinstance(default, int):
+            return int(text)
+        if isinstance(default, float):
+            out = float(text)
+            if not math.isfinite(out):
+                raise ValueError(text)
+            return out
+        if isinstance(default, str):
+            return text
+        if isinstance(default, Material):
+            from .materials import PRESETS
+
+            return PRESETS[text.lower()]
+        if isinstance(default, tuple):
+            out = tuple(float(v) for v in text.split(","))
+            if len(out) != len(default) or not all(map(math.isfinite, out)):
+                raise ValueError(text)
+            return out
+    except (KeyError, ValueError):
+        pass
+    else:
+        raise BadInput(f"parameter {name} cannot be set from text (its default is {_shown(default)})")
+    if isinstance(default, Material):
+        from .materials import PRESETS
+
+        kind = f"a material preset ({', '.join(sorted(PRESETS))})"
+    elif isinstance(default, tuple):
+        kind = f"{len(default)} comma-separated numbers"
+    else:
+        kind = {bool: "true or false", int: "an integer", float: "a finite number"}[type(default)]
+    raise BadInput(f"parameter {name}: expected {kind} (the default is {_shown(default)}), got {value!r}")
+
+
+def _shown(value) -> str:
+    """A parameter value as a user would type it."""
+    if isinstance(value, Material):
+        return value.name
+    if isinstance(value, tuple):
+        return ",".join(f"{v:g}" for v in value)
+    return str(value).lower() if isinstance(value, bool) else f"{value}"
 
 
 @dataclass(frozen=True, kw_only=True)
@@ -258,6 +333,8 @@ class Scene:
     particle_budget: int = 200_000  # most debris particles alive at once; past it debris becomes dust
     air_drag: bool = False          # quadratic air drag on debris particles
     body_contact: bool = True       # contact between bodies and between fragments (off: they pass through)
+    params: dict = field(default_factory=dict)   # the free parameters its build read (SceneParams.used)
+    source: str = ""                              # the scene script it was built from (for provenance)
 
     def __post_init__(self):
         if not isinstance(self.name, str) or not self.name:

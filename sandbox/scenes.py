@@ -94,7 +94,24 @@ def build_scene(module: ModuleType, params):
         raise SceneError(f"scene {path}: build failed: {type(exc).__name__}: {exc}{at}") from exc
     if not isinstance(scene, Scene):
         raise SceneError(f"scene {path}: build returned {type(scene).__name__}, not a Scene")
+    unused = params.unused() if hasattr(params, "unused") else []
+    if unused:
+        known = ", ".join(sorted(params.used)) or "none"
+        raise SceneError(f"scene {path}: no parameter {unused[0]!r} (its parameters: {known})")
+    scene.params = dict(getattr(params, "used", {}))
+    scene.source = str(Path(path).resolve()) if getattr(module, "__file__", None) else ""
     return scene
+
+
+def scene_parameters(module: ModuleType) -> list[dict]:
+    """The free parameters of a scene: name, default and its description (the module's PARAMS dict),
+    found by building the scene once at a coarse size and recording what it reads."""
+    from .scene import SceneParams, _shown
+
+    params = SceneParams(elements=64)
+    build_scene(module, params)
+    docs = getattr(module, "PARAMS", {})
+    return [{"name": k, "default": _shown(v), "description": docs.get(k, "")} for k, v in params.used.items()]
 
 
 def check_broken(result, message: str) -> dict:

@@ -4,6 +4,7 @@ import sandbox as sb
 DEFAULT_ELEMENTS = 2048
 CHECK_ELEMENTS = 512      # coarser, the ball slips between the pane's vertices
 WIDTH, HEIGHT, THICKNESS = 1.0, 0.8, 0.03     # [m]; a thick pane keeps the time step reasonable
+PARAMS = {"speed": "the ball's speed [m/s]", "ball_radius": "the steel ball's radius [m]"}
 
 
 def build(params: sb.SceneParams) -> sb.Scene:
@@ -20,8 +21,9 @@ def build(params: sb.SceneParams) -> sb.Scene:
                    fracture=sb.Fracture(model=sb.FractureModel.BRITTLE, strength_spread=0.3, direction_jitter=20.0),
                    debris=sb.Debris(m=1.0, min_fragment_tets=2))
     # Contact is per vertex: the ball must be wider than the mesh spacing, or it slips between vertices.
-    scene.add_impactor(sb.shapes.Sphere(radius=0.06), material=sb.materials.STEEL,
-                       position=(0.08, -0.3, base + 0.45), velocity=(0.0, 40.0, 0.0), name="ball")
+    scene.add_impactor(sb.shapes.Sphere(radius=params.get("ball_radius", 0.06)), material=sb.materials.STEEL,
+                       position=(0.08, -0.3, base + 0.45), velocity=(0.0, params.get("speed", 40.0), 0.0),
+                       name="ball")
     scene.add_camera(eye=(1.3, -2.0, 1.3), target=(0.0, 0.0, 0.85), fov=40)
     return scene
 

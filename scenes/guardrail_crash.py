@@ -7,6 +7,7 @@ import sandbox as sb
 from sandbox.mesh.generate import tetrahedralize
 
 DEFAULT_ELEMENTS = 1024
+PARAMS = {"speed": "the vehicle's speed [m/s] (20 m/s = 72 km/h)", "angle": "the heading into the barrier [degrees]"}
 # A deformable stand-in for a car: 1.5 t in a 4.0 x 1.7 x 1.0 m box (221 kg/m^3), soft and damped like a
 # crumple zone (E 30 MPa: its impedance rho c v, ~0.5 MPa at 5 m/s, is what a crushing car body transmits).
 VEHICLE = sb.Material(name="vehicle", E=3e7, nu=0.3, density=1500.0 / (4.0 * 1.7 * 1.0), damping=2e-3,
@@ -21,8 +22,8 @@ def build(params: sb.SceneParams) -> sb.Scene:
                    elements=params.elements, pinned=lambda p: p[:, 2] < 1e-6, name="barrier",
                    fracture=sb.Fracture(strength_spread=0.2, direction_jitter=10.0),
                    debris=sb.Debris(threshold=8.0, spread=0.05))
-    angle = math.radians(15.0)
-    speed = 20.0
+    angle = math.radians(params.get("angle", 15.0))
+    speed = params.get("speed", 20.0)
     # Heading 15 degrees into the barrier (the box turned to its heading), its front corner 5 cm short of it.
     box = tetrahedralize(sb.shapes.Box(size=(4.0, 1.7, 1.0)), max(64, params.elements // 4))
     c, s = math.cos(angle), math.sin(angle)

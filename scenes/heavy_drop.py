@@ -2,6 +2,7 @@
 import sandbox as sb
 
 DEFAULT_ELEMENTS = 2048
+PARAMS = {"speed": "the block's speed as it meets the slab [m/s] (6.3: released 2 m above it)"}
 
 
 def build(params: sb.SceneParams) -> sb.Scene:
@@ -16,7 +17,7 @@ def build(params: sb.SceneParams) -> sb.Scene:
                    fracture=sb.Fracture(strength_spread=0.2, direction_jitter=10.0))
     # Released 2 m above the slab: it arrives at sqrt(2 g 2) = 6.3 m/s; started just above at that speed.
     scene.add_impactor(sb.shapes.Box(size=(0.4, 0.4, 0.4)), material=sb.materials.STEEL,
-                       position=(0.0, 0.0, 0.95), velocity=(0.0, 0.0, -6.3), name="block")
+                       position=(0.0, 0.0, 0.95), velocity=(0.0, 0.0, -params.get("speed", 6.3)), name="block")
     scene.add_camera(eye=(3.6, -4.2, 2.4), target=(0.0, 0.0, 0.5), fov=40)
     return scene
 

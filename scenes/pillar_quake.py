@@ -4,17 +4,25 @@ import math
 import sandbox as sb
 
 DEFAULT_ELEMENTS = 2048
-FREQUENCY, PEAK_ACCELERATION = 3.0, 2.0 * 9.81     # [Hz], [m/s^2]
+PARAMS = {"frequency": "the shaking's frequency [Hz]", "peak_g": "the shaking's peak acceleration [g]"}
 
 
-def ground_motion(t: float):
-    """Sinusoidal shaking along x, ramped in over the first half second (displacement [m])."""
-    omega = 2.0 * math.pi * FREQUENCY
-    ramp = min(1.0, t / 0.5)
-    return (ramp * PEAK_ACCELERATION / omega ** 2 * math.sin(omega * t), 0.0, 0.0)
+def shaking(frequency: float, peak: float):
+    """Sinusoidal shaking along x at `frequency` [Hz] and peak acceleration `peak` [m/s^2], ramped in
+    over the first half second: t [s] -> displacement [m]."""
+    omega = 2.0 * math.pi * frequency
+
+    def motion(t: float):
+        ramp = min(1.0, t / 0.5)
+        return (ramp * peak / omega ** 2 * math.sin(omega * t), 0.0, 0.0)
+    return motion
 
 
 def build(params: sb.SceneParams) -> sb.Scene:
+    frequency, peak_g = params.get("frequency", 3.0), params.get("peak_g", 2.0)
+    if not (0.0 < frequency <= 100.0 and 0.0 <= peak_g <= 20.0):
+        raise sb.BadInput(f"parameters frequency must be in (0, 100] Hz and peak_g in [0, 20], got {frequency}, {peak_g}")
+    ground_motion = shaking(frequency, peak_g * 9.81)
     scene = sb.Scene(name="pillar_quake", duration=1.5, seed=params.seed)
     scene.add_ground(friction=0.7)
     slab_top = 0.3

@@ -6,6 +6,7 @@ import numpy as np
 import sandbox as sb
 
 DEFAULT_ELEMENTS = 1024
+PARAMS = {"speed": "the landing speed [m/s] (4.4: dropped from 1 m)", "pieces": "render pieces of the vase (0: draw its tets)"}
 ASSET = Path(__file__).resolve().parent / "assets" / "vase.obj"
 # Terracotta (fired clay): E ~20 GPa, nu 0.2, 1900 kg/m^3, flexural strength ~10 MPa, compressive ~60 MPa,
 # K_Ic ~0.8 MPa m^0.5 -> G_c ~ 30 J/m^2 (Kingery, Introduction to Ceramics, 2nd ed., 1976, ch. 15).
@@ -37,16 +38,17 @@ def make_vase(path: Path = ASSET) -> Path:
 def build(params: sb.SceneParams) -> sb.Scene:
     if not ASSET.is_file():
         make_vase()
+    speed, pieces = params.get("speed", 4.4), params.get("pieces", 1500)
     scene = sb.Scene(name="statue_shatter", duration=0.3, seed=params.seed)
     scene.add_ground(friction=0.6)
     # Dropped from 1 m (it arrives at sqrt(2 g 1) = 4.4 m/s; started just above the floor at that
     # speed), tumbling so that its rim lands first.
     scene.add_body(sb.shapes.MeshFile(ASSET, center=(0.0, 0.0, 0.42)), material=TERRACOTTA,
-                   elements=params.elements, velocity=(0.0, 0.0, -4.4), angular_velocity=(0.0, 4.0, 0.0),
+                   elements=params.elements, velocity=(0.0, 0.0, -speed), angular_velocity=(0.0, 4.0, 0.0),
                    name="vase", fracture=sb.Fracture(strength_spread=0.3, direction_jitter=15.0),
                    debris=sb.Debris(m=1.0, min_fragment_tets=2),
                    # Drawn as 1500 Voronoi pieces of the OBJ surface, carried by the tets (SEED.md section 5).
-                   pieces=sb.Pieces(count=1500, seed=params.seed))
+                   pieces=sb.Pieces(count=pieces, seed=params.seed) if pieces else None)
     scene.add_camera(eye=(1.6, -1.9, 1.0), target=(0.0, 0.0, 0.25), fov=40)
     return scene
 

@@ -4,6 +4,7 @@ import math
 import sandbox as sb
 
 DEFAULT_ELEMENTS = 2048
+PARAMS = {"speed": "the ball's speed 15 degrees before the bottom of its swing [m/s]"}
 
 
 def build(params: sb.SceneParams) -> sb.Scene:
@@ -20,7 +21,7 @@ def build(params: sb.SceneParams) -> sb.Scene:
     # Caught 15 degrees before the bottom of its swing, moving at 6.8 m/s: it meets the column at 7 m/s,
     # sqrt(v0^2 + 2 g L (1 - cos 15)).
     position = (0.0, pivot[1] - rod * math.sin(start), pivot[2] - rod * math.cos(start))
-    speed = 6.76
+    speed = params.get("speed", 6.76)
     velocity = (0.0, speed * math.cos(start), -speed * math.sin(start))
     scene.add_impactor(sb.shapes.Sphere(radius=0.33), material=sb.materials.STEEL, position=position,
                        velocity=velocity, pivot=pivot, name="ball")

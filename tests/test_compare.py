@@ -74,3 +74,22 @@ def test_pieces_are_an_axis_that_changes_the_picture_not_the_physics(tmp_path):
         assert runs[0][key] == runs[300][key], key
     with pytest.raises(BadInput, match="pieces must be integers in"):
         compare("heavy_drop", elements=(64,), pieces=(-1,), out=tmp_path / "x", echo=lambda s: None)
+
+
+def test_a_parameter_sweep_runs_every_value_with_a_column_and_a_verdict_each(tmp_path):
+    lines = []
+    report = compare("heavy_drop", elements=(64, 96), fractures=("cohesive",), scalings=("none",), seconds=0.05,
+                     size=(64, 36), fps=20, out=tmp_path, jobs=2, echo=lines.append, params={"speed": ["4", "8"]})
+    runs = report["runs"]
+    assert len(runs) == 4 and all(r["status"] == "ok" for r in runs)
+    assert sorted((r["elements_requested"], r["param_speed"]) for r in runs) == [(64, "4"), (64, "8"), (96, "4"), (96, "8")]
+    assert {r["run"].split("_")[-1] for r in runs} == {"speed4", "speed8"}
+    with open(tmp_path / "compare.csv") as f:
+        assert {row["param_speed"] for row in csv.DictReader(f)} == {"4", "8"}
+    assert [v["setting"] for v in report["verdicts"]] == ["speed=4", "speed=8"]
+    assert any(line.startswith("verdict, cohesive at speed=8:") for line in lines)
+    # The value in effect is recorded in each run's metrics.
+    speeds = sorted(json.loads((tmp_path / f"{r['run']}.json").read_text())["params"]["speed"] for r in runs)
+    assert speeds == [4.0, 4.0, 8.0, 8.0]
+    with pytest.raises(BadInput, match="no parameter 'sped'"):
+        compare("heavy_drop", elements=(64,), out=tmp_path / "x", echo=lambda s: None, params={"sped": ["1"]})
