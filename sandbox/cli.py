@@ -113,6 +113,8 @@ def build_parser() -> argparse.ArgumentParser:
     render.add_argument("--no-hud", action="store_true", help="hide the text overlay")
     render.add_argument("--check", action="store_true", help="run the scene's check(result); exit 1 if it fails")
     render.add_argument("--arch", choices=("cpu", "cuda", "vulkan", "auto"), default="cpu")
+    render.add_argument("--export", action="append", metavar="PATH",
+                        help="also write the run as a USD stage (.usd/.usda/.usdc) or a ParaView series (.pvd); repeatable")
     render.add_argument("--param", type=_param, action="append", metavar="NAME=VALUE",
                         help="set a scene parameter (repeatable; `sandbox scenes --params` lists them)")
     render.add_argument("--pieces", type=_nonnegative_int, metavar="N",
@@ -224,12 +226,14 @@ def _render(args) -> int:
         raise BadInput(f"--still must be a time >= 0 s, got {args.still}")
     result = run(scene, video=out, metrics=out.with_suffix(".json"), size=args.size, fps=args.fps,
                  seconds=args.seconds, arch=args.arch, progress=True, color=args.color, frames_dir=args.frames,
-                 still=args.still, hud=not args.no_hud)
+                 still=args.still, hud=not args.no_hud, export=args.export)
     if result.still is not None:
         print(f"still:   {result.still}")
     else:
         print(f"video:   {result.video}  ({result.frames} frames, {result.metrics.get('video_codec')})")
     print(f"metrics: {result.metrics_path}")
+    for path in args.export or ():
+        print(f"export:  {path}")
     if result.status != "ok":
         print(f"status:  {result.status}", file=sys.stderr)
         return 1

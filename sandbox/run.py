@@ -143,13 +143,15 @@ def size_distribution(sim: Simulation) -> dict:
 
 def run(scene, *, video=None, metrics=None, size=(1280, 720), fps: int = 30, seconds: float | None = None,
         arch: str = "cpu", progress: bool = True, color: str = "material", frames_dir=None, still=None,
-        hud: bool = True, simulation: Simulation | None = None) -> RunResult:
+        hud: bool = True, simulation: Simulation | None = None, export=None) -> RunResult:
     """Simulate `scene`, render every frame offscreen and stream it to `video` (MP4), write `metrics` (JSON).
 
     Frames are taken at t = k / fps for k = 0 .. round(seconds * fps) - 1, whatever the substep.
     `still=T` renders one PNG at simulated time T (to `video`'s path with .png, or `still_path`) instead.
     Ctrl-C or SIGTERM stop the run with status "interrupted", an unstable run with "unstable"; either
-    way the video is closed (playable) and the metrics are written.
+    way the video is closed (playable) and the metrics are written. `export` (a path or a list of them)
+    also writes the run at the frame times as a USD stage (.usd, .usda, .usdc) or a ParaView series
+    (.pvd); an interrupted or unstable run keeps what it exported so far.
 
     >>> import sandbox as sb
     >>> scene = sb.load_scene("wall_impact").build(sb.SceneParams(elements=256))
@@ -176,6 +178,11 @@ def run(scene, *, video=None, metrics=None, size=(1280, 720), fps: int = 30, sec
         check_output(video, "video")
         check_output(frames_dir, "frames", folder=True)
     check_output(metrics, "metrics")
+    from .export import check_export, open_export
+
+    exports = [] if export is None else [export] if isinstance(export, (str, Path)) else list(export)
+    for path in exports:
+        check_output(check_export(path), "export")
     # Until the run ends, the JSON says so: a killed run leaves no earlier run's "ok" beside a new video.
     _write_json(metrics, {"scene": scene.name, "status": "running"})
     sim = simulation or Simulation(scene, arch=arch)
@@ -183,8 +190,12 @@ def run(scene, *, video=None, metrics=None, size=(1280, 720), fps: int = 30, sec
     renderer = Renderer(width, height)
     view = drawer.view(width, height)
 
-    def picture():
+    exporters = [open_export(p, sim, fps=fps, size=(width, height), view=view) for p in exports]
+
+    def picture(k: int = 0):
         snap = sim.snapshot()
+        for e in exporters:
+            e.write(snap, k)
         image = renderer.render(drawer.frame(snap), view)
         if hud:
             lines = [f"{scene.name}", f"t = {sim.time:6.3f} s", f"elements {sim.model.tet_count}",
@@ -203,6 +214,8 @@ def run(scene, *, video=None, metrics=None, size=(1280, 720), fps: int = 30, sec
             print(f"sandbox: {exc}", file=sys.stderr)
             status = "unstable"
         write_png(path, picture())
+        for e in exporters:
+            e.close()
         result = summary(sim, status=status, wall_seconds=time.perf_counter() - wall_start, timeline=[],
                          duration=seconds)
         _write_json(metrics, result)
@@ -233,7 +246,7 @@ def run(scene, *, video=None, metrics=None, size=(1280, 720), fps: int = 30, sec
                 t0 = time.perf_counter()
                 sim.advance(max(0.0, t_frame - sim.time))
                 t1 = time.perf_counter()
-                image = picture()
+                image = picture(k)
                 t2 = time.perf_counter()
                 if writer is not None:
                     writer.write(image)
@@ -260,6 +273,8 @@ def run(scene, *, video=None, metrics=None, size=(1280, 720), fps: int = 30, sec
     finally:
         if writer is not None:
             writer.close()
+        for e in exporters:
+            e.close()
         if bar is not None:
             bar.close()
     result = summary(sim, status=status, wall_seconds=time.perf_counter() - wall_start, timeline=timeline,

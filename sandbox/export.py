@@ -1,0 +1,262 @@
+"""Results that leave sandbox, at the video's frame times: a USD stage (usd-core) for Blender, Houdini and
+Omniverse, and a ParaView time series (one VTU per frame through meshio, indexed by a PVD).
+
+Both read one snapshot per frame. USD: one time-sampled UsdGeomMesh per body (its points and faces
+change when nodes split), with per-face primvars; one mesh per render piece with a time-sampled
+transform; UsdGeomPoints for the debris; the impactors as time-sampled transforms of their shapes; the
+ground; a camera matching the video. Metres per unit 1, z up, time codes per second = fps, so time code
+k is frame k at t = k / fps. ParaView: the tets with their stress, von Mises, fragment and body as
+cell data and the velocity as point data, the debris as a second VTU of vertices. (meshio's XDMF time
+series needs one fixed mesh, which node splitting breaks; a PVD of VTUs does not.)
+"""
+from __future__ import annotations
+
+from pathlib import Path
+from xml.sax.saxutils import quoteattr
+
+import numpy as np
+
+from .errors import BadInput
+
+USD_SUFFIXES = (".usd", ".usda", ".usdc")
+SUFFIXES = USD_SUFFIXES + (".pvd",)
+
+
+def check_export(path) -> Path:
+    """The export path as a Path, or BadInput naming what it must end in."""
+    p = Path(path)
+    if p.suffix.lower() not in SUFFIXES:
+        raise BadInput(f"export must end in {', '.join(SUFFIXES)}, got {str(p)!r}")
+    return p
+
+
+def open_export(path, sim, *, fps: int, size, view):
+    """The exporter for `path` by its suffix: UsdExport or PvdExport."""
+    p = check_export(path)
+    if p.suffix.lower() == ".pvd":
+        return PvdExport(p, sim, fps=fps)
+    return UsdExport(p, sim, fps=fps, size=size, view=view)
+
+
+class _Faces:
+    """The boundary triangles of the alive tets with their crack flags, kept up to date per snapshot."""
+
+    def __init__(self, sim):
+        from .render.surface import Surface
+
+        self.surface = Surface(sim.model.tets)
+        self._tets = sim.model.tets
+
+    def update(self, snap: dict):
+        tets = snap["tets"]
+        if tets.shape != self._tets.shape or not np.array_equal(tets, self._tets):
+            self.surface.update(tets, snap.get("vertex_origin"))
+            self._tets = tets.copy()
+        return self.surface
+
+
+# ------------------------------------------------------------------------------------------ ParaView
+class PvdExport:
+    """`NAME.pvd` beside a folder `NAME/` of `body_KKKKK.vtu` and `debris_KKKKK.vtu`, one pair per frame."""
+
+    def __init__(self, path: Path, sim, *, fps: int):
+        self.path, self.sim, self.fps = path, sim, fps
+        self.folder = path.with_suffix("")
+        self.folder.mkdir(parents=True, exist_ok=True)
+        self.entries: list[tuple[float, int, str]] = []
+
+    def write(self, snap: dict, k: int) -> None:
+        import meshio
+
+        from .render.surface import von_mises
+
+        t = k / self.fps
+        x, tets = snap["vertex_pos"], snap["tets"]
+        stress = snap["tet_stress"]
+        body = meshio.Mesh(
+            points=x, cells=[("tetra", tets.astype(np.int64))],
+            point_data={"velocity": snap["vertex_vel"]},
+            cell_data={"stress": [stress.reshape(-1, 9)], "von_mises": [von_mises(stress)],
+                       "fragment": [snap["fragment_id"].astype(np.int32)], "body": [snap["tet_body"].astype(np.int32)]})
+        name = f"body_{k:05d}.vtu"
+        meshio.write(self.folder / name, body, binary=True)
+        self.entries.append((t, 0, name))
+        n = len(snap["particle_pos"])
+        debris = meshio.Mesh(
+            points=snap["particle_pos"].reshape(-1, 3), cells=[("vertex", np.arange(n, dtype=np.int64).reshape(-1, 1))],
+            point_data={"radius": snap["particle_radius"], "mass": snap["particle_mass"],
+                        "velocity": snap["particle_vel"].reshape(-1, 3)})
+        name = f"debris_{k:05d}.vtu"
+        meshio.write(self.folder / name, debris, binary=True)
+        self.entries.append((t, 1, name))
+
+    def close(self) -> None:
+        rows = "\n".join(f'    <DataSet timestep="{t:.9g}" group="" part="{part}" file={quoteattr(self.folder.name + "/" + f)}/>'
+                         for t, part, f in self.entries)
+        self.path.write_text('<?xml version="1.0"?>\n<VTKFile type="Collection" version="0.1" byte_order="LittleEndian">\n'
+                             f"  <Collection>\n{rows}\n  </Collection>\n</VTKFile>\n")
+
+
+# ------------------------------------------------------------------------------------------------ USD
+def _name(text: str) -> str:
+    """A valid USD prim name from a body or impactor name."""
+    out = "".join(c if c.isalnum() or c == "_" else "_" for c in text) or "unnamed"
+    return out if not out[0].isdigit() else "_" + out
+
+
+class UsdExport:
+    """One USD stage per run (see the module's docstring); `close()` saves it."""
+
+    def __init__(self, path: Path, sim, *, fps: int, size, view):
+        from pxr import Gf, Sdf, Usd, UsdGeom, Vt
+
+        self.Gf, self.Sdf, self.UsdGeom, self.Vt = Gf, Sdf, UsdGeom, Vt
+        self.path, self.sim, self.fps = path, sim, fps
+        path.parent.mkdir(parents=True, exist_ok=True)
+        self.stage = stage = Usd.Stage.CreateNew(str(path))
+        UsdGeom.SetStageMetersPerUnit(stage, 1.0)
+        UsdGeom.SetStageUpAxis(stage, UsdGeom.Tokens.z)
+        stage.SetTimeCodesPerSecond(fps)
+        stage.SetFramesPerSecond(fps)
+        stage.SetStartTimeCode(0)
+        world = UsdGeom.Xform.Define(stage, "/World")
+        stage.SetDefaultPrim(world.GetPrim())
+        self.faces = _Faces(sim)
+        model = sim.model
+        self.bodies = []
+        for i, b in enumerate(model.bodies):
+            mesh = UsdGeom.Mesh.Define(stage, f"/World/Bodies/{_name(b.name)}")
+            mesh.CreateSubdivisionSchemeAttr(UsdGeom.Tokens.none)
+            mesh.CreateDisplayColorAttr([Gf.Vec3f(*b.material.color)])
+            api = UsdGeom.PrimvarsAPI(mesh)
+            prim = {"fragment_id": api.CreatePrimvar("fragment_id", Sdf.ValueTypeNames.IntArray, UsdGeom.Tokens.uniform),
+                    "crack": api.CreatePrimvar("crack", Sdf.ValueTypeNames.IntArray, UsdGeom.Tokens.uniform),
+                    "von_mises": api.CreatePrimvar("von_mises", Sdf.ValueTypeNames.FloatArray, UsdGeom.Tokens.uniform),
+                    "vertex_id": api.CreatePrimvar("vertex_id", Sdf.ValueTypeNames.IntArray, UsdGeom.Tokens.vertex)}
+            self.bodies.append((i, mesh, prim))
+        self.pieces = []
+        for ps in model.body_pieces:
+            if ps is None:
+                continue
+            root = f"/World/Pieces/{_name(ps.name)}"
+            UsdGeom.Xform.Define(stage, root)
+            prims = []
+            for p in range(ps.count):
+                v, f = ps.mesh(p)
+                mesh = UsdGeom.Mesh.Define(stage, f"{root}/piece_{p:05d}")
+                mesh.CreateSubdivisionSchemeAttr(UsdGeom.Tokens.none)
+                mesh.CreatePointsAttr(Vt.Vec3fArray.FromNumpy((v - ps.centroid[p]).astype(np.float32)))
+                mesh.CreateFaceVertexCountsAttr(Vt.IntArray.FromNumpy(np.full(len(f), 3, np.int32)))
+                mesh.CreateFaceVertexIndicesAttr(Vt.IntArray.FromNumpy(f.astype(np.int32).ravel()))
+                interior = ps.face_interior[ps.face_piece == p].astype(np.int32)
+                UsdGeom.PrimvarsAPI(mesh).CreatePrimvar("interior", Sdf.ValueTypeNames.IntArray,
+                                                        UsdGeom.Tokens.uniform).Set(Vt.IntArray.FromNumpy(interior))
+                xf = UsdGeom.Xformable(mesh)
+                prims.append((mesh, xf.AddTranslateOp(precision=UsdGeom.XformOp.PrecisionDouble),
+                              xf.AddOrientOp(precision=UsdGeom.XformOp.PrecisionFloat)))
+            self.pieces.append((ps, prims))
+        self.debris = UsdGeom.Points.Define(stage, "/World/Debris")
+        self.debris_mass = UsdGeom.PrimvarsAPI(self.debris).CreatePrimvar("mass", Sdf.ValueTypeNames.FloatArray,
+                                                                          UsdGeom.Tokens.vertex)
+        self.impactors = []
+        from .shapes import Box, Sphere
+
+        for k, spec in enumerate(sim.impactors.specs):
+            where = f"/World/Impactors/{_name(spec.name or f'impactor{k}')}"
+            if isinstance(spec.shape, Sphere):
+                geom = UsdGeom.Sphere.Define(stage, where)
+                geom.CreateRadiusAttr(float(spec.shape.radius))
+            elif isinstance(spec.shape, Box):
+                geom = UsdGeom.Cube.Define(stage, where)
+                geom.CreateSizeAttr(2.0)             # [-1, 1]^3, scaled by the half extents
+            else:
+                geom = UsdGeom.Cylinder.Define(stage, where)
+                geom.CreateAxisAttr(UsdGeom.Tokens.z)
+                geom.CreateRadiusAttr(1.0)
+                geom.CreateHeightAttr(2.0)           # radius 1, z in [-1, 1], scaled (r, r, h / 2)
+            geom.CreateDisplayColorAttr([Gf.Vec3f(*spec.material.color)])
+            xf = UsdGeom.Xformable(geom)
+            self.impactors.append((spec, xf.AddTranslateOp(precision=UsdGeom.XformOp.PrecisionDouble),
+                                   xf.AddOrientOp(precision=UsdGeom.XformOp.PrecisionFloat), xf.AddScaleOp()))
+        if model.ground is not None:
+            h, e = float(model.ground.height), 100.0
+            ground = UsdGeom.Mesh.Define(stage, "/World/Ground")
+            ground.CreatePointsAttr([Gf.Vec3f(-e, -e, h), Gf.Vec3f(e, -e, h), Gf.Vec3f(e, e, h), Gf.Vec3f(-e, e, h)])
+            ground.CreateFaceVertexCountsAttr([4])
+            ground.CreateFaceVertexIndicesAttr([0, 1, 2, 3])
+            ground.CreateDisplayColorAttr([Gf.Vec3f(0.6, 0.6, 0.6)])
+        self._camera(view, size)
+        self.last = 0
+
+    def _camera(self, view, size) -> None:
+        """A camera at the video's eye looking along its forward axis, with the same vertical field of
+        view: USD cameras look down their local -z with +y up."""
+        Gf, UsdGeom = self.Gf, self.UsdGeom
+        cam = UsdGeom.Camera.Define(self.stage, "/World/Camera")
+        focal = 50.0                                     # [mm]; the apertures carry the field of view
+        vertical = 2.0 * focal * view.tan_half_fov
+        cam.CreateFocalLengthAttr(focal)
+        cam.CreateVerticalApertureAttr(vertical)
+        cam.CreateHorizontalApertureAttr(vertical * size[0] / size[1])
+        cam.CreateClippingRangeAttr(Gf.Vec2f(float(view.near), 1e4))
+        R = np.column_stack([view.right, view.up, -view.forward])      # local axes in world
+        m = np.eye(4)
+        m[:3, :3] = R.T          # Gf matrices are row-vector: rows are the local axes
+        m[3, :3] = view.eye
+        UsdGeom.Xformable(cam).AddTransformOp().Set(Gf.Matrix4d(m.tolist()))
+
+    def write(self, snap: dict, k: int) -> None:
+        Gf, Vt = self.Gf, self.Vt
+        from .render.surface import von_mises
+
+        surface = self.faces.update(snap)
+        x = snap["vertex_pos"]
+        face_body = snap["tet_body"][surface.face_tet]
+        vm = von_mises(snap["tet_stress"])
+        for i, mesh, prim in self.bodies:
+            sel = face_body == i
+            faces = surface.faces[sel]
+            used, local = np.unique(faces, return_inverse=True)
+            mesh.GetPointsAttr().Set(Vt.Vec3fArray.FromNumpy(x[used].astype(np.float32)), k)
+            mesh.GetFaceVertexCountsAttr().Set(Vt.IntArray.FromNumpy(np.full(len(faces), 3, np.int32)), k)
+            mesh.GetFaceVertexIndicesAttr().Set(Vt.IntArray.FromNumpy(local.astype(np.int32).ravel()), k)
+            if len(used):
+                lo, hi = x[used].min(axis=0), x[used].max(axis=0)
+                mesh.GetExtentAttr().Set(Vt.Vec3fArray([Gf.Vec3f(*lo), Gf.Vec3f(*hi)]), k)
+            owner = surface.face_tet[sel]
+            prim["fragment_id"].Set(Vt.IntArray.FromNumpy(snap["fragment_id"][owner].astype(np.int32)), k)
+            prim["crack"].Set(Vt.IntArray.FromNumpy(surface.crack[sel].astype(np.int32)), k)
+            prim["von_mises"].Set(Vt.FloatArray.FromNumpy(vm[owner].astype(np.float32)), k)
+            prim["vertex_id"].Set(Vt.IntArray.FromNumpy(used.astype(np.int32)), k)
+        offset = 0
+        for ps, prims in self.pieces:
+            pos = snap["piece_pos"][offset:offset + ps.count]
+            quat = snap["piece_quat"][offset:offset + ps.count]
+            alive = snap["piece_alive"][offset:offset + ps.count]
+            for (mesh, translate, orient), c, q, a in zip(prims, pos, quat, alive):
+                translate.Set(Gf.Vec3d(*map(float, c)), k)
+                orient.Set(Gf.Quatf(float(q[0]), Gf.Vec3f(*map(float, q[1:]))), k)
+                mesh.GetVisibilityAttr().Set("inherited" if a else "invisible", k)
+            offset += ps.count
+        p = snap["particle_pos"].reshape(-1, 3)
+        self.debris.GetPointsAttr().Set(Vt.Vec3fArray.FromNumpy(p.astype(np.float32)), k)
+        self.debris.GetWidthsAttr().Set(Vt.FloatArray.FromNumpy((2.0 * snap["particle_radius"]).astype(np.float32)), k)
+        self.debris.GetIdsAttr().Set(Vt.Int64Array.FromNumpy(np.arange(len(p), dtype=np.int64)), k)
+        self.debris.GetVelocitiesAttr().Set(Vt.Vec3fArray.FromNumpy(snap["particle_vel"].reshape(-1, 3).astype(np.float32)), k)
+        self.debris_mass.Set(Vt.FloatArray.FromNumpy(snap["particle_mass"].astype(np.float32)), k)
+        if self.impactors:
+            state = self.sim.impactors.state()
+            from .shapes import Box, Sphere
+
+            for j, (spec, translate, orient, scale) in enumerate(self.impactors):
+                q, size = state["quat"][j], state["size"][j]
+                translate.Set(Gf.Vec3d(*map(float, state["pos"][j])), k)
+                orient.Set(Gf.Quatf(float(q[0]), Gf.Vec3f(*map(float, q[1:]))), k)
+                s = (1.0, 1.0, 1.0) if isinstance(spec.shape, Sphere) else tuple(map(float, size)) \
+                    if isinstance(spec.shape, Box) else (float(size[0]), float(size[0]), float(size[1]))
+                scale.Set(Gf.Vec3f(*s), k)
+        self.last = k
+
+    def close(self) -> None:
+        self.stage.SetEndTimeCode(self.last)
+        self.stage.GetRootLayer().Save()

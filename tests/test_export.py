@@ -1,0 +1,81 @@
+"""USD and ParaView exports: they open in their readers and hold what the run's snapshots held."""
+import xml.etree.ElementTree as ET
+
+import numpy as np
+import pytest
+
+import sandbox as sb
+from sandbox.scene import SceneParams, with_pieces
+from sandbox.scenes import build_scene, load_scene
+
+
+@pytest.fixture(scope="module")
+def exported(tmp_path_factory, cpu):
+    """wall_impact at 256 tets with 60 render pieces, 0.2 s at 10 fps (the ball breaks the wall in the
+    second frame), exported to USD and PVD in one run."""
+    out = tmp_path_factory.mktemp("export")
+    scene = with_pieces(build_scene(load_scene("wall_impact"), SceneParams(elements=256)), 60)
+    result = sb.run(scene, video=out / "w.mp4", metrics=out / "w.json", size=(96, 54), fps=10, seconds=0.2,
+                    progress=False, hud=False, export=[out / "w.usdc", out / "w.pvd"])
+    assert result.status == "ok" and result.frames == 2
+    return out, result, result.simulation.snapshot()
+
+
+def test_the_usd_stage_has_a_sample_per_frame_and_the_last_snapshot(exported):
+    """Opened with pxr: metres, z up, fps time codes; one time sample per video frame; the wall's points
+    at the last sample are the snapshot's positions of the vertices it names (float32: 1e-6 m); the
+    debris count per sample is the timeline's; the split shows as more faces; the pieces sit at the
+    snapshot's poses."""
+    from pxr import Usd, UsdGeom
+
+    out, result, snap = exported
+    stage = Usd.Stage.Open(str(out / "w.usdc"))
+    assert UsdGeom.GetStageMetersPerUnit(stage) == 1.0 and UsdGeom.GetStageUpAxis(stage) == UsdGeom.Tokens.z
+    assert stage.GetTimeCodesPerSecond() == 10 and stage.GetEndTimeCode() == result.frames - 1
+    wall = UsdGeom.Mesh(stage.GetPrimAtPath("/World/Bodies/wall"))
+    assert wall.GetPointsAttr().GetTimeSamples() == [0.0, 1.0]
+    last = result.frames - 1
+    points = np.array(wall.GetPointsAttr().Get(last))
+    ids = np.array(UsdGeom.PrimvarsAPI(wall).GetPrimvar("vertex_id").Get(last))
+    assert len(points) == len(ids) > 0
+    assert np.abs(points - snap["vertex_pos"][ids]).max() < 1e-6
+    counts = [len(wall.GetFaceVertexCountsAttr().Get(t)) for t in (0, last)]
+    assert counts[1] > counts[0], "the split adds crack faces"
+    crack = np.array(UsdGeom.PrimvarsAPI(wall).GetPrimvar("crack").Get(last))
+    assert len(crack) == counts[1] and crack.any() and not np.array(UsdGeom.PrimvarsAPI(wall).GetPrimvar("crack").Get(0)).any()
+    debris = UsdGeom.Points(stage.GetPrimAtPath("/World/Debris"))
+    per_sample = [len(debris.GetPointsAttr().Get(t)) for t in range(result.frames)]
+    assert per_sample == [p["debris_particles"] for p in result.metrics["timeline"]] and per_sample[-1] > 0
+    assert len(debris.GetWidthsAttr().Get(last)) == per_sample[-1]
+    assert np.allclose(np.array(debris.GetWidthsAttr().Get(last)), 2 * snap["particle_radius"], rtol=1e-6)
+    ball = UsdGeom.Xformable(stage.GetPrimAtPath("/World/Impactors/ball"))
+    moved = np.array(ball.ComputeLocalToWorldTransform(last).ExtractTranslation())
+    assert np.abs(moved - snap["impactor_pos"][0]).max() < 1e-9
+    piece = UsdGeom.Xformable(stage.GetPrimAtPath("/World/Pieces/wall/piece_00007"))
+    assert np.abs(np.array(piece.ComputeLocalToWorldTransform(last).ExtractTranslation()) - snap["piece_pos"][7]).max() < 1e-9
+    assert stage.GetPrimAtPath("/World/Camera").IsValid() and stage.GetPrimAtPath("/World/Ground").IsValid()
+
+
+def test_the_pvd_frames_read_back_equal_the_snapshots(exported):
+    """The PVD indexes a body and a debris VTU per frame at t = k / fps; meshio reads the last body
+    frame with the snapshot's tets, stress (exact: binary float64) and velocities."""
+    import meshio
+
+    out, result, snap = exported
+    sets = ET.parse(out / "w.pvd").getroot().find("Collection").findall("DataSet")
+    assert [(float(d.get("timestep")), d.get("part")) for d in sets] == [(0.0, "0"), (0.0, "1"), (0.1, "0"), (0.1, "1")]
+    body = meshio.read(out / sets[2].get("file"))
+    assert np.array_equal(body.cells_dict["tetra"], snap["tets"])
+    assert np.array_equal(body.cell_data["stress"][0].reshape(-1, 3, 3), snap["tet_stress"])
+    assert np.array_equal(body.cell_data["fragment"][0], snap["fragment_id"])
+    assert np.array_equal(body.point_data["velocity"], snap["vertex_vel"])
+    debris = meshio.read(out / sets[3].get("file"))
+    assert len(debris.points) == len(snap["particle_pos"]) and np.array_equal(debris.point_data["mass"], snap["particle_mass"])
+
+
+def test_a_bad_export_path_is_refused_before_any_work(tmp_path, capsys):
+    from sandbox.cli import main
+
+    assert main(["render", "--export", str(tmp_path / "x.obj"), "--out", str(tmp_path / "x.mp4")]) == 2
+    assert "export must end in .usd, .usda, .usdc, .pvd" in capsys.readouterr().err
+    assert not (tmp_path / "x.json").exists()
