@@ -124,10 +124,17 @@ class UsdExport:
         self.faces = _Faces(sim)
         model = sim.model
         self.bodies = []
+        from .materials import srgb_to_linear
+
+        def linear(rgb):         # displayColor is linear, the materials' colours sRGB
+            return Gf.Vec3f(*map(float, srgb_to_linear(np.asarray(rgb, dtype=np.float64))))
+
         for i, b in enumerate(model.bodies):
             mesh = UsdGeom.Mesh.Define(stage, f"/World/Bodies/{_name(b.name)}")
             mesh.CreateSubdivisionSchemeAttr(UsdGeom.Tokens.none)
-            mesh.CreateDisplayColorAttr([Gf.Vec3f(*b.material.color)])
+            mesh.CreateDisplayColorAttr([linear(b.material.color)])
+            if model.body_pieces and model.body_pieces[i] is not None:
+                mesh.CreateVisibilityAttr(UsdGeom.Tokens.invisible)     # drawn by its pieces, as in the video
             api = UsdGeom.PrimvarsAPI(mesh)
             prim = {"fragment_id": api.CreatePrimvar("fragment_id", Sdf.ValueTypeNames.IntArray, UsdGeom.Tokens.uniform),
                     "crack": api.CreatePrimvar("crack", Sdf.ValueTypeNames.IntArray, UsdGeom.Tokens.uniform),
@@ -145,6 +152,7 @@ class UsdExport:
                 v, f = ps.mesh(p)
                 mesh = UsdGeom.Mesh.Define(stage, f"{root}/piece_{p:05d}")
                 mesh.CreateSubdivisionSchemeAttr(UsdGeom.Tokens.none)
+                mesh.CreateDisplayColorAttr([linear(model.bodies[ps.body].material.color)])
                 mesh.CreatePointsAttr(Vt.Vec3fArray.FromNumpy((v - ps.centroid[p]).astype(np.float32)))
                 mesh.CreateFaceVertexCountsAttr(Vt.IntArray.FromNumpy(np.full(len(f), 3, np.int32)))
                 mesh.CreateFaceVertexIndicesAttr(Vt.IntArray.FromNumpy(f.astype(np.int32).ravel()))
@@ -158,6 +166,8 @@ class UsdExport:
         self.debris = UsdGeom.Points.Define(stage, "/World/Debris")
         self.debris_mass = UsdGeom.PrimvarsAPI(self.debris).CreatePrimvar("mass", Sdf.ValueTypeNames.FloatArray,
                                                                           UsdGeom.Tokens.vertex)
+        self.debris_color = UsdGeom.PrimvarsAPI(self.debris).CreatePrimvar("displayColor", Sdf.ValueTypeNames.Color3fArray,
+                                                                           UsdGeom.Tokens.vertex)
         self.impactors = []
         from .shapes import Box, Sphere
 
@@ -174,7 +184,7 @@ class UsdExport:
                 geom.CreateAxisAttr(UsdGeom.Tokens.z)
                 geom.CreateRadiusAttr(1.0)
                 geom.CreateHeightAttr(2.0)           # radius 1, z in [-1, 1], scaled (r, r, h / 2)
-            geom.CreateDisplayColorAttr([Gf.Vec3f(*spec.material.color)])
+            geom.CreateDisplayColorAttr([linear(spec.material.color)])
             xf = UsdGeom.Xformable(geom)
             self.impactors.append((spec, xf.AddTranslateOp(precision=UsdGeom.XformOp.PrecisionDouble),
                                    xf.AddOrientOp(precision=UsdGeom.XformOp.PrecisionFloat), xf.AddScaleOp()))
@@ -184,7 +194,7 @@ class UsdExport:
             ground.CreatePointsAttr([Gf.Vec3f(-e, -e, h), Gf.Vec3f(e, -e, h), Gf.Vec3f(e, e, h), Gf.Vec3f(-e, e, h)])
             ground.CreateFaceVertexCountsAttr([4])
             ground.CreateFaceVertexIndicesAttr([0, 1, 2, 3])
-            ground.CreateDisplayColorAttr([Gf.Vec3f(0.6, 0.6, 0.6)])
+            ground.CreateDisplayColorAttr([Gf.Vec3f(0.3, 0.3, 0.3)])
         self._camera(view, size)
         self.last = 0
 
@@ -244,6 +254,7 @@ class UsdExport:
         self.debris.GetIdsAttr().Set(Vt.Int64Array.FromNumpy(np.arange(len(p), dtype=np.int64)), k)
         self.debris.GetVelocitiesAttr().Set(Vt.Vec3fArray.FromNumpy(snap["particle_vel"].reshape(-1, 3).astype(np.float32)), k)
         self.debris_mass.Set(Vt.FloatArray.FromNumpy(snap["particle_mass"].astype(np.float32)), k)
+        self.debris_color.Set(Vt.Vec3fArray.FromNumpy(snap["particle_color"].reshape(-1, 3).astype(np.float32)), k)
         if self.impactors:
             state = self.sim.impactors.state()
             from .shapes import Box, Sphere
@@ -260,3 +271,76 @@ class UsdExport:
     def close(self) -> None:
         self.stage.SetEndTimeCode(self.last)
         self.stage.GetRootLayer().Save()
+
+
+def usd_frame(path, time: float, aspect: float = 16 / 9):
+    """The geometry of a USD stage at a time code read back as a renderer Frame and View: every mesh
+    (flat shaded, its display colour; render pieces' cut faces lighter), the points as spheres, sphere,
+    cube and cylinder prims, and the stage's camera. For looking at what an export holds without a USD
+    viewer (`usdview` needs OpenGL)."""
+    from pxr import Usd, UsdGeom
+
+    from .render.camera import View
+    from .render.impactor_mesh import _box_mesh, _cylinder_mesh
+    from .render.renderer import Frame
+
+    stage = Usd.Stage.Open(str(path))
+    if stage is None:
+        raise BadInput(f"{path}: not a USD stage")
+    tris, colors, centers, radii, sphere_colors = [], [], [], [], []
+    ground = None
+    for prim in stage.Traverse():
+        if UsdGeom.Imageable(prim).ComputeVisibility(time) == UsdGeom.Tokens.invisible:
+            continue
+        world = np.array(UsdGeom.Xformable(prim).ComputeLocalToWorldTransform(time)) if prim.IsA(UsdGeom.Xformable) else np.eye(4)
+        color = np.array((UsdGeom.Gprim(prim).GetDisplayColorAttr().Get(time) or [(0.7, 0.7, 0.7)])[0]) \
+            if prim.IsA(UsdGeom.Gprim) else np.full(3, 0.7)
+        if prim.GetPath().pathString == "/World/Ground":
+            ground = float(np.array(UsdGeom.Mesh(prim).GetPointsAttr().Get(time))[0, 2])
+            continue
+        if prim.IsA(UsdGeom.Mesh):
+            mesh = UsdGeom.Mesh(prim)
+            pts = np.array(mesh.GetPointsAttr().Get(time) or [], dtype=np.float64).reshape(-1, 3)
+            idx = np.array(mesh.GetFaceVertexIndicesAttr().Get(time) or [], dtype=np.int64).reshape(-1, 3)
+            if not len(idx):
+                continue
+            pts = pts @ world[:3, :3] + world[3, :3]
+            tris.append(pts[idx])
+            face_color = np.tile(color, (len(idx), 1))
+            interior = UsdGeom.PrimvarsAPI(mesh).GetPrimvar("interior")
+            flags = interior.Get(time) if interior and interior.HasValue() else None
+            if flags is not None and len(flags) == len(idx):
+                face_color[np.array(flags, dtype=bool)] = 0.3 + 0.7 * color
+            colors.append(face_color)
+        elif prim.IsA(UsdGeom.Points):
+            p = np.array(UsdGeom.Points(prim).GetPointsAttr().Get(time) or [], dtype=np.float64).reshape(-1, 3)
+            w = np.array(UsdGeom.Points(prim).GetWidthsAttr().Get(time) or [], dtype=np.float64)
+            c = np.array(UsdGeom.Points(prim).GetDisplayColorAttr().Get(time) or [], dtype=np.float64).reshape(-1, 3)
+            centers.append(p)
+            radii.append(w / 2 if len(w) == len(p) else np.full(len(p), 0.01))
+            sphere_colors.append(c if len(c) == len(p) else np.tile(color, (len(p), 1)))
+        elif prim.IsA(UsdGeom.Sphere):
+            r = UsdGeom.Sphere(prim).GetRadiusAttr().Get(time) * np.linalg.norm(world[0, :3])
+            centers.append(world[3, :3][None])
+            radii.append(np.array([r]))
+            sphere_colors.append(color[None])
+        elif prim.IsA(UsdGeom.Cube) or prim.IsA(UsdGeom.Cylinder):
+            local = (_box_mesh() if prim.IsA(UsdGeom.Cube) else _cylinder_mesh())[0]
+            tris.append(local @ world[:3, :3] + world[3, :3])
+            colors.append(np.tile(color, (len(local), 1)))
+    corners = np.concatenate(tris) if tris else np.zeros((0, 3, 3))
+    n = np.cross(corners[:, 1] - corners[:, 0], corners[:, 2] - corners[:, 0])
+    n /= np.maximum(np.linalg.norm(n, axis=1, keepdims=True), 1e-300)
+    frame = Frame(corners=corners, corner_normals=np.repeat(n[:, None], 3, axis=1),
+                  face_color=np.concatenate(colors) if colors else np.zeros((0, 3)),
+                  sphere_center=np.concatenate(centers) if centers else np.zeros((0, 3)),
+                  sphere_radius=np.concatenate(radii) if radii else np.zeros(0),
+                  sphere_color=np.concatenate(sphere_colors) if sphere_colors else np.zeros((0, 3)),
+                  ground_height=ground)
+    cam = stage.GetPrimAtPath("/World/Camera")
+    m = np.array(UsdGeom.Xformable(cam).ComputeLocalToWorldTransform(time))
+    camera = UsdGeom.Camera(cam)
+    fov = 2 * np.degrees(np.arctan(camera.GetVerticalApertureAttr().Get() / (2 * camera.GetFocalLengthAttr().Get())))
+    eye = m[3, :3]
+    view = View.look_at(eye, eye - m[2, :3], m[1, :3], float(fov), aspect=aspect)
+    return frame, view

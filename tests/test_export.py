@@ -79,3 +79,29 @@ def test_a_bad_export_path_is_refused_before_any_work(tmp_path, capsys):
     assert main(["render", "--export", str(tmp_path / "x.obj"), "--out", str(tmp_path / "x.mp4")]) == 2
     assert "export must end in .usd, .usda, .usdc, .pvd" in capsys.readouterr().err
     assert not (tmp_path / "x.json").exists()
+
+
+def test_the_usd_read_back_looks_like_the_video(exported):
+    """The exported geometry read back from the stage (usd_frame: meshes, points, impactors and the
+    stage's camera) and rendered matches the video's last frame where the video shows something (the
+    pixels where it differs from sky and ground by more than 40 levels): there, the mean difference is
+    under 15 levels (flat against smooth shading, H.264's loss at 96x54), against over 40 for nothing."""
+    import cv2
+
+    from sandbox.export import usd_frame
+    from sandbox.render.renderer import Renderer
+
+    out, result, snap = exported
+    frame, view = usd_frame(out / "w.usdc", result.frames - 1, aspect=96 / 54)
+    image = Renderer(96, 54).render(frame, view).astype(float)
+    cap = cv2.VideoCapture(str(out / "w.mp4"))
+    cap.set(cv2.CAP_PROP_POS_FRAMES, result.frames - 1)
+    ok, video = cap.read()
+    assert ok
+    video = cv2.cvtColor(video, cv2.COLOR_BGR2RGB).astype(float)
+    frame.corners, frame.corner_normals, frame.face_color = (np.zeros((0, 3, 3)),) * 2 + (np.zeros((0, 3)),)
+    frame.sphere_center, frame.sphere_radius, frame.sphere_color = np.zeros((0, 3)), np.zeros(0), np.zeros((0, 3))
+    empty = Renderer(96, 54).render(frame, view).astype(float)
+    shown = np.abs(empty - video).max(axis=2) > 40
+    assert shown.sum() > 100
+    assert np.abs(image - video)[shown].mean() < 15.0
