@@ -147,6 +147,9 @@ def build_parser() -> argparse.ArgumentParser:
     compare.add_argument("--fps", type=_positive(int), default=30)
     compare.add_argument("--out", help="output folder (default recordings/<scene>_compare/)")
     compare.add_argument("--jobs", type=_positive(int), help="worker processes (default: the number of cores)")
+    compare.add_argument("--cluster", metavar="ADDRESS", help="run every run on a Dask scheduler (tcp://host:8786)")
+    compare.add_argument("--resume", action="store_true", help="keep the runs already ok in the output folder")
+    compare.add_argument("--arch", choices=("cpu", "cuda", "vulkan", "auto"), default="cpu")
     compare.add_argument("--param", type=_param, action="append", metavar="NAME=V1,V2",
                          help="sweep a scene parameter over comma-separated values (repeatable: a cartesian product)")
     compare.add_argument("--pieces", type=_piece_list, default=None,
@@ -185,7 +188,7 @@ def main(argv=None) -> int:
 
             compare(args.scene, elements=args.elements, scalings=args.scaling, fractures=args.fracture,
                     seeds=args.seeds, seconds=args.seconds, size=args.size, fps=args.fps, out=args.out, jobs=args.jobs,
-                    pieces=args.pieces or (None,),
+                    pieces=args.pieces or (None,), cluster=args.cluster, resume=args.resume, arch=args.arch,
                     params={k: [v.strip() for v in value.split(",") if v.strip()] for k, value in _params(args.param).items()})
             return 0
         if args.command == "play":

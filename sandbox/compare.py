@@ -24,6 +24,7 @@ from .errors import BadInput
 
 SCALINGS = ("none", "crack_band")
 FRACTURES = ("cohesive", "brittle")
+CLUSTER_TIMEOUT = 30.0    # s to wait for a Dask scheduler to answer
 LABEL = {"cohesive/none": "cohesive", "brittle/none": "brittle, fixed", "brittle/crack_band": "brittle, crack band"}
 
 
@@ -51,6 +52,7 @@ class RunSpec:
     out: str
     pieces: int | None = None      # render pieces per breakable body; None: as the scene says
     params: tuple = ()             # (name, value text) scene parameters (--param)
+    arch: str = "cpu"
 
     @property
     def key(self) -> str:
@@ -85,12 +87,27 @@ def with_scaling(scene, scaling: str, fracture: str = "brittle"):
                                   if b.fracture is not None else b for b in scene.bodies])
 
 
+def _record(spec: RunSpec, **more) -> dict:
+    return {"key": spec.key, "elements_requested": spec.elements, "fracture": spec.fracture,
+            "scaling": spec.scaling, "variant": spec.variant, "seed": spec.seed, "pieces": spec.pieces,
+            "params": dict(spec.params), "setting": spec.setting, **more}
+
+
+def run_remote(spec: RunSpec) -> dict:
+    """One run on a cluster worker, whose disk the client may not share: it runs into a temporary folder
+    and returns its files' bytes with the record (`files`), for the client to write into the output."""
+    import tempfile
+
+    with tempfile.TemporaryDirectory(prefix="sandbox_run_") as tmp:
+        record = run_one(replace(spec, out=tmp))
+        record["files"] = {p.name: p.read_bytes() for p in Path(tmp).iterdir() if p.is_file()}
+    return record
+
+
 def run_one(spec: RunSpec) -> dict:
     """One run, in a worker process: the summary metrics, or the error that stopped it."""
     start = time.perf_counter()
-    record = {"key": spec.key, "elements_requested": spec.elements, "fracture": spec.fracture,
-              "scaling": spec.scaling, "variant": spec.variant, "seed": spec.seed, "pieces": spec.pieces,
-              "params": dict(spec.params), "setting": spec.setting}
+    record = _record(spec)
     try:
         from .run import run
         from .scene import SceneParams, with_pieces
@@ -102,7 +119,7 @@ def run_one(spec: RunSpec) -> dict:
             scene = with_pieces(scene, spec.pieces)
         out = Path(spec.out)
         result = run(scene, video=out / f"{spec.key}.mp4", metrics=out / f"{spec.key}.json", size=spec.size,
-                     fps=spec.fps, seconds=spec.seconds, progress=False, hud=False)
+                     fps=spec.fps, seconds=spec.seconds, progress=False, hud=False, arch=spec.arch)
         m = result.metrics
         record.update(status=m["status"], metrics=m)
     except Exception as exc:   # reported, never fatal to the other runs
@@ -287,13 +304,62 @@ def _settings(module, params: dict) -> list[tuple]:
     return [tuple(zip(names, combo)) for combo in itertools.product(*(params[n] for n in names))]
 
 
+def _finished(out: Path, spec: RunSpec) -> dict | None:
+    """The record of a run already done in `out` (its JSON says "ok" and its video is there), or None."""
+    path, video = out / f"{spec.key}.json", out / f"{spec.key}.mp4"
+    try:
+        metrics = json.loads(path.read_text())
+    except (OSError, ValueError):
+        return None
+    if metrics.get("status") != "ok" or not video.is_file():
+        return None
+    return _record(spec, status="ok", metrics=metrics, wall_s=float(metrics.get("wall_seconds", 0.0)), resumed=True)
+
+
+class _executor:
+    """The pool the runs go to, with the function each runs: spawned local processes (`jobs` of them)
+    running `run_one`, or a Dask cluster's executor running `run_remote`."""
+
+    def __init__(self, cluster: str | None, jobs: int):
+        self.cluster, self.jobs, self.client = cluster, jobs, None
+
+    def __enter__(self):
+        if self.cluster is None:
+            import multiprocessing
+
+            self.pool = ProcessPoolExecutor(max_workers=self.jobs, mp_context=multiprocessing.get_context("spawn"))
+            return self.pool, run_one
+        try:
+            from distributed import Client
+        except ImportError:
+            raise BadInput("--cluster needs Dask distributed: pip install -e '.[cluster]'") from None
+        try:
+            self.client = Client(self.cluster, timeout=CLUSTER_TIMEOUT)
+        except (OSError, TimeoutError, ValueError) as exc:
+            raise BadInput(f"--cluster {self.cluster}: no Dask scheduler answers there ({exc})") from None
+        self.pool = self.client.get_executor(pure=False)
+        return self.pool, run_remote
+
+    def __exit__(self, *exc):
+        self.pool.shutdown(wait=True)
+        if self.client is not None:
+            self.client.close()
+        return False
+
+
 def compare(scene: str, elements=(64, 256, 1024, 4096, 16384), scalings=SCALINGS, seeds=(0,), seconds=None,
             size=(320, 180), fps: int = 30, out=None, jobs: int | None = None, echo=print,
-            fractures=FRACTURES, pieces=(None,), params: dict | None = None) -> dict:
+            fractures=FRACTURES, pieces=(None,), params: dict | None = None, cluster: str | None = None,
+            resume: bool = False, arch: str = "cpu", progress: bool = True) -> dict:
     """Run every (elements x variant x seed x pieces) combination and write the comparison into `out`; the
     variants are the fracture models, the brittle one at every scaling (`variants`); `pieces` are render
     piece counts per breakable body (None: as the scene says, 0: none); `params` maps scene parameter
-    names to the values to sweep (text or typed), every combination run (a cartesian product)."""
+    names to the values to sweep (text or typed), every combination run (a cartesian product).
+
+    `cluster`: the address of a Dask distributed scheduler; every run is then a task there (its
+    workers need sandbox installed and one thread each: Taichi's runtime is one per process), and the
+    files each run writes come back to `out`. `resume`: keep the runs whose JSON in `out` says "ok"
+    (with their video) instead of running them again. `arch` is passed to every run."""
     from .scenes import load_scene
 
     from .scene import SceneParams
@@ -322,7 +388,7 @@ def compare(scene: str, elements=(64, 256, 1024, 4096, 16384), scalings=SCALINGS
                        folder=True)
     jobs = jobs or os.cpu_count() or 1
     settings = _settings(module, params or {})
-    specs = [RunSpec(scene, int(n), f, s, int(seed), seconds, tuple(size), fps, str(out), p, setting)
+    specs = [RunSpec(scene, int(n), f, s, int(seed), seconds, tuple(size), fps, str(out), p, setting, arch)
              for n in elements for f, s in pairs for seed in seeds for p in pieces for setting in settings]
     axis = "" if pieces == (None,) else f" x pieces {', '.join(map(str, pieces))}"
     axis += "".join(f" x {k} {', '.join(map(str, v))}" for k, v in (params or {}).items())
@@ -331,25 +397,36 @@ def compare(scene: str, elements=(64, 256, 1024, 4096, 16384), scalings=SCALINGS
          f"x seeds {', '.join(map(str, seeds))}{axis}) on {jobs} worker(s) -> {out}")
     records = {}
     start = time.perf_counter()
-    import multiprocessing
+    from tqdm import tqdm
 
-    with ProcessPoolExecutor(max_workers=jobs, mp_context=multiprocessing.get_context("spawn")) as pool:
-        futures = {pool.submit(run_one, spec): spec for spec in specs}
+    todo = []
+    for spec in specs:
+        done = _finished(out, spec) if resume else None
+        if done is not None:
+            records[spec.key] = done
+        else:
+            todo.append(spec)
+    if resume:
+        echo(f"  resuming: {len(records)} of {len(specs)} runs already ok in {out}")
+    bar = tqdm(total=len(specs), initial=len(records), unit="run", desc=name, disable=None if progress else True,
+               leave=False)
+    with _executor(cluster, jobs) as (pool, task):
+        futures = {pool.submit(task, spec): spec for spec in todo}
         for future in as_completed(futures):
             spec = futures[future]
             try:
                 record = future.result()
             except Exception as exc:   # the worker itself died
-                record = {"key": spec.key, "elements_requested": spec.elements, "fracture": spec.fracture,
-                          "scaling": spec.scaling, "variant": spec.variant, "seed": spec.seed,
-                          "pieces": spec.pieces, "params": dict(spec.params), "setting": spec.setting,
-                          "status": "failed",
-                          "error": f"worker died: {exc}", "wall_s": 0.0}
+                record = _record(spec, status="failed", error=f"worker died: {exc}", wall_s=0.0)
+            for fname, data in record.pop("files", {}).items():     # a cluster run's files come back here
+                (out / fname).write_bytes(data)
             records[spec.key] = record
+            bar.update(1)
             status = record["status"] if record["status"] != "failed" else f"FAILED ({record['error']})"
             with_p = ("" if spec.pieces is None else f", {spec.pieces} pieces") + (f", {spec.setting}" if spec.params else "")
             echo(f"  [{len(records)}/{len(specs)}] {spec.elements} tets{with_p}, {LABEL[spec.variant]}, seed {spec.seed}: "
                  f"{status} in {record['wall_s']:.0f} s")
+    bar.close()
     ordered = [records[s.key] for s in specs]
     for rec in ordered:
         video = out / f"{rec['key']}.mp4"

@@ -93,3 +93,41 @@ def test_a_parameter_sweep_runs_every_value_with_a_column_and_a_verdict_each(tmp
     assert speeds == [4.0, 4.0, 8.0, 8.0]
     with pytest.raises(BadInput, match="no parameter 'sped'"):
         compare("heavy_drop", elements=(64,), out=tmp_path / "x", echo=lambda s: None, params={"sped": ["1"]})
+
+
+def _comparable(report: dict) -> dict:
+    """A compare report without what depends on the machine or the folder: wall times and paths."""
+    drop = {"wall_s", "metrics_file", "video"}
+    return {"runs": [{k: v for k, v in r.items() if k not in drop} for r in report["runs"]],
+            "verdicts": report["verdicts"], "tiled_frames": report["tiled_frames"]}
+
+
+def test_a_cluster_compare_equals_the_local_one_and_resume_keeps_finished_runs(tmp_path):
+    """4 runs on a local Dask cluster of 2 single-threaded worker processes give the same compare.json
+    (wall times and paths aside) as the local pool; the runs' files come back to the client's folder.
+    Run again with resume, the local compare reruns nothing and reports the same."""
+    distributed = pytest.importorskip("distributed")
+
+    kw = dict(elements=(64, 96), fractures=("cohesive",), scalings=("none",), seeds=(0, 1), seconds=0.05,
+              size=(64, 36), fps=20, echo=lambda s: None, progress=False)
+    local = compare("heavy_drop", out=tmp_path / "local", jobs=2, **kw)
+    with distributed.LocalCluster(n_workers=2, threads_per_worker=1, processes=True, dashboard_address=None) as cluster:
+        remote = compare("heavy_drop", out=tmp_path / "cluster", cluster=cluster.scheduler_address, **kw)
+    assert len(remote["runs"]) == 4 and all(r["status"] == "ok" for r in remote["runs"])
+    assert _comparable(remote) == _comparable(local)
+    for r in remote["runs"]:
+        assert (tmp_path / "cluster" / f"{r['run']}.mp4").is_file() and (tmp_path / "cluster" / f"{r['run']}.json").is_file()
+    lines = []
+    again = compare("heavy_drop", out=tmp_path / "local", jobs=2, resume=True, **dict(kw, echo=lines.append))
+    assert "resuming: 4 of 4 runs already ok" in lines[1]
+    assert _comparable(again) == _comparable(local)
+
+
+def test_an_unreachable_cluster_is_bad_input(tmp_path, monkeypatch):
+    pytest.importorskip("distributed")
+    import sandbox.compare
+
+    monkeypatch.setattr(sandbox.compare, "CLUSTER_TIMEOUT", 2.0)
+    with pytest.raises(BadInput, match="no Dask scheduler answers there"):
+        compare("heavy_drop", elements=(64,), fractures=("cohesive",), scalings=("none",), seconds=0.05,
+                out=tmp_path, echo=lambda s: None, cluster="tcp://127.0.0.1:9", progress=False)
