@@ -65,7 +65,7 @@ class PvdExport:
         self.folder.mkdir(parents=True, exist_ok=True)
         self.entries: list[tuple[float, int, str]] = []
 
-    def write(self, snap: dict, k: int) -> None:
+    def write(self, snap: dict, k: int, view=None) -> None:
         import meshio
 
         from .render.surface import von_mises
@@ -196,6 +196,7 @@ class UsdExport:
             ground.CreateFaceVertexIndicesAttr([0, 1, 2, 3])
             ground.CreateDisplayColorAttr([Gf.Vec3f(0.3, 0.3, 0.3)])
         self._camera(view, size)
+        self.moving = sim.model.camera is not None and sim.model.camera.path is not None
         self.last = 0
 
     def _camera(self, view, size) -> None:
@@ -209,14 +210,21 @@ class UsdExport:
         cam.CreateVerticalApertureAttr(vertical)
         cam.CreateHorizontalApertureAttr(vertical * size[0] / size[1])
         cam.CreateClippingRangeAttr(Gf.Vec2f(float(view.near), 1e4))
-        R = np.column_stack([view.right, view.up, -view.forward])      # local axes in world
-        m = np.eye(4)
-        m[:3, :3] = R.T          # Gf matrices are row-vector: rows are the local axes
-        m[3, :3] = view.eye
-        UsdGeom.Xformable(cam).AddTransformOp().Set(Gf.Matrix4d(m.tolist()))
+        self.camera_op = UsdGeom.Xformable(cam).AddTransformOp()
+        self.camera_op.Set(self._matrix(view))
 
-    def write(self, snap: dict, k: int) -> None:
+    def _matrix(self, view):
+        """The camera's local-to-world matrix: Gf matrices act on row vectors, so the rows are the local
+        axes (right, up, -forward) in world and then the eye."""
+        m = np.eye(4)
+        m[:3, :3] = np.stack([view.right, view.up, -view.forward])
+        m[3, :3] = view.eye
+        return self.Gf.Matrix4d(m.tolist())
+
+    def write(self, snap: dict, k: int, view=None) -> None:
         Gf, Vt = self.Gf, self.Vt
+        if self.moving and view is not None:
+            self.camera_op.Set(self._matrix(view), k)
         from .render.surface import von_mises
 
         surface = self.faces.update(snap)

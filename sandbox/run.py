@@ -194,9 +194,10 @@ def run(scene, *, video=None, metrics=None, size=(1280, 720), fps: int = 30, sec
 
     def picture(k: int = 0):
         snap = sim.snapshot()
+        now = drawer.view(width, height, sim.time) if drawer.moving else view
         for e in exporters:
-            e.write(snap, k)
-        image = renderer.render(drawer.frame(snap), view)
+            e.write(snap, k, now)
+        image = renderer.render(drawer.frame(snap), now)
         if hud:
             lines = [f"{scene.name}", f"t = {sim.time:6.3f} s", f"elements {sim.model.tet_count}",
                      f"fragments {len(np.unique(sim.fracture.labels))}   debris {sim.particles.count}"]

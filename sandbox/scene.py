@@ -292,20 +292,47 @@ class Ground:
 
 @dataclass(frozen=True, kw_only=True)
 class Camera:
-    """A look-at camera: eye and target [m], vertical field of view [degrees], up vector."""
+    """A look-at camera: eye and target [m], vertical field of view [degrees], up vector. With `path`,
+    a function of time t [s] -> (eye, target), it moves (orbits, tracking shots); eye and target are
+    then path(0)."""
 
-    eye: tuple[float, float, float]
-    target: tuple[float, float, float]
+    eye: tuple[float, float, float] | None = None
+    target: tuple[float, float, float] | None = None
     fov: float = 40.0
     up: tuple[float, float, float] = (0.0, 0.0, 1.0)
+    path: Callable[[float], tuple] | None = None
 
     def __post_init__(self):
+        if self.path is not None:
+            if not callable(self.path):
+                raise BadInput(f"camera path must be a function t -> (eye, target), got {self.path!r}")
+            eye, target = self.at(0.0)
+            object.__setattr__(self, "eye", eye)
+            object.__setattr__(self, "target", target)
+        if self.eye is None or self.target is None:
+            raise BadInput("a camera needs eye and target [m], or a path t -> (eye, target)")
         for name in ("eye", "target", "up"):
             object.__setattr__(self, name, _vec3(name, getattr(self, name)))
         if not (1.0 <= self.fov <= 170.0):
             raise BadInput(f"fov must be in [1, 170] degrees, got {self.fov!r}")
         if np.allclose(self.eye, self.target):
             raise BadInput("camera eye and target must differ")
+
+    def at(self, t: float) -> tuple[tuple, tuple]:
+        """(eye, target) [m] at time t [s]."""
+        if self.path is None:
+            return self.eye, self.target
+        try:
+            eye, target = self.path(float(t))
+            eye, target = _vec3("camera path eye", eye), _vec3("camera path target", target)
+        except BadInput:
+            raise
+        except Exception as exc:
+            raise BadInput(f"camera path({t:g}) must return (eye, target), two points [m]: "
+                           f"{type(exc).__name__}: {exc}") from None
+        if np.allclose(eye, target):
+            raise BadInput(f"camera path({t:g}): eye and target must differ")
+        return eye, target
 
 
 @dataclass
@@ -380,7 +407,8 @@ class Scene:
                              depth=depth)
         return self.ground
 
-    def add_camera(self, eye, target, fov: float = 40.0, up=(0.0, 0.0, 1.0)) -> Camera:
-        """Set the camera the renderer uses."""
-        self.camera = Camera(eye=eye, target=target, fov=fov, up=up)
+    def add_camera(self, eye=None, target=None, fov: float = 40.0, up=(0.0, 0.0, 1.0), path=None) -> Camera:
+        """Set the camera the renderer uses: fixed at eye, looking at target, or moving on
+        `path=lambda t: (eye, target)`."""
+        self.camera = Camera(eye=eye, target=target, fov=fov, up=up, path=path)
         return self.camera

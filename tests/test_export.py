@@ -105,3 +105,37 @@ def test_the_usd_read_back_looks_like_the_video(exported):
     shown = np.abs(empty - video).max(axis=2) > 40
     assert shown.sum() > 100
     assert np.abs(image - video)[shown].mean() < 15.0
+
+
+def test_a_camera_path_moves_the_view_and_is_exported_per_frame(tmp_path, cpu):
+    """Camera(path=lambda t: (eye, target)) orbits: a body at rest (no gravity) looks different in each
+    frame, and the USD camera's eye at time code k is the path's eye at t = k / fps (1e-9 m)."""
+    import math
+
+    import cv2
+    from pxr import Usd, UsdGeom
+
+    def orbit(t):
+        a = 2.0 * math.pi * t
+        return (3.0 * math.cos(a), 3.0 * math.sin(a), 1.5), (0.0, 0.0, 0.5)
+
+    scene = sb.Scene(name="orbit", duration=0.3, gravity=(0, 0, 0))
+    scene.add_ground()
+    scene.add_body(sb.shapes.Box(size=(1.0, 0.4, 0.6), center=(0, 0, 0.5)), material=sb.materials.CONCRETE,
+                   elements=64, fracture=None)
+    scene.add_camera(path=orbit, fov=40)
+    assert scene.camera.eye == orbit(0.0)[0]
+    result = sb.run(scene, video=tmp_path / "o.mp4", metrics=None, size=(96, 54), fps=10, progress=False, hud=False,
+                    export=tmp_path / "o.usda")
+    cap = cv2.VideoCapture(str(tmp_path / "o.mp4"))
+    frames = [cap.read()[1].astype(float) for _ in range(result.frames)]
+    assert np.abs(frames[0] - frames[2]).mean() > 5.0
+    stage = Usd.Stage.Open(str(tmp_path / "o.usda"))
+    cam = UsdGeom.Xformable(stage.GetPrimAtPath("/World/Camera"))
+    for k in range(result.frames):
+        eye = np.array(cam.ComputeLocalToWorldTransform(k).ExtractTranslation())
+        assert np.abs(eye - orbit(k / 10)[0]).max() < 1e-9
+    with pytest.raises(sb.BadInput, match="camera path"):
+        sb.Camera(path=lambda t: (0, 0))
+    with pytest.raises(sb.BadInput, match="needs eye and target"):
+        sb.Camera(eye=(1, 1, 1))

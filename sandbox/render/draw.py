@@ -87,12 +87,20 @@ class SceneDrawer:
         extent = float(np.ptp(self.sim.model.rest_pos, axis=0).max())
         return 0.25 if extent < 1.5 else (1.0 if extent < 15 else 10.0)
 
-    def view(self, width: int, height: int) -> View:
+    @property
+    def moving(self) -> bool:
+        """The scene's camera follows a path (the view changes every frame)."""
+        cam = self.sim.model.camera
+        return cam is not None and cam.path is not None
+
+    def view(self, width: int, height: int, t: float = 0.0) -> View:
+        """The camera's view at time t [s] (the scene's camera, else one framing the bodies)."""
         cam = self.sim.model.camera
         if cam is None:
             rest = self.sim.model.rest_pos
             cam = default_camera(rest.min(axis=0), rest.max(axis=0))
-        return View.look_at(cam.eye, cam.target, cam.up, cam.fov, aspect=width / height)
+        eye, target = cam.at(t)
+        return View.look_at(eye, target, cam.up, cam.fov, aspect=width / height)
 
 
 CLOSED_GAP = 0.01   # a cut face whose two sides are within this fraction of a piece's size is not drawn
