@@ -438,7 +438,6 @@ def run(elements=DEFAULT_ELEMENTS, arch: str = "cpu", json_path=None, seconds: f
         echo(f"render {r['size'][0]}x{r['size'][1]}, {r['elements']} tets ({r['triangles']} triangles) + "
              f"{r['particles']} particles: rasterize {r['rasterize_ms']:.1f} ms, shade {r['shade_ms']:.1f} ms, "
              f"encode {r['encode_ms']:.1f} ms, total {r['total_ms']:.1f} ms/frame")
-    if render:
         r = bench_pieces(arch=arch, seconds=seconds)
         report["pieces"] = r
         echo(f"render pieces {r['size'][0]}x{r['size'][1]}, {r['elements']} tets: plain {r['plain_ms']:.0f} ms "

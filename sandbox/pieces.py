@@ -237,7 +237,7 @@ def split(vertices: np.ndarray, faces: np.ndarray, seeds: np.ndarray, box=None, 
         if a < n and b < n:
             neighbours[a].append(b)
             neighbours[b].append(a)
-    solid = None
+    solid = mf = None
     if box is None:
         import manifold3d as mf
 
@@ -254,8 +254,6 @@ def split(vertices: np.ndarray, faces: np.ndarray, seeds: np.ndarray, box=None, 
         if solid is None:
             v, f = _oriented_hull(cell)
         else:
-            import manifold3d as mf
-
             piece = mf.Manifold.hull_points(cell) ^ solid
             if piece.is_empty():
                 continue
