@@ -186,11 +186,11 @@ def main(argv=None) -> int:
         if args.command == "compare":
             from .compare import compare
 
-            compare(args.scene, elements=args.elements, scalings=args.scaling, fractures=args.fracture,
+            report = compare(args.scene, elements=args.elements, scalings=args.scaling, fractures=args.fracture,
                     seeds=args.seeds, seconds=args.seconds, size=args.size, fps=args.fps, out=args.out, jobs=args.jobs,
                     pieces=args.pieces or (None,), cluster=args.cluster, resume=args.resume, arch=args.arch,
                     params={k: [v.strip() for v in value.split(",") if v.strip()] for k, value in _params(args.param).items()})
-            return 0
+            return 0 if report["runs_not_ok"] == 0 else 1
         if args.command == "play":
             return _play(args)
     except BadInput as exc:

@@ -436,10 +436,12 @@ def compare(scene: str, elements=(64, 256, 1024, 4096, 16384), scalings=SCALINGS
     frames = max(frame_counts) if frame_counts else 0
     tiled = out / "compare.mp4"
     tiled_frames = tile_videos(ordered, tiled, tuple(size), fps, frames) if frames else 0
-    plots = plot(ordered, rows, out, law_m)
+    ok_runs = sum(r["status"] == "ok" for r in ordered)
+    plots = plot(ordered, rows, out, law_m) if ok_runs else []    # nothing to plot when every run failed
     verdicts = [verdict(rows, f"{f}/{s}", " ".join(f"{k}={v}" for k, v in setting))
                 for f, s in pairs for setting in settings]
     report = {"scene": name, "seconds": seconds, "fps": fps, "size": list(size), "jobs": jobs,
+              "runs_ok": ok_runs, "runs_not_ok": len(ordered) - ok_runs,
               "wall_s": time.perf_counter() - start, "tiled_video": str(tiled) if tiled_frames else None,
               "tiled_frames": tiled_frames, "plots": [str(p) for p in plots], "verdicts": verdicts,
               "runs": [{**row, "metrics_file": str(out / f"{r['key']}.json") if r.get("metrics") else None,
@@ -468,6 +470,8 @@ def compare(scene: str, elements=(64, 256, 1024, 4096, 16384), scalings=SCALINGS
              f"{fmt(v['fragments_ratio'], '.2f')}x (max/min), the crack area {fmt(v['crack_area_ratio'], '.2f')}x, "
              f"the fracture energy {fmt(v['fracture_energy_ratio'], '.2f')}x and the fitted m "
              f"{fmt(v['gs_m_ratio'], '.2f')}x")
+    echo(f"{ok_runs} of {len(ordered)} runs ok" + ("" if ok_runs == len(ordered) else
+         f"; {len(ordered) - ok_runs} failed, unstable or interrupted (see their status above)"))
     echo(f"wrote {out / 'compare.json'}, {out / 'compare.csv'}, {tiled if tiled_frames else 'no tiled video'}, "
          f"{len(plots)} plots")
     return report

@@ -17,7 +17,8 @@ def test_a_small_compare_writes_every_output_and_reports_a_failed_run(tmp_path):
                      fractures=("cohesive", "brittle"), seconds=0.1, size=(96, 54), fps=20, out=tmp_path, jobs=2,
                      echo=lines.append)
     runs = report["runs"]
-    assert len(runs) == 9
+    assert len(runs) == 9 and (report["runs_ok"], report["runs_not_ok"]) == (6, 3)
+    assert "6 of 9 runs ok; 3 failed, unstable or interrupted (see their status above)" in lines
     assert {r["variant"] for r in runs} == {"cohesive/none", "brittle/none", "brittle/crack_band"}
     failed = [r for r in runs if r["status"] == "failed"]
     assert {r["elements_requested"] for r in failed} == {3} and len(failed) == 3
@@ -131,3 +132,12 @@ def test_an_unreachable_cluster_is_bad_input(tmp_path, monkeypatch):
     with pytest.raises(BadInput, match="no Dask scheduler answers there"):
         compare("heavy_drop", elements=(64,), fractures=("cohesive",), scalings=("none",), seconds=0.05,
                 out=tmp_path, echo=lambda s: None, cluster="tcp://127.0.0.1:9", progress=False)
+
+
+def test_the_compare_command_exits_1_unless_every_run_is_ok(monkeypatch):
+    import sandbox.compare
+    from sandbox.cli import main
+
+    for not_ok, code in ((0, 0), (1, 1)):
+        monkeypatch.setattr(sandbox.compare, "compare", lambda *a, **k: {"runs_not_ok": not_ok})
+        assert main(["compare", "heavy_drop"]) == code
