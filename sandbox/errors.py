@@ -22,3 +22,28 @@ class MeshError(BadInput):
 
 class SimulationUnstable(SandboxError, RuntimeError):
     """The explicit integration blew up; the message says when, where and what to try."""
+
+
+def plain(obj, *names) -> None:
+    """Store the named numeric fields of a validated frozen dataclass as Python floats and ints, so a
+    NumPy scalar given by the user goes on as a plain number."""
+    for name in names:
+        value = getattr(obj, name)
+        if is_integer(value) and not isinstance(value, int):
+            object.__setattr__(obj, name, int(value))
+        elif is_real(value) and not isinstance(value, (int, float)):
+            object.__setattr__(obj, name, float(value))
+
+
+def is_real(value) -> bool:
+    """A real number for a numeric field: Python or NumPy ints and floats, never a bool (True is not 1 m)."""
+    import numbers
+
+    return isinstance(value, numbers.Real) and not isinstance(value, bool)
+
+
+def is_integer(value) -> bool:
+    """An integer for a count or an index: Python or NumPy integers, never a bool."""
+    import numbers
+
+    return isinstance(value, numbers.Integral) and not isinstance(value, bool)

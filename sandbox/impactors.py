@@ -7,7 +7,7 @@ import numpy as np
 
 from .fem import contact as C
 from .shapes import Box, Sphere
-from .errors import BadInput
+from .errors import BadInput, is_integer, is_real
 
 
 
@@ -53,7 +53,7 @@ class ImpactorSet:
     def __init__(self, impactors, spare: int = 0):
         from .fem import arrays as A
 
-        if not isinstance(spare, int) or not 0 <= spare <= 1024:
+        if not is_integer(spare) or not 0 <= spare <= 1024:
             raise BadInput(f"spare must be an integer in [0, 1024], got {spare!r}")
         self.specs = []
         self.count = 0
@@ -135,7 +135,15 @@ class ImpactorSet:
         for k in self.kinematic:
             path = self.specs[k].path
             for s in range(min(n, A.PATH_SLOTS)):
-                self._path_host[s, k] = path(t0 + (s + 1) * dt)
+                t = t0 + (s + 1) * dt
+                try:
+                    p = np.asarray(path(t), dtype=np.float64)
+                except (TypeError, ValueError) as exc:
+                    raise BadInput(f"path of kinematic impactor {self.specs[k].name!r} at t={t:.6g} s: {exc}") from None
+                if p.shape != (3,) or not np.isfinite(p).all():
+                    raise BadInput(f"path of kinematic impactor {self.specs[k].name!r} must return three finite "
+                                   f"numbers [m]; at t={t:.6g} s it returned {path(t)!r}")
+                self._path_host[s, k] = p
         A.upload(self.path, self._path_host)
 
     def state(self) -> dict[str, np.ndarray]:

@@ -15,7 +15,7 @@ import numpy as np
 
 from .controls import HELP, Controls, OrbitCamera, launch_velocity, ray_hit
 from .windows import GuiWindow, NoDisplay
-from .errors import BadInput
+from .errors import BadInput, is_integer, is_real
 
 PLAY_ELEMENTS = 1024      # default resolution: the largest that plays at 20 fps or more here (sandbox bench)
 SHOTS = 32                # balls alive at once; the oldest is reused after that
@@ -59,9 +59,9 @@ class Player:
                  fps: int = TARGET_FPS, echo=print, pace: bool = True, params: dict | None = None):
         from .scenes import load_scene
 
-        if frames is not None and (not isinstance(frames, int) or frames < 1):
+        if frames is not None and (not is_integer(frames) or frames < 1):
             raise BadInput(f"frames must be an integer >= 1, got {frames!r}")
-        if not (isinstance(fps, int) and 1 <= fps <= 240):
+        if not (is_integer(fps) and 1 <= fps <= 240):
             raise BadInput(f"fps must be an integer in [1, 240], got {fps!r}")
         self.module = load_scene(scene)
         self.elements = elements or min(getattr(self.module, "DEFAULT_ELEMENTS", PLAY_ELEMENTS), PLAY_ELEMENTS)

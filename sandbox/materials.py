@@ -9,7 +9,7 @@ import math
 from dataclasses import dataclass
 
 import numpy as np
-from .errors import BadInput
+from .errors import BadInput, is_integer, is_real, plain
 
 Color = tuple[float, float, float]
 
@@ -55,13 +55,13 @@ class Material:
 
     def __post_init__(self):
         def positive(field: str, value) -> None:
-            if not (isinstance(value, (int, float)) and value > 0 and not math.isnan(value)):
-                raise BadInput(f"{field} must be > 0, got {value!r}")
+            if not (is_real(value) and value > 0 and not math.isnan(value)):
+                raise BadInput(f"{field} must be a number > 0, got {value!r}")
 
         positive("E", self.E)
         if not math.isfinite(self.E):
             raise BadInput(f"E must be finite, got {self.E!r}")
-        if not (isinstance(self.nu, (int, float)) and -1.0 < self.nu < 0.5):
+        if not (is_real(self.nu) and -1.0 < self.nu < 0.5):
             raise BadInput(f"nu must be in (-1, 0.5), got {self.nu!r}")
         positive("density", self.density)
         if not math.isfinite(self.density):
@@ -70,14 +70,18 @@ class Material:
         positive("compressive_strength", self.compressive_strength)
         if self.fracture_energy is not None:
             positive("fracture_energy", self.fracture_energy)
-        if not (isinstance(self.damping, (int, float)) and 0.0 <= self.damping < 1.0):
+        if not (is_real(self.damping) and 0.0 <= self.damping < 1.0):
             raise BadInput(f"damping must be in [0, 1) s, got {self.damping!r}")
-        if not (isinstance(self.restitution, (int, float)) and 0.0 <= self.restitution <= 1.0):
+        if not (is_real(self.restitution) and 0.0 <= self.restitution <= 1.0):
             raise BadInput(f"restitution must be in [0, 1], got {self.restitution!r}")
-        if not (isinstance(self.friction, (int, float)) and 0.0 <= self.friction <= 10.0):
+        if not (is_real(self.friction) and 0.0 <= self.friction <= 10.0):
             raise BadInput(f"friction must be in [0, 10], got {self.friction!r}")
         _check_color("color", self.color)
         _check_color("interior_color", self.interior_color)
+        if not isinstance(self.name, str) or not self.name:
+            raise BadInput(f"name must be a non-empty string, got {self.name!r}")
+        plain(self, "E", "nu", "density", "tensile_strength", "compressive_strength", "fracture_energy", "damping",
+              "restitution", "friction")
 
     @property
     def lame_lambda(self) -> float:

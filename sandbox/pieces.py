@@ -21,7 +21,7 @@ from typing import Callable
 
 import numpy as np
 
-from .errors import BadInput
+from .errors import BadInput, is_integer, is_real
 
 METHODS = ("voronoi",)
 COUNTS = (1, 100_000)
@@ -51,9 +51,9 @@ class Pieces:
 
     def __post_init__(self):
         lo, hi = COUNTS
-        if isinstance(self.count, bool) or not isinstance(self.count, (int, np.integer)) or not lo <= self.count <= hi:
+        if not is_integer(self.count) or not lo <= self.count <= hi:
             raise BadInput(f"Pieces.count must be an integer in [{lo}, {hi}], got {self.count!r}")
-        if isinstance(self.seed, bool) or not isinstance(self.seed, (int, np.integer)) or self.seed < 0:
+        if not is_integer(self.seed) or self.seed < 0:
             raise BadInput(f"Pieces.seed must be an integer >= 0, got {self.seed!r}")
         if self.method not in METHODS:
             raise BadInput(f"Pieces.method must be one of {', '.join(METHODS)}, got {self.method!r}")
@@ -108,7 +108,7 @@ class PieceSet:
 
     def mesh(self, piece: int) -> tuple[np.ndarray, np.ndarray]:
         """Rest vertices (n, 3) [m] and triangles (t, 3) of one piece, indexed from 0."""
-        if not (isinstance(piece, (int, np.integer)) and 0 <= piece < self.count):
+        if not (is_integer(piece) and 0 <= piece < self.count):
             raise BadInput(f"piece must be an integer in [0, {self.count - 1}], got {piece!r}")
         vid = np.flatnonzero(self.vertex_piece == piece)
         return self.vertices[vid], self.faces[self.face_piece == piece] - vid[0]

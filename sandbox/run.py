@@ -12,7 +12,7 @@ from pathlib import Path
 
 import numpy as np
 
-from .errors import SimulationUnstable
+from .errors import SimulationUnstable, is_integer, is_real
 from .simulation import Simulation
 from .errors import BadInput
 
@@ -164,9 +164,9 @@ def run(scene, *, video=None, metrics=None, size=(1280, 720), fps: int = 30, sec
     from .render.renderer import Renderer
 
     seconds = scene.duration if seconds is None else seconds
-    if not (isinstance(seconds, (int, float)) and 0 < seconds <= 3600):
+    if not (is_real(seconds) and 0 < seconds <= 3600):
         raise BadInput(f"seconds must be in (0, 3600], got {seconds!r}")
-    if not (isinstance(fps, int) and 1 <= fps <= 240):
+    if not (is_integer(fps) and 1 <= fps <= 240):
         raise BadInput(f"fps must be an integer in [1, 240], got {fps!r}")
     if not (isinstance(size, (tuple, list)) and len(size) == 2):
         raise BadInput(f"size must be (width, height) in pixels, got {size!r}")
@@ -205,7 +205,7 @@ def run(scene, *, video=None, metrics=None, size=(1280, 720), fps: int = 30, sec
         return image
 
     if still is not None:
-        if not (isinstance(still, (int, float)) and 0 <= still <= 3600):
+        if not (is_real(still) and 0 <= still <= 3600):
             raise BadInput(f"still must be a time in [0, 3600] s, got {still!r}")
         path = Path(still_path(video, scene))
         status = "ok"

@@ -14,7 +14,7 @@ from .pieces import Pieces
 from .mesh.generate import check_element_count
 from .mesh.tetmesh import TetMesh
 from .shapes import Box, Cylinder, MeshFile, Sphere, TetFile, _vec3
-from .errors import BadInput
+from .errors import BadInput, is_integer, is_real, plain
 
 SHAPES = (Box, Sphere, Cylinder, MeshFile, TetFile, TetMesh)
 LADDER = (64, 256, 1024, 4096, 16384)
@@ -35,7 +35,7 @@ class SceneParams:
 
     def __post_init__(self):
         check_element_count(self.elements)
-        if not isinstance(self.seed, int) or self.seed < 0:
+        if not is_integer(self.seed) or self.seed < 0:
             raise BadInput(f"seed must be an integer >= 0, got {self.seed!r}")
         if not isinstance(self.values, dict) or not all(isinstance(k, str) and k.isidentifier() for k in self.values):
             raise BadInput(f"values must map parameter names (identifiers) to values, got {self.values!r}")
@@ -280,14 +280,15 @@ class Ground:
     def __post_init__(self):
         if self.material is not None and not isinstance(self.material, Material):
             raise BadInput(f"ground material must be a sandbox Material or None, got {self.material!r}")
-        if not (isinstance(self.depth, (int, float)) and math.isfinite(self.depth) and self.depth > 0):
+        if not (is_real(self.depth) and math.isfinite(self.depth) and self.depth > 0):
             raise BadInput(f"ground depth must be a finite number > 0 [m], got {self.depth!r}")
-        if not math.isfinite(self.height):
-            raise BadInput(f"ground height must be finite [m], got {self.height!r}")
-        if not (0.0 <= self.friction <= 10.0):
+        if not (is_real(self.height) and math.isfinite(self.height)):
+            raise BadInput(f"ground height must be a finite number [m], got {self.height!r}")
+        if not (is_real(self.friction) and 0.0 <= self.friction <= 10.0):
             raise BadInput(f"ground friction must be in [0, 10], got {self.friction!r}")
-        if not (0.0 <= self.restitution <= 1.0):
+        if not (is_real(self.restitution) and 0.0 <= self.restitution <= 1.0):
             raise BadInput(f"ground restitution must be in [0, 1], got {self.restitution!r}")
+        plain(self, "height", "friction", "restitution", "depth")
 
 
 @dataclass(frozen=True, kw_only=True)
@@ -366,15 +367,20 @@ class Scene:
     def __post_init__(self):
         if not isinstance(self.name, str) or not self.name:
             raise BadInput(f"name must be a non-empty string, got {self.name!r}")
-        if not (isinstance(self.duration, (int, float)) and 0 < self.duration <= 3600):
+        if not (is_real(self.duration) and 0 < self.duration <= 3600):
             raise BadInput(f"duration must be in (0, 3600] s, got {self.duration!r}")
         self.gravity = _vec3("gravity", self.gravity)
-        if not isinstance(self.seed, (int, np.integer)) or self.seed < 0:
+        if not is_integer(self.seed) or self.seed < 0:
             raise BadInput(f"seed must be an integer >= 0, got {self.seed!r}")
-        if not (isinstance(self.particle_budget, int) and 0 <= self.particle_budget <= 50_000_000):
+        if not (is_integer(self.particle_budget) and 0 <= self.particle_budget <= 50_000_000):
             raise BadInput(f"particle_budget must be an integer in [0, 50000000], got {self.particle_budget!r}")
         if self.gravity_mode not in ("all", "detached"):
             raise BadInput(f"gravity_mode must be 'all' or 'detached', got {self.gravity_mode!r}")
+        for name in ("air_drag", "body_contact"):
+            if not isinstance(getattr(self, name), (bool, np.bool_)):
+                raise BadInput(f"{name} must be True or False, got {getattr(self, name)!r}")
+            setattr(self, name, bool(getattr(self, name)))
+        self.duration, self.seed, self.particle_budget = float(self.duration), int(self.seed), int(self.particle_budget)
 
     def add_body(self, shape, *, material: Material, elements: int | None, pinned=None,
                  velocity=(0.0, 0.0, 0.0), angular_velocity=(0.0, 0.0, 0.0), name: str | None = None,

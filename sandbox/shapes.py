@@ -9,7 +9,7 @@ from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
-from .errors import BadInput
+from .errors import BadInput, is_integer, is_real
 
 Vec3 = tuple[float, float, float]
 _AXES = {"x": (1.0, 0.0, 0.0), "y": (0.0, 1.0, 0.0), "z": (0.0, 0.0, 1.0)}
@@ -28,7 +28,7 @@ def _vec3(name: str, value) -> Vec3:
 
 
 def _positive(name: str, value) -> float:
-    if not (isinstance(value, (int, float)) and math.isfinite(value) and value > 0):
+    if not (is_real(value) and math.isfinite(value) and value > 0):
         raise BadInput(f"{name} must be a finite number > 0 [m], got {value!r}")
     return float(value)
 

@@ -6,7 +6,7 @@ import math
 import numpy as np
 
 from . import runtime
-from .errors import BadInput, SimulationUnstable
+from .errors import BadInput, SimulationUnstable, is_integer, is_real
 from .fem.model import Model
 
 
@@ -42,7 +42,7 @@ class Simulation:
 
     def __init__(self, scene, arch: str = "cpu", *, cfl: float = 0.5, policy: str = "auto",
                  precision: str | None = None, spare_impactors: int = 0):
-        if not (isinstance(cfl, (int, float)) and 0.0 < cfl <= 1.0):
+        if not (is_real(cfl) and 0.0 < cfl <= 1.0):
             raise BadInput(f"cfl must be in (0, 1], got {cfl!r}")
         self.scene = scene            # as given; after build the simulation reads only the model
         self.runtime = runtime.ensure(arch, precision)
@@ -108,13 +108,13 @@ class Simulation:
         Substeps are always `dt` long, and the debris particles step every `particle_every` substeps
         counted from the start, so the state after a given time is the same however it was reached.
         """
-        if not (isinstance(seconds, (int, float)) and seconds >= 0 and math.isfinite(seconds)):
+        if not (is_real(seconds) and seconds >= 0 and math.isfinite(seconds)):
             raise BadInput(f"seconds must be a finite number >= 0, got {seconds!r}")
         self.advance_to(self._target + seconds)
 
     def advance_to(self, t: float) -> None:
         """Advance to the substep nearest to simulated time `t` [s] (nothing if that is not ahead)."""
-        if not (isinstance(t, (int, float)) and math.isfinite(t)):
+        if not (is_real(t) and math.isfinite(t)):
             raise BadInput(f"t must be a finite time [s], got {t!r}")
         from .fem.explicit import SERIAL_CHUNK
 
@@ -249,7 +249,7 @@ class Simulation:
             if body not in names:
                 raise BadInput(f"body must be one of {', '.join(map(repr, names))}, got {body!r}")
             body = names.index(body)
-        if isinstance(body, bool) or not isinstance(body, (int, np.integer)) or not 0 <= body < len(names):
+        if not is_integer(body) or not 0 <= body < len(names):
             raise BadInput(f"body must be a name or an index in [0, {len(names) - 1}], got {body!r}")
         return self.model.body_pieces[body]
 

@@ -25,13 +25,13 @@ def test_presets_are_physical(name):
 
 
 @pytest.mark.parametrize("kwargs, field", [
-    ({"E": -1.0}, "E must be > 0"),
-    ({"E": 0.0}, "E must be > 0"),
+    ({"E": -1.0}, "E must be a number > 0"),
+    ({"E": 0.0}, "E must be a number > 0"),
     ({"nu": 0.5}, r"nu must be in \(-1, 0.5\), got 0.5"),
     ({"nu": -1.0}, "nu must be in"),
-    ({"density": 0}, "density must be > 0"),
-    ({"tensile_strength": -5.0}, "tensile_strength must be > 0"),
-    ({"fracture_energy": 0.0}, "fracture_energy must be > 0"),
+    ({"density": 0}, "density must be a number > 0"),
+    ({"tensile_strength": -5.0}, "tensile_strength must be a number > 0"),
+    ({"fracture_energy": 0.0}, "fracture_energy must be a number > 0"),
     ({"damping": -1e-3}, r"damping must be in \[0, 1\)"),
     ({"color": (2, 0, 0)}, "color must be three floats"),
 ])

@@ -2,7 +2,7 @@
 from __future__ import annotations
 
 from dataclasses import dataclass
-from ..errors import BadInput
+from ..errors import BadInput, is_integer, is_real, plain
 
 
 @dataclass(frozen=True, kw_only=True)
@@ -25,15 +25,16 @@ class Debris:
     spread: float = 0.25
 
     def __post_init__(self):
-        if not (isinstance(self.m, (int, float)) and 0.0 < self.m <= 3.0):
+        if not (is_real(self.m) and 0.0 < self.m <= 3.0):
             raise BadInput(f"m must be in (0, 3], got {self.m!r}")
-        if not (isinstance(self.dust_ratio, (int, float)) and 0.0 < self.dust_ratio < 1.0):
+        if not (is_real(self.dust_ratio) and 0.0 < self.dust_ratio < 1.0):
             raise BadInput(f"dust_ratio must be in (0, 1), got {self.dust_ratio!r}")
-        if not (isinstance(self.threshold, (int, float)) and self.threshold >= 1.0):
+        if not (is_real(self.threshold) and self.threshold >= 1.0):
             raise BadInput(f"threshold must be >= 1, got {self.threshold!r}")
-        if not (isinstance(self.max_per_element, int) and 1 <= self.max_per_element <= 4096):
+        if not (is_integer(self.max_per_element) and 1 <= self.max_per_element <= 4096):
             raise BadInput(f"max_per_element must be an integer in [1, 4096], got {self.max_per_element!r}")
-        if not (isinstance(self.min_fragment_tets, int) and 0 <= self.min_fragment_tets <= 1000):
+        if not (is_integer(self.min_fragment_tets) and 0 <= self.min_fragment_tets <= 1000):
             raise BadInput(f"min_fragment_tets must be an integer in [0, 1000], got {self.min_fragment_tets!r}")
-        if not (isinstance(self.spread, (int, float)) and 0.0 <= self.spread <= 1.0):
+        if not (is_real(self.spread) and 0.0 <= self.spread <= 1.0):
             raise BadInput(f"spread must be in [0, 1], got {self.spread!r}")
+        plain(self, "m", "dust_ratio", "threshold", "max_per_element", "min_fragment_tets", "spread")

@@ -12,11 +12,11 @@ from __future__ import annotations
 import math
 
 import numpy as np
-from ..errors import BadInput
+from ..errors import BadInput, is_integer, is_real
 
 
 def _check(r_max: float, r_dust: float, m: float) -> None:
-    if not (isinstance(m, (int, float)) and 0.0 < m <= 3.0):
+    if not (is_real(m) and 0.0 < m <= 3.0):
         raise BadInput(f"m must be in (0, 3], got {m!r}")
     if not (r_dust > 0 and r_max > 0):
         raise BadInput(f"r_dust and r_max must be > 0 [m], got r_dust={r_dust!r}, r_max={r_max!r}")
@@ -38,7 +38,7 @@ def gaudin_schuhmann_radii(n: int, *, r_max: float, r_dust: float, m: float,
                            rng: np.random.Generator | None = None) -> np.ndarray:
     """n radii [m] following the law: stratified quantiles u_i = (i + 1/2) / n, or one uniform sample
     per stratum when `rng` is given. A few are large, most are small."""
-    if not (isinstance(n, (int, np.integer)) and n >= 0):
+    if not (is_integer(n) and n >= 0):
         raise BadInput(f"n must be an integer >= 0, got {n!r}")
     i = np.arange(n)
     u = (i + (rng.random(n) if rng is not None else 0.5)) / max(n, 1)

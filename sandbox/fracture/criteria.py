@@ -14,7 +14,7 @@ import math
 from dataclasses import dataclass
 
 import numpy as np
-from ..errors import BadInput
+from ..errors import BadInput, is_integer, is_real, plain
 
 
 class Criterion(enum.Enum):
@@ -82,12 +82,13 @@ class Fracture:
             raise BadInput(f"criterion must be a sandbox.Criterion, got {self.criterion!r}")
         if not isinstance(self.scaling, StrengthScaling):
             raise BadInput(f"scaling must be a sandbox.StrengthScaling, got {self.scaling!r}")
-        if not (isinstance(self.direction_jitter, (int, float)) and 0.0 <= self.direction_jitter <= 90.0):
+        if not (is_real(self.direction_jitter) and 0.0 <= self.direction_jitter <= 90.0):
             raise BadInput(f"direction_jitter must be in [0, 90] degrees, got {self.direction_jitter!r}")
-        if not (isinstance(self.strength_spread, (int, float)) and 0.0 <= self.strength_spread < 1.0):
+        if not (is_real(self.strength_spread) and 0.0 <= self.strength_spread < 1.0):
             raise BadInput(f"strength_spread must be in [0, 1), got {self.strength_spread!r}")
-        if not (isinstance(self.check_every, int) and 1 <= self.check_every <= 10_000):
+        if not (is_integer(self.check_every) and 1 <= self.check_every <= 10_000):
             raise BadInput(f"check_every must be an integer in [1, 10000], got {self.check_every!r}")
+        plain(self, "direction_jitter", "strength_spread", "check_every")
 
 
 def resolved_model(fracture: Fracture | None, material) -> FractureModel | None:

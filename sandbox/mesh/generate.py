@@ -15,7 +15,7 @@ import numpy as np
 
 from ..shapes import Box, Cylinder, MeshFile, Sphere, TetFile
 from .tetmesh import MeshError, TetMesh, boundary_faces, keep_largest_piece, tet_quality, tet_signed_volumes
-from ..errors import BadInput
+from ..errors import BadInput, is_integer, is_real
 
 # Kuhn (Freudenthal) split of the unit cube: one tet per axis order, each a path 000 -> 111.
 _KUHN = []
@@ -40,7 +40,7 @@ ELEMENT_COUNTS = (5, 2_000_000)     # the element counts a body may ask for
 def check_element_count(elements) -> None:
     """Raise BadInput unless `elements` is an integer in ELEMENT_COUNTS."""
     lo, hi = ELEMENT_COUNTS
-    if isinstance(elements, bool) or not isinstance(elements, (int, np.integer)) or not lo <= elements <= hi:
+    if not is_integer(elements) or not lo <= elements <= hi:
         raise BadInput(f"elements must be an integer in [{lo}, {hi}], got {elements!r}")
 
 

@@ -10,7 +10,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from .camera import View
-from ..errors import BadInput
+from ..errors import BadInput, is_integer, is_real
 
 LIGHT_DIR = np.array([-0.45, -0.35, 1.0]) / np.linalg.norm([-0.45, -0.35, 1.0])   # towards the light
 
@@ -33,7 +33,7 @@ class Renderer:
     def __init__(self, width: int, height: int, *, supersample: int = 2, shadow_resolution: int = 2048):
         import taichi as ti
 
-        if not (all(isinstance(n, (int, np.integer)) and not isinstance(n, bool) for n in (width, height))
+        if not (all(is_integer(n) for n in (width, height))
                 and 16 <= width <= 7680 and 16 <= height <= 4320):
             raise BadInput(f"size must be two integers within 16x16 and 7680x4320, got {(width, height)!r}")
         if supersample not in (1, 2, 3, 4):
