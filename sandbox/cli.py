@@ -6,6 +6,7 @@ failed run, a failed check, an interrupt, or a failure inside sandbox (which kee
 from __future__ import annotations
 
 import argparse
+import math
 import sys
 from pathlib import Path
 
@@ -77,8 +78,8 @@ def _positive(kind):
             value = kind(text)
         except ValueError:
             raise argparse.ArgumentTypeError(f"expected a number, got {text!r}") from None
-        if not value > 0:
-            raise argparse.ArgumentTypeError(f"must be > 0, got {text!r}")
+        if not (value > 0 and math.isfinite(value)):
+            raise argparse.ArgumentTypeError(f"must be a finite number > 0, got {text!r}")
         return value
     return parse
 
@@ -222,11 +223,22 @@ def _render(args) -> int:
         if args.pieces > COUNTS[1]:
             raise BadInput(f"--pieces must be in [0, {COUNTS[1]}], got {args.pieces}")
         scene = with_pieces(scene, args.pieces)
+    if args.out is not None and not args.out.strip():
+        raise BadInput("--out must be a path ending in .mp4 (or .png with --still), got ''")
     out = Path(args.out) if args.out else Path("recordings") / f"{scene.name}.mp4"
     if out.suffix.lower() != ".mp4" and args.still is None:
         raise BadInput(f"--out must end in .mp4, got {str(out)!r}")
-    if args.still is not None and args.still < 0:
-        raise BadInput(f"--still must be a time >= 0 s, got {args.still}")
+    if args.still is not None and not (0 <= args.still <= 3600):
+        raise BadInput(f"--still must be a time in [0, 3600] s, got {args.still}")
+    from .run import check_output
+
+    check_output(out, "--out")
+    check_output(out.with_suffix(".json"), "--out (its JSON)")
+    for path in args.export or ():
+        from .export import check_export
+
+        check_output(check_export(path), "--export")
+    check_output(args.frames, "--frames", folder=True)
     result = run(scene, video=out, metrics=out.with_suffix(".json"), size=args.size, fps=args.fps,
                  seconds=args.seconds, arch=args.arch, progress=True, color=args.color, frames_dir=args.frames,
                  still=args.still, hud=not args.no_hud, export=args.export)

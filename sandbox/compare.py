@@ -384,6 +384,8 @@ def compare(scene: str, elements=(64, 256, 1024, 4096, 16384), scalings=SCALINGS
             raise BadInput(f"pieces must be integers in [0, {COUNTS[1]}], got {p!r}")
     from .run import check_output
 
+    if out is not None and not str(out).strip():
+        raise BadInput("--out must be a folder path, got ''")
     out = check_output(Path(out) if out is not None else Path("recordings") / f"{name}_compare", "--out",
                        folder=True)
     jobs = jobs or os.cpu_count() or 1

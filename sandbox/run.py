@@ -172,6 +172,8 @@ def run(scene, *, video=None, metrics=None, size=(1280, 720), fps: int = 30, sec
         raise BadInput(f"size must be (width, height) in pixels, got {size!r}")
     width, height = size
     wall_start = time.perf_counter()
+    if still is not None and not (is_real(still) and 0 <= still <= 3600):
+        raise BadInput(f"still must be a time in [0, 3600] s, got {still!r}")
     if still is not None:
         check_output(still_path(video, scene), "still")
     else:
@@ -205,8 +207,6 @@ def run(scene, *, video=None, metrics=None, size=(1280, 720), fps: int = 30, sec
         return image
 
     if still is not None:
-        if not (is_real(still) and 0 <= still <= 3600):
-            raise BadInput(f"still must be a time in [0, 3600] s, got {still!r}")
         path = Path(still_path(video, scene))
         status = "ok"
         try:
@@ -310,6 +310,15 @@ def check_output(path, what: str, *, folder: bool = False) -> Path | None:
         raise BadInput(f"{what} {path}: cannot make its folder ({exc.strerror})") from None
     if not os.access(parent, os.W_OK):
         raise BadInput(f"{what} {path}: its folder {parent} is not writable")
+    if not folder and not path.exists():
+        # Make and remove the file: some folders pass access() and refuse files (/proc, read-only mounts).
+        try:
+            os.close(os.open(path, os.O_WRONLY | os.O_CREAT | os.O_EXCL, 0o644))
+            os.unlink(path)
+        except FileExistsError:
+            pass
+        except OSError as exc:
+            raise BadInput(f"{what} {path}: cannot be written ({exc.strerror})") from None
     return path
 
 

@@ -232,6 +232,13 @@ class Impactor:
         object.__setattr__(self, "angular_velocity", _vec3("angular_velocity", self.angular_velocity))
         if self.kinematic and not callable(self.path):
             raise BadInput("a kinematic impactor needs path=lambda t: (x, y, z)")
+        if self.kinematic:
+            try:
+                _vec3("path(0)", self.path(0.0))
+            except BadInput:
+                raise
+            except Exception as exc:
+                raise BadInput(f"path of kinematic impactor {self.name!r} failed at t=0: {type(exc).__name__}: {exc}") from None
         if self.path is not None and not self.kinematic:
             raise BadInput("path is only for kinematic=True impactors")
         if self.pivot is not None:
@@ -314,7 +321,7 @@ class Camera:
             raise BadInput("a camera needs eye and target [m], or a path t -> (eye, target)")
         for name in ("eye", "target", "up"):
             object.__setattr__(self, name, _vec3(name, getattr(self, name)))
-        if not (1.0 <= self.fov <= 170.0):
+        if not (is_real(self.fov) and 1.0 <= self.fov <= 170.0):
             raise BadInput(f"fov must be in [1, 170] degrees, got {self.fov!r}")
         if np.allclose(self.eye, self.target):
             raise BadInput("camera eye and target must differ")

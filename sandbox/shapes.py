@@ -17,7 +17,7 @@ _AXES = {"x": (1.0, 0.0, 0.0), "y": (0.0, 1.0, 0.0), "z": (0.0, 0.0, 1.0)}
 
 def _vec3(name: str, value) -> Vec3:
     try:
-        if isinstance(value, (str, bytes)):
+        if isinstance(value, (str, bytes)) or any(isinstance(c, (bool, str, bytes)) for c in value):
             raise TypeError
         v = tuple(float(c) for c in value)
     except (TypeError, ValueError):

@@ -1,0 +1,192 @@
+"""A corpus of bad input, generated from tables (field x bad value): every bad API call raises BadInput
+naming its field, and every bad command line exits 2 with one line naming the flag or the value;
+nothing tracebacks, hangs or is silently accepted."""
+import math
+
+import numpy as np
+import pytest
+
+import sandbox as sb
+from sandbox.errors import BadInput
+
+NOT_NUMBERS = [True, "1", None, [1.0], {"a": 1}]
+NOT_FINITE = [math.nan, math.inf, -math.inf]
+NOT_VECTORS = [(1.0, 2.0), (1.0, 2.0, 3.0, 4.0), "abc", (1.0, "b", 3.0), (1.0, math.nan, 0.0), 5.0, None,
+               (True, 0.0, 0.0)]
+
+
+def ok_material(**kw):
+    return sb.Material(**({"E": 1e9, "nu": 0.3, "density": 1000.0} | kw))
+
+
+def scene_with_body(**kw):
+    scene = sb.Scene(name="t", duration=0.1)
+    args = {"shape": sb.shapes.Box(size=(0.2, 0.2, 0.2)), "material": sb.materials.CONCRETE, "elements": 64} | kw
+    scene.add_body(args.pop("shape"), **args)
+    return scene
+
+
+def scene_with_impactor(**kw):
+    scene = sb.Scene(name="t", duration=0.1)
+    args = {"shape": sb.shapes.Sphere(radius=0.1), "material": sb.materials.STEEL} | kw
+    scene.add_impactor(args.pop("shape"), **args)
+    return scene
+
+
+# (what, field named in the message, call, bad values)
+TABLE = [
+    ("Material", "E", lambda v: ok_material(E=v), NOT_NUMBERS + NOT_FINITE + [0.0, -1.0, 1e300 * 1e10]),
+    ("Material", "nu", lambda v: ok_material(nu=v), NOT_NUMBERS + NOT_FINITE + [0.5, -1.0, 0.7]),
+    ("Material", "density", lambda v: ok_material(density=v), NOT_NUMBERS + NOT_FINITE + [0.0, -5.0]),
+    ("Material", "tensile_strength", lambda v: ok_material(tensile_strength=v), NOT_NUMBERS + [math.nan, 0.0, -1.0]),
+    ("Material", "compressive_strength", lambda v: ok_material(compressive_strength=v), [True, "x", math.nan, 0.0]),
+    ("Material", "fracture_energy", lambda v: ok_material(fracture_energy=v), [True, "x", math.nan, 0.0, -1.0]),
+    ("Material", "damping", lambda v: ok_material(damping=v), NOT_NUMBERS + [math.nan, -1e-3, 1.0]),
+    ("Material", "restitution", lambda v: ok_material(restitution=v), [True, "x", math.nan, -0.1, 1.1]),
+    ("Material", "friction", lambda v: ok_material(friction=v), [True, "x", math.nan, -0.1, 11.0]),
+    ("Material", "color", lambda v: ok_material(color=v), [(1.0, 0.0), (2.0, 0.0, 0.0), "red", None, (0.1, "a", 0.2)]),
+    ("Material", "name", lambda v: ok_material(name=v), ["", None, 3]),
+    ("Box", "size", lambda v: sb.shapes.Box(size=v), NOT_VECTORS + [(0.0, 1.0, 1.0), (-1.0, 1.0, 1.0)]),
+    ("Box", "center", lambda v: sb.shapes.Box(center=v), NOT_VECTORS),
+    ("Sphere", "radius", lambda v: sb.shapes.Sphere(radius=v), NOT_NUMBERS + NOT_FINITE + [0.0, -1.0]),
+    ("Sphere", "center", lambda v: sb.shapes.Sphere(center=v), NOT_VECTORS),
+    ("Cylinder", "radius", lambda v: sb.shapes.Cylinder(radius=v), [True, "1", math.nan, 0.0]),
+    ("Cylinder", "height", lambda v: sb.shapes.Cylinder(height=v), [True, "1", math.inf, -2.0]),
+    ("Cylinder", "axis", lambda v: sb.shapes.Cylinder(axis=v), ["w", (0.0, 0.0, 0.0), (1.0, 0.0), None]),
+    ("MeshFile", "path", lambda v: sb.shapes.MeshFile(v), ["/no/such/file.obj"]),
+    ("MeshFile", "scale", lambda v: sb.shapes.MeshFile(__file__, scale=v), [True, 0.0, -1.0, math.nan, "2"]),
+    ("TetFile", "scale", lambda v: sb.shapes.TetFile(__file__, scale=v), [True, 0.0, math.inf]),
+    ("Scene", "name", lambda v: sb.Scene(name=v, duration=1.0), ["", None, 5]),
+    ("Scene", "duration", lambda v: sb.Scene(name="t", duration=v), NOT_NUMBERS + NOT_FINITE + [0.0, -1.0, 4000.0]),
+    ("Scene", "gravity", lambda v: sb.Scene(name="t", duration=1.0, gravity=v), NOT_VECTORS),
+    ("Scene", "seed", lambda v: sb.Scene(name="t", duration=1.0, seed=v), [True, -1, 1.5, "0", None]),
+    ("Scene", "gravity_mode", lambda v: sb.Scene(name="t", duration=1.0, gravity_mode=v), ["up", None, 1]),
+    ("Scene", "particle_budget", lambda v: sb.Scene(name="t", duration=1.0, particle_budget=v), [True, -1, 1.5, 10**9]),
+    ("Scene", "body_contact", lambda v: sb.Scene(name="t", duration=1.0, body_contact=v), ["no", 0, None]),
+    ("Scene", "air_drag", lambda v: sb.Scene(name="t", duration=1.0, air_drag=v), ["yes", 1, None]),
+    ("Ground", "height", lambda v: sb.Ground(height=v), [True, "0", math.nan, math.inf]),
+    ("Ground", "friction", lambda v: sb.Ground(friction=v), [True, "0.5", math.nan, -1.0, 11.0]),
+    ("Ground", "restitution", lambda v: sb.Ground(restitution=v), [True, math.nan, -0.5, 2.0]),
+    ("Ground", "depth", lambda v: sb.Ground(depth=v), [True, 0.0, -1.0, math.inf]),
+    ("Ground", "material", lambda v: sb.Ground(material=v), ["concrete", 3]),
+    ("Camera", "fov", lambda v: sb.Camera(eye=(1, 1, 1), target=(0, 0, 0), fov=v), [True, "40", math.nan, 0.5, 171.0]),
+    ("Camera", "eye", lambda v: sb.Camera(eye=v, target=(0, 0, 0)), NOT_VECTORS[:-2]),
+    ("Camera", "target", lambda v: sb.Camera(eye=(1, 1, 1), target=v), [(1.0, 1.0, 1.0), "abc", (1.0, 2.0)]),
+    ("Camera", "path", lambda v: sb.Camera(path=v), [3, lambda t: None, lambda t: ((0, 0, 0), (0, 0, 0))]),
+    ("Fracture", "direction_jitter", lambda v: sb.Fracture(direction_jitter=v), [True, "5", math.nan, -1.0, 91.0]),
+    ("Fracture", "strength_spread", lambda v: sb.Fracture(strength_spread=v), [True, math.nan, -0.1, 1.0]),
+    ("Fracture", "check_every", lambda v: sb.Fracture(check_every=v), [True, 0, 2.5, 10**6]),
+    ("Fracture", "model", lambda v: sb.Fracture(model=v), ["cohesive", 1]),
+    ("Fracture", "criterion", lambda v: sb.Fracture(criterion=v), ["rankine", None]),
+    ("Debris", "m", lambda v: sb.Debris(m=v), [True, "1", math.nan, 0.0, 3.5]),
+    ("Debris", "dust_ratio", lambda v: sb.Debris(dust_ratio=v), [True, 0.0, 1.0, math.nan]),
+    ("Debris", "threshold", lambda v: sb.Debris(threshold=v), [True, 0.5, math.nan]),
+    ("Debris", "max_per_element", lambda v: sb.Debris(max_per_element=v), [True, 0, 2.5, 5000]),
+    ("Debris", "min_fragment_tets", lambda v: sb.Debris(min_fragment_tets=v), [True, -1, 1.5]),
+    ("Debris", "spread", lambda v: sb.Debris(spread=v), [True, -0.1, 1.5, math.nan]),
+    ("Pieces", "count", lambda v: sb.Pieces(count=v), [True, 0, 2.5, "100", 10**6]),
+    ("Pieces", "seed", lambda v: sb.Pieces(seed=v), [True, -1, 0.5]),
+    ("Pieces", "method", lambda v: sb.Pieces(method=v), ["slices", None]),
+    ("Pieces", "cache", lambda v: sb.Pieces(cache=v), ["yes", 1]),
+    ("SceneParams", "elements", lambda v: sb.SceneParams(elements=v), [True, 0, 4, 2.5, "64", 10**8]),
+    ("SceneParams", "seed", lambda v: sb.SceneParams(seed=v), [True, -1, 1.5]),
+    ("SceneParams", "values", lambda v: sb.SceneParams(values=v), [["speed"], {"2x": 1}, {"a b": 1}]),
+    ("add_body", "material", lambda v: scene_with_body(material=v), ["concrete", None]),
+    ("add_body", "elements", lambda v: scene_with_body(elements=v), [True, 3, 1.5, None]),
+    ("add_body", "velocity", lambda v: scene_with_body(velocity=v), NOT_VECTORS),
+    ("add_body", "angular_velocity", lambda v: scene_with_body(angular_velocity=v), NOT_VECTORS[:4]),
+    ("add_body", "pinned", lambda v: scene_with_body(pinned=v), [True, "bottom"]),
+    ("add_body", "fracture", lambda v: scene_with_body(fracture=v), ["cohesive", 1]),
+    ("add_body", "debris", lambda v: scene_with_body(debris=v), ["none", 1]),
+    ("add_body", "pieces", lambda v: scene_with_body(pieces=v), [100, "voronoi"]),
+    ("add_body", "support_motion", lambda v: scene_with_body(support_motion=v, pinned=lambda p: p[:, 2] < 0), [3, lambda t: "x"]),
+    ("add_body", "shape", lambda v: scene_with_body(shape=v), ["box", None, 3]),
+    ("add_impactor", "shape", lambda v: scene_with_impactor(shape=v), [sb.shapes.MeshFile(__file__), "ball"]),
+    ("add_impactor", "material", lambda v: scene_with_impactor(material=v), ["steel", None]),
+    ("add_impactor", "position", lambda v: scene_with_impactor(position=v), NOT_VECTORS[:-2]),
+    ("add_impactor", "velocity", lambda v: scene_with_impactor(velocity=v), NOT_VECTORS[:-2]),
+    ("add_impactor", "path", lambda v: scene_with_impactor(kinematic=True, path=v), [None, 3, lambda t: (0, 0)]),
+    ("add_impactor", "pivot", lambda v: scene_with_impactor(pivot=v, position=(0, 0, 1)), [(0.0, 0.0, 1.0), "x"]),
+]
+CASES = [pytest.param(call, field, value, id=f"{what}.{field}={value!r}"[:80])
+         for what, field, call, values in TABLE for value in values]
+
+
+def test_the_api_corpus_is_large():
+    assert len(CASES) >= 150
+
+
+@pytest.mark.parametrize("call, field, value", CASES)
+def test_a_bad_api_value_is_bad_input_naming_its_field(call, field, value):
+    with pytest.raises(BadInput) as info:
+        call(value)
+    message = str(info.value)
+    assert field.split(".")[-1].split("_")[0] in message or field in message, message
+    assert "\n" not in message.strip()
+
+
+def test_numpy_scalars_are_numbers():
+    m = sb.Material(E=np.float32(1e9), nu=np.float64(0.25), density=np.int64(2000))
+    assert (m.E, m.density) == (1e9, 2000) and type(m.E) is float and type(m.density) is int
+    assert sb.shapes.Sphere(radius=np.float32(0.5)).radius == 0.5
+    assert sb.Debris(max_per_element=np.int32(8)).max_per_element == 8
+    assert sb.SceneParams(elements=np.int64(64)).elements == 64
+
+
+# (flag and value, text the error line must contain); each is one command line
+CLI = []
+for command in ("render", "compare", "play"):
+    CLI += [([command, "--elements", v], "--elements") for v in ("0", "-5", "abc", "1.5", "")]
+    CLI += [([command, "--size", v], "--size") for v in ("100", "0x0", "axb", "10x10", "99999x10", "1280x")]
+    CLI += [([command, "--seed", v], "--seed") for v in ("-1", "x", "1.5")]
+    CLI += [([command, "--arch", v], "--arch") for v in ("gpu", "tpu", "")]
+    CLI += [([command, "--fps", v], "--fps") for v in ("0", "-3", "ten", "2.5")]
+    CLI += [([command, "no_such_scene"], "unknown scene"), ([command, "/etc/passwd"], "not a Python file"),
+            ([command, "/no/such/dir/s.py"], "scene file not found")]
+for command in ("render", "compare"):
+    CLI += [([command, "--seconds", v], "--seconds") for v in ("0", "-1", "x", "nan", "inf")]
+    CLI += [([command, "--param", v], "--param") for v in ("speed", "=3", "2x=1", "speed=")]
+    CLI += [([command, "--param", "sped=3"], "no parameter 'sped'"), ([command, "--param", "speed=fast"], "speed")]
+    CLI += [([command, "--pieces", v], "--pieces") for v in ("-1", "x", "2.5")]
+CLI += [(["render", "--still", v], "--still") for v in ("-1", "x", "nan", "5000")]
+CLI += [(["render", "--color", v], "--color") for v in ("red", "")]
+CLI += [(["render", "--out", v], "--out") for v in ("x.avi", "/proc/x.mp4", "recordings")]
+CLI += [(["render", "--export", v], "export") for v in ("x.obj", "x", "/proc/x.usdc")]
+CLI += [(["render", "--frames", "/proc/x"], "frames")]
+CLI += [(["compare", "--scaling", v], "scaling") for v in ("sideways", "")]
+CLI += [(["compare", "--fracture", v], "fracture") for v in ("plastic", "")]
+CLI += [(["compare", "--seeds", v], "--seeds") for v in ("-1", "a", "")]
+CLI += [(["compare", "--jobs", v], "--jobs") for v in ("0", "-2", "x")]
+CLI += [(["compare", "--elements", v], "--elements") for v in ("64,x", "64,,3", "4")]
+CLI += [(["bench", "--elements", v], "--elements") for v in ("0", "x", "3")]
+CLI += [(["bench", "--seconds", v], "--seconds") for v in ("0", "-1", "x", "inf", "nan")]
+CLI += [(["bench", "--json", v], "--json") for v in ("/proc/x.json", "recordings")]
+CLI += [(["play", "--frames", v], "--frames") for v in ("0", "x", "-1")]
+CLI += [(["render", "--pieces", "200000"], "--pieces"), (["compare", "--pieces", "200000"], "pieces"),
+        (["render", "--export", ""], "export must end"), (["render", "--out", ""], "--out"),
+        (["compare", "--out", "/proc/x"], "--out"), (["compare", "--out", ""], "--out"), (["compare", "--size", "1x1"], "--size"),
+        (["render", "--seed", ""], "--seed"), (["play", "--param", "x"], "--param"),
+        (["bench", "--json", ""], "--json"), (["render", "--frames", "x.png", "--still", "0", "--out", "/proc/y.png"], "--out"),
+        (["render", "--param", "speed=1", "--param", "speed=2"], "given twice")]
+CLI += [(["nonsense"], "invalid choice"), ([], "required"), (["render", "--bogus"], "unrecognized"),
+        (["scenes", "extra"], "unrecognized")]
+
+
+def test_the_command_line_corpus_is_large():
+    assert len(CLI) >= 150
+
+
+@pytest.mark.parametrize("argv, expected", [pytest.param(a, e, id=" ".join(a)[:70] or "(none)") for a, e in CLI])
+def test_a_bad_command_line_exits_2_with_one_line(argv, expected, capsys, tmp_path, monkeypatch):
+    from sandbox.cli import main
+
+    import time
+
+    monkeypatch.chdir(tmp_path)
+    (tmp_path / "recordings").mkdir()
+    start = time.perf_counter()
+    assert main(argv) == 2
+    assert time.perf_counter() - start < 30.0, "a bad command line must be refused before any work"
+    err = capsys.readouterr().err.strip()
+    assert len(err.splitlines()) == 1, err
+    assert err.startswith("sandbox: error:") and expected in err, err
