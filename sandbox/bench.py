@@ -195,11 +195,14 @@ def _repeat(call, seconds: float, warm_up: int = 1, at_least: int = 3) -> tuple[
     `warm_up` untimed calls; Taichi's queue is drained before and after."""
     import taichi as ti
 
+    from . import interrupt
+
     for _ in range(warm_up):
         call()
     ti.sync()
     count, start = 0, time.perf_counter()
     while time.perf_counter() - start < seconds or count < at_least:
+        interrupt.check()
         call()
         count += 1
     ti.sync()

@@ -170,6 +170,19 @@ def build_parser() -> argparse.ArgumentParser:
 
 
 def main(argv=None) -> int:
+    from . import interrupt
+
+    # First of all: Ctrl-C and SIGTERM become a request to stop at the next safe point, from parsing and
+    # meshing on, for every command (sandbox.interrupt).
+    mine = interrupt.install()
+    try:
+        return _main(argv)
+    finally:
+        if mine:
+            interrupt.uninstall()
+
+
+def _main(argv=None) -> int:
     parser = build_parser()
     try:
         args = parser.parse_args(argv)

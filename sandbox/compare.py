@@ -15,7 +15,7 @@ import math
 import os
 import time
 import traceback
-from concurrent.futures import ProcessPoolExecutor, as_completed
+from concurrent.futures import ProcessPoolExecutor
 from dataclasses import dataclass, replace
 from pathlib import Path
 
@@ -316,6 +316,27 @@ def _finished(out: Path, spec: RunSpec) -> dict | None:
     return _record(spec, status="ok", metrics=metrics, wall_s=float(metrics.get("wall_seconds", 0.0)), resumed=True)
 
 
+def _completed(futures: dict, pool):
+    """The futures as they finish, polling Ctrl-C / SIGTERM every half second. Once a stop is asked
+    for, the runs not yet finished are cancelled (local workers are terminated) and come out failed,
+    so the report of what did finish is still written."""
+    import concurrent.futures as cf
+
+    from . import interrupt
+
+    pending = set(futures)
+    while pending:
+        done, pending = cf.wait(pending, timeout=0.5, return_when=cf.FIRST_COMPLETED)
+        yield from done
+        if interrupt.requested() and pending:
+            for f in pending:
+                f.cancel()
+            for process in list(getattr(pool, "_processes", {}).values()):   # a local pool's workers
+                process.terminate()
+            yield from pending
+            return
+
+
 class _executor:
     """The pool the runs go to, with the function each runs: spawned local processes (`jobs` of them)
     running `run_one`, or a Dask cluster's executor running `run_remote`."""
@@ -341,7 +362,12 @@ class _executor:
         return self.pool, run_remote
 
     def __exit__(self, *exc):
-        self.pool.shutdown(wait=True)
+        from . import interrupt
+
+        if self.client is None:
+            self.pool.shutdown(wait=not interrupt.requested(), cancel_futures=True)
+        else:
+            self.pool.shutdown(wait=not interrupt.requested())
         if self.client is not None:
             self.client.close()
         return False
@@ -412,14 +438,19 @@ def compare(scene: str, elements=(64, 256, 1024, 4096, 16384), scalings=SCALINGS
         echo(f"  resuming: {len(records)} of {len(specs)} runs already ok in {out}")
     bar = tqdm(total=len(specs), initial=len(records), unit="run", desc=name, disable=None if progress else True,
                leave=False)
+    from . import interrupt
+
     with _executor(cluster, jobs) as (pool, task):
         futures = {pool.submit(task, spec): spec for spec in todo}
-        for future in as_completed(futures):
+        for future in _completed(futures, pool):
             spec = futures[future]
             try:
                 record = future.result()
-            except Exception as exc:   # the worker itself died
-                record = _record(spec, status="failed", error=f"worker died: {exc}", wall_s=0.0)
+            except Exception as exc:   # the worker itself died, or the run was stopped
+                stopped = interrupt.requested()
+                record = _record(spec, status="interrupted" if stopped else "failed",
+                                 error="interrupted before it finished" if stopped else f"worker died: {exc}",
+                                 wall_s=0.0)
             for fname, data in record.pop("files", {}).items():     # a cluster run's files come back here
                 (out / fname).write_bytes(data)
             records[spec.key] = record

@@ -218,6 +218,8 @@ def split(vertices: np.ndarray, faces: np.ndarray, seeds: np.ndarray, box=None, 
     from scipy.spatial import Voronoi
     from tqdm import tqdm
 
+    from . import interrupt
+
     lo, hi = (np.asarray(box[0], float), np.asarray(box[1], float)) if box is not None else \
         (vertices.min(axis=0), vertices.max(axis=0))
     size = float(np.linalg.norm(hi - lo))
@@ -249,6 +251,8 @@ def split(vertices: np.ndarray, faces: np.ndarray, seeds: np.ndarray, box=None, 
     out_v, out_vp, out_f, out_fp, out_fn, vols, cents, kept = [], [], [], [], [], [], [], []
     offset = 0
     for i in tqdm(range(n), desc=f"{label}: splitting", unit="cell", delay=1.0, leave=False, disable=None):
+        if i % 64 == 0:
+            interrupt.check()
         region = vor.regions[vor.point_region[i]]
         cell = vor.vertices[region]
         if solid is None:

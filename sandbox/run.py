@@ -3,10 +3,8 @@ from __future__ import annotations
 
 import json
 import math
-import signal
 import sys
 import time
-from contextlib import contextmanager
 from dataclasses import dataclass, field
 from pathlib import Path
 
@@ -31,25 +29,6 @@ class RunResult:
     @property
     def status(self) -> str:
         return self.metrics["status"]
-
-
-@contextmanager
-def _deferred_interrupts(sim: Simulation):
-    """Ctrl-C and SIGTERM ask the simulation to stop at its next safe point (between substep chunks,
-    never inside a fracture pass), so the video is closed and the metrics are consistent."""
-    def handler(signum, frame):
-        sim.interrupt_requested = True
-
-    try:
-        previous = {s: signal.signal(s, handler) for s in (signal.SIGINT, signal.SIGTERM)}
-    except ValueError:      # not the main thread: leave signals alone
-        yield
-        return
-    try:
-        yield
-    finally:
-        for s, h in previous.items():
-            signal.signal(s, h)
 
 
 def summary(sim: Simulation, *, status: str, wall_seconds: float, timeline: list, duration: float) -> dict:
@@ -159,10 +138,6 @@ def run(scene, *, video=None, metrics=None, size=(1280, 720), fps: int = 30, sec
     >>> result.status
     'ok'
     """
-    from .render.draw import SceneDrawer
-    from .render.hud import draw_hud
-    from .render.renderer import Renderer
-
     seconds = scene.duration if seconds is None else seconds
     if not (is_real(seconds) and 0 < seconds <= 3600):
         raise BadInput(f"seconds must be in (0, 3600], got {seconds!r}")
@@ -180,19 +155,45 @@ def run(scene, *, video=None, metrics=None, size=(1280, 720), fps: int = 30, sec
         check_output(video, "video")
         check_output(frames_dir, "frames", folder=True)
     check_output(metrics, "metrics")
-    from .export import check_export, open_export
+    from .export import check_export
 
     exports = [] if export is None else [export] if isinstance(export, (str, Path)) else list(export)
     for path in exports:
         check_output(check_export(path), "export")
     # Until the run ends, the JSON says so: a killed run leaves no earlier run's "ok" beside a new video.
     _write_json(metrics, {"scene": scene.name, "status": "running"})
-    sim = simulation or Simulation(scene, arch=arch)
-    drawer = SceneDrawer(sim, color=color)
-    renderer = Renderer(width, height)
-    view = drawer.view(width, height)
+    from . import interrupt
 
-    exporters = [open_export(p, sim, fps=fps, size=(width, height), view=view) for p in exports]
+    mine = interrupt.install()          # the CLI installed it already; an API call installs it here
+    try:
+        return _run(scene, sim=simulation, video=video, metrics=metrics, width=width, height=height, fps=fps,
+                    seconds=seconds, arch=arch, progress=progress, color=color, frames_dir=frames_dir, still=still,
+                    hud=hud, exports=exports, wall_start=wall_start)
+    finally:
+        if mine:
+            interrupt.uninstall()
+
+
+def _run(scene, *, sim, video, metrics, width, height, fps, seconds, arch, progress, color, frames_dir, still, hud,
+         exports, wall_start) -> RunResult:
+    from . import interrupt
+    from .export import open_export
+    from .render.draw import SceneDrawer
+    from .render.hud import draw_hud
+    from .render.renderer import Renderer
+
+    try:
+        interrupt.check()
+        sim = sim or Simulation(scene, arch=arch)
+        interrupt.check()
+        drawer = SceneDrawer(sim, color=color)
+        renderer = Renderer(width, height)
+        view = drawer.view(width, height)
+        exporters = [open_export(p, sim, fps=fps, size=(width, height), view=view) for p in exports]
+    except KeyboardInterrupt:
+        # Stopped while meshing, building or compiling: no state to draw, so the video is one card that
+        # says so (playable), and the JSON says "interrupted".
+        return _stopped_early(scene, video if still is None else None, metrics, width, height, fps, wall_start)
 
     def picture(k: int = 0):
         snap = sim.snapshot()
@@ -235,7 +236,7 @@ def run(scene, *, video=None, metrics=None, size=(1280, 720), fps: int = 30, sec
 
         bar = tqdm(total=frame_count, unit="frame", desc=scene.name, dynamic_ncols=True)
     try:
-        with _deferred_interrupts(sim):
+        if True:
             if video is not None:
                 from .render.video import VideoWriter
 
@@ -287,6 +288,31 @@ def run(scene, *, video=None, metrics=None, size=(1280, 720), fps: int = 30, sec
     result["timing"] = timing
     _write_json(metrics, result)
     return RunResult(result, video=_path(video), metrics_path=_path(metrics), frames=written, simulation=sim)
+
+
+def _stopped_early(scene, video, metrics, width, height, fps, wall_start) -> RunResult:
+    """The outputs of a run stopped before its simulation existed: a one-frame video saying so and a
+    JSON with status "interrupted"."""
+    from . import interrupt
+
+    frames = 0
+    if video is not None:
+        import cv2
+
+        from .render.video import VideoWriter
+
+        card = np.full((height, width, 3), 24, np.uint8)
+        text = f"{scene.name}: interrupted ({interrupt.name() or 'SIGINT'}) before the first frame"
+        scale = max(0.3, min(1.0, width / (18.0 * len(text))))
+        cv2.putText(card, text, (8, height // 2), cv2.FONT_HERSHEY_SIMPLEX, scale, (230, 230, 230), 1, cv2.LINE_AA)
+        with VideoWriter(video, fps, (width, height)) as writer:
+            writer.write(card)
+        frames = 1
+    result = {"scene": scene.name, "status": "interrupted", "stopped": "before the first frame",
+              "signal": interrupt.name() or "SIGINT", "wall_seconds": time.perf_counter() - wall_start, "frames": frames,
+              "timeline": []}
+    _write_json(metrics, result)
+    return RunResult(result, video=_path(video), metrics_path=_path(metrics), frames=frames)
 
 
 def check_output(path, what: str, *, folder: bool = False) -> Path | None:

@@ -72,11 +72,17 @@ class Simulation:
         # Detection does ~10x a step's work per tet: parallel pays off on far smaller meshes.
         self.fracture.serial = self.stepper.policy == "serial" and model.tet_count < 4000
         self.steps = 0                     # substeps taken, pseudo-time (settle) included
-        self.interrupt_requested = False   # set by run()'s signal handler; honoured between chunks
         self._target = 0.0                 # the time advance() was last asked to reach [s]
         self._cache_key, self._cache = None, None
         self._speed_limit = max(1e3, 20.0 * float(model.tet_wave_speed.max()),
                                 20.0 * float(np.abs(model.vertex_vel0).max(initial=0.0)))
+
+    @property
+    def interrupt_requested(self) -> bool:
+        """Ctrl-C or SIGTERM asked the run to stop (sandbox.interrupt); honoured between substep chunks."""
+        from . import interrupt
+
+        return interrupt.requested()
 
     @property
     def dt(self) -> float:

@@ -102,7 +102,10 @@ class Model:
 
         positions, tets, bodies, pinned, vel, pieces = [], [], [], [], [], []
         v0 = e0 = 0
+        from .. import interrupt
+
         for index, body in enumerate(scene.bodies):
+            interrupt.check()
             mesh = tetrahedralize(body.shape, body.elements)
             pieces.append(None if body.pieces is None else make_pieces(
                 body.shape, mesh, body.pieces, body=index, name=body.name or f"body{index}", tet_offset=e0))

@@ -158,6 +158,9 @@ def lattice_mesh(solid, elements: int, *, volume: float) -> TetMesh:
 
 def _carve(solid, h: float, offset) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """Lattice of spacing h; vertices near the surface snap onto it; tets with the centroid inside stay."""
+    from .. import interrupt
+
+    interrupt.check()       # each carve is a safe point: meshing stops within one carve of Ctrl-C
     lo, hi = (np.asarray(b, dtype=float) for b in solid.bounds())
     n = np.maximum(1, np.ceil((hi - lo) / h).astype(int) + 2)
     start = 0.5 * (lo + hi) - 0.5 * n * h + offset * h
