@@ -125,7 +125,9 @@ def run(scene, *, video=None, metrics=None, size=(1280, 720), fps: int = 30, sec
         hud: bool = True, simulation: Simulation | None = None, export=None) -> RunResult:
     """Simulate `scene`, render every frame offscreen and stream it to `video` (MP4), write `metrics` (JSON).
 
-    Frames are taken at t = k / fps for k = 0 .. round(seconds * fps) - 1, whatever the substep.
+    Frames are taken at t = k / fps for k = 0 .. floor(seconds * fps), whatever the substep: the last one
+    at `seconds` when it falls on a frame time; the JSON's `duration` is the time simulated (the last
+    frame's), `requested_seconds` what was asked for.
     `still=T` renders one PNG at simulated time T (to `video`'s path with .png, or `still_path`) instead.
     Ctrl-C or SIGTERM stop the run with status "interrupted", an unstable run with "unstable"; either
     way the video is closed (playable) and the metrics are written. `export` (a path or a list of them)
@@ -223,7 +225,7 @@ def _run(scene, *, sim, video, metrics, width, height, fps, seconds, arch, progr
         _write_json(metrics, result)
         return RunResult(result, still=path, metrics_path=_path(metrics), frames=1, simulation=sim)
 
-    frame_count = max(1, round(seconds * fps))
+    frame_count = math.floor(seconds * fps + 1e-9) + 1
     frames_dir = Path(frames_dir) if frames_dir is not None else None
     if frames_dir is not None:
         frames_dir.mkdir(parents=True, exist_ok=True)
@@ -280,7 +282,8 @@ def _run(scene, *, sim, video, metrics, width, height, fps, seconds, arch, progr
         if bar is not None:
             bar.close()
     result = summary(sim, status=status, wall_seconds=time.perf_counter() - wall_start, timeline=timeline,
-                     duration=seconds)
+                     duration=sim.time)
+    result["requested_seconds"] = seconds
     result["frames"] = written
     result["fps"] = fps
     result["size"] = [width, height]

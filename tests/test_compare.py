@@ -28,9 +28,9 @@ def test_a_small_compare_writes_every_output_and_reports_a_failed_run(tmp_path):
     for r in runs:
         if r["status"] == "ok":
             assert (tmp_path / f"{r['run']}.mp4").is_file() and (tmp_path / f"{r['run']}.json").is_file()
-    # The tiled video: every run side by side (4 columns, 3 rows), seconds x fps frames.
+    # The tiled video: every run side by side (4 columns, 3 rows), frames at t = 0, 0.05, 0.1 s.
     cap = cv2.VideoCapture(str(tmp_path / "compare.mp4"))
-    assert int(cap.get(cv2.CAP_PROP_FRAME_COUNT)) == 2
+    assert int(cap.get(cv2.CAP_PROP_FRAME_COUNT)) == 3
     assert (int(cap.get(cv2.CAP_PROP_FRAME_WIDTH)), int(cap.get(cv2.CAP_PROP_FRAME_HEIGHT))) == (4 * 96, 3 * 54)
     cap.release()
     data = json.loads((tmp_path / "compare.json").read_text())

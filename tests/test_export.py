@@ -17,7 +17,7 @@ def exported(tmp_path_factory, cpu):
     scene = with_pieces(build_scene(load_scene("wall_impact"), SceneParams(elements=256)), 60)
     result = sb.run(scene, video=out / "w.mp4", metrics=out / "w.json", size=(96, 54), fps=10, seconds=0.2,
                     progress=False, hud=False, export=[out / "w.usdc", out / "w.pvd"])
-    assert result.status == "ok" and result.frames == 2
+    assert result.status == "ok" and result.frames == 3        # t = 0, 0.1, 0.2 s
     return out, result, result.simulation.snapshot()
 
 
@@ -33,7 +33,7 @@ def test_the_usd_stage_has_a_sample_per_frame_and_the_last_snapshot(exported):
     assert UsdGeom.GetStageMetersPerUnit(stage) == 1.0 and UsdGeom.GetStageUpAxis(stage) == UsdGeom.Tokens.z
     assert stage.GetTimeCodesPerSecond() == 10 and stage.GetEndTimeCode() == result.frames - 1
     wall = UsdGeom.Mesh(stage.GetPrimAtPath("/World/Bodies/wall"))
-    assert wall.GetPointsAttr().GetTimeSamples() == [0.0, 1.0]
+    assert wall.GetPointsAttr().GetTimeSamples() == [0.0, 1.0, 2.0]
     last = result.frames - 1
     points = np.array(wall.GetPointsAttr().Get(last))
     ids = np.array(UsdGeom.PrimvarsAPI(wall).GetPrimvar("vertex_id").Get(last))
@@ -63,13 +63,14 @@ def test_the_pvd_frames_read_back_equal_the_snapshots(exported):
 
     out, result, snap = exported
     sets = ET.parse(out / "w.pvd").getroot().find("Collection").findall("DataSet")
-    assert [(float(d.get("timestep")), d.get("part")) for d in sets] == [(0.0, "0"), (0.0, "1"), (0.1, "0"), (0.1, "1")]
-    body = meshio.read(out / sets[2].get("file"))
+    assert [(float(d.get("timestep")), d.get("part")) for d in sets] == [
+        (0.0, "0"), (0.0, "1"), (0.1, "0"), (0.1, "1"), (0.2, "0"), (0.2, "1")]
+    body = meshio.read(out / sets[4].get("file"))
     assert np.array_equal(body.cells_dict["tetra"], snap["tets"])
     assert np.array_equal(body.cell_data["stress"][0].reshape(-1, 3, 3), snap["tet_stress"])
     assert np.array_equal(body.cell_data["fragment"][0], snap["fragment_id"])
     assert np.array_equal(body.point_data["velocity"], snap["vertex_vel"])
-    debris = meshio.read(out / sets[3].get("file"))
+    debris = meshio.read(out / sets[5].get("file"))
     assert len(debris.points) == len(snap["particle_pos"]) and np.array_equal(debris.point_data["mass"], snap["particle_mass"])
 
 

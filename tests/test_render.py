@@ -149,7 +149,7 @@ def test_video_has_exact_frames_size_and_h264(cpu, tmp_path):
     out = tmp_path / "clip.mp4"
     result = sb.run(scene, video=out, metrics=tmp_path / "clip.json", size=(96, 64), fps=20, seconds=0.5,
                     progress=False)
-    assert result.status == "ok" and result.frames == 10
+    assert result.status == "ok" and result.frames == 11          # t = 0, 0.05, ..., 0.5
     cap = cv2.VideoCapture(str(out))
     frames = []
     while True:
@@ -157,7 +157,7 @@ def test_video_has_exact_frames_size_and_h264(cpu, tmp_path):
         if not ok:
             break
         frames.append(f)
-    assert len(frames) == 10
+    assert len(frames) == 11
     assert frames[0].shape == (64, 96, 3)
     assert all(f.std() > 5 for f in frames)           # not blank
     reader = imageio_ffmpeg.read_frames(str(out))
@@ -167,8 +167,9 @@ def test_video_has_exact_frames_size_and_h264(cpu, tmp_path):
     import json
 
     data = json.loads((tmp_path / "clip.json").read_text())
-    assert data["status"] == "ok" and len(data["timeline"]) == 10
-    assert [round(e["t"], 9) for e in data["timeline"]] == [round(k / 20, 9) for k in range(10)]
+    assert data["status"] == "ok" and len(data["timeline"]) == 11
+    assert [round(e["t"], 9) for e in data["timeline"]] == [round(k / 20, 9) for k in range(11)]
+    assert data["duration"] == pytest.approx(0.5, abs=1e-12) and data["requested_seconds"] == 0.5
 
 
 def test_unstable_run_keeps_its_frames(cpu, tmp_path):

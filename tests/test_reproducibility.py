@@ -35,10 +35,10 @@ def test_state_at_a_time_does_not_depend_on_the_frame_rate(cpu):
     """Frames at 10 and at 30 fps (three times as many snapshots and metrics) end at t = 0.2 s in the
     same state, bit for bit: substeps are always dt, checks and particle steps count substeps."""
     ends = {}
-    for fps, seconds in ((10, 0.3), (30, 0.2 + 1 / 30)):
+    for fps, seconds in ((10, 0.2), (30, 0.2)):
         result = sb.run(wall_impact(), video=None, metrics=None, seconds=seconds, fps=fps, progress=False,
                         size=(64, 36))
-        assert result.frames == round(seconds * fps)
+        assert result.frames == round(seconds * fps) + 1          # t = 0 .. 0.2 s, both ends
         ends[fps] = result.simulation.snapshot()
     a, b = ends[10], ends[30]
     assert a["time"] == b["time"]
