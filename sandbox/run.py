@@ -192,6 +192,10 @@ def _run(scene, *, sim, video, metrics, width, height, fps, seconds, arch, progr
         renderer = Renderer(width, height)
         view = drawer.view(width, height)
         exporters = [open_export(p, sim, fps=fps, size=(width, height), view=view) for p in exports]
+        if progress:
+            note = cost_note(sim, still if still is not None else seconds)
+            if note:
+                print(note, file=sys.stderr)
     except KeyboardInterrupt:
         # Stopped while meshing, building or compiling: no state to draw, so the video is one card that
         # says so (playable), and the JSON says "interrupted".
@@ -291,6 +295,24 @@ def _run(scene, *, sim, video, metrics, width, height, fps, seconds, arch, progr
     result["timing"] = timing
     _write_json(metrics, result)
     return RunResult(result, video=_path(video), metrics_path=_path(metrics), frames=written, simulation=sim)
+
+
+TYPICAL_RATE = 6e6       # element-steps per second of the serial CPU step on this project's 2-core machine
+
+
+def cost_note(sim: Simulation, seconds: float, threshold: float = 60.0) -> str:
+    """A line saying what a run will cost (substeps x elements, and the time at TYPICAL_RATE on the CPU)
+    when that is over `threshold` seconds; '' otherwise."""
+    substeps = math.ceil(seconds / sim.dt)
+    work = substeps * sim.model.tet_count
+    estimate = work / TYPICAL_RATE
+    if sim.runtime.is_gpu or estimate < threshold:
+        return ""
+    hours, rest = divmod(estimate, 3600)
+    text = f"{hours:.0f} h {rest / 60:.0f} min" if hours else f"{estimate / 60:.1f} min"
+    return (f"sandbox: {seconds:g} s at dt {sim.dt:.3g} s is {substeps:,} substeps x {sim.model.tet_count:,} tets = "
+            f"{work:.3g} element-steps: about {text} on a CPU like the benchmark's (fewer --elements or "
+            f"--seconds cut it)")
 
 
 def _stopped_early(scene, video, metrics, width, height, fps, wall_start) -> RunResult:

@@ -23,6 +23,26 @@ def substep(stable: float) -> float:
     return FRAME_QUANTUM / math.ceil(FRAME_QUANTUM / stable - 1e-9)
 
 
+STEP_FLOOR = 1e-9   # s: a stable step below this is a mesh problem (a sliver, a micron-sized body), not a run
+
+
+def _check_step_floor(model, cfl: float) -> None:
+    """BadInput naming the body and its worst tet when the stable step falls below STEP_FLOOR: such a run
+    would take hours to days for a fraction of a second and says nothing while it does."""
+    dt = model.stable_dt(cfl)
+    if dt >= STEP_FLOOR:
+        return
+    omega = 2.0 * model.tet_wave_speed / model.tet_altitude
+    worst = int(np.argmax(omega))
+    body = model.bodies[int(model.tet_body[worst])]
+    from .mesh.tetmesh import tet_quality
+
+    q = float(tet_quality(model.rest_pos, model.tets[worst:worst + 1])[0])
+    raise BadInput(f"body {body.name!r}: its stable time step is {dt:.3g} s, below the floor of {STEP_FLOOR:g} s "
+                   f"(tet {worst - body.tet_start}: altitude {model.tet_altitude[worst]:.3g} m, quality {q:.3g}); "
+                   f"remesh it with fewer elements, scale it up, or remove the sliver")
+
+
 class Simulation:
     """Simulate `scene` on `arch` (cpu | cuda | vulkan | auto).
 
@@ -57,6 +77,7 @@ class Simulation:
         from .impactors import ImpactorSet
 
         model = self.model = Model.build(scene)
+        _check_step_floor(model, cfl)
         self.tets = ModelArrays(model)                 # static per-tet data on the device
         self.topology = Topology(model)                # what fracture rewrites
         self.state = State(model, substep(model.stable_dt(cfl)))

@@ -190,3 +190,24 @@ def test_a_bad_command_line_exits_2_with_one_line(argv, expected, capsys, tmp_pa
     err = capsys.readouterr().err.strip()
     assert len(err.splitlines()) == 1, err
     assert err.startswith("sandbox: error:") and expected in err, err
+
+
+def test_a_stable_step_below_the_floor_names_the_body_and_its_worst_tet(cpu):
+    """A 1 um steel cube has a stable step of 4e-16 s: refused before any step, naming the body and the
+    tet that sets the step, instead of running for days."""
+    scene = sb.Scene(name="t", duration=1.0)
+    scene.add_body(sb.shapes.Box(size=(1e-6, 1e-6, 1e-6)), material=sb.materials.STEEL, elements=64, name="speck")
+    with pytest.raises(BadInput, match=r"body 'speck': its stable time step is .* below the floor of 1e-09 s \(tet \d+"):
+        sb.Simulation(scene)
+
+
+def test_a_long_run_says_what_it_will_cost(cpu):
+    """Before a run that would take over a minute, one line with substeps x elements and the time at the
+    benchmark's rate; nothing for a short one."""
+    from sandbox.run import cost_note
+
+    sim = sb.Simulation(sb.load_scene("wall_impact").build(sb.SceneParams(elements=64)))
+    assert cost_note(sim, 0.01) == ""
+    note = cost_note(sim, 3000.0)
+    substeps = math.ceil(3000.0 / sim.dt)
+    assert f"{substeps:,} substeps x {sim.model.tet_count:,} tets" in note and "about" in note
