@@ -211,3 +211,24 @@ def test_a_long_run_says_what_it_will_cost(cpu):
     note = cost_note(sim, 3000.0)
     substeps = math.ceil(3000.0 / sim.dt)
     assert f"{substeps:,} substeps x {sim.model.tet_count:,} tets" in note and "about" in note
+
+
+def test_a_surface_of_shells_side_by_side_is_refused_naming_them(tmp_path):
+    """Two closed spheres side by side used to mesh as the larger one alone (half the mass gone, no
+    word); now the file is refused with the shells' shares. A hollow ball (a shell inside another) is
+    one body and still meshes."""
+    import trimesh
+
+    from sandbox.mesh.generate import tetrahedralize
+
+    a = trimesh.creation.icosphere(subdivisions=2, radius=0.2)
+    b = a.copy()
+    b.apply_translation([0.6, 0.0, 0.0])
+    trimesh.util.concatenate([a, b]).export(tmp_path / "two.obj")
+    with pytest.raises(sb.MeshError, match=r"2 separate closed shells \(volumes 50%, 50% of the total\) side by side"):
+        tetrahedralize(sb.shapes.MeshFile(tmp_path / "two.obj"), 256)
+    inner = trimesh.creation.icosphere(subdivisions=2, radius=0.1)
+    inner.invert()
+    trimesh.util.concatenate([trimesh.creation.icosphere(subdivisions=2, radius=0.3), inner]).export(tmp_path / "hollow.obj")
+    hollow = tetrahedralize(sb.shapes.MeshFile(tmp_path / "hollow.obj"), 256)
+    assert hollow.tet_count > 100

@@ -37,6 +37,24 @@ def read_tet_file(path, *, scale: float = 1.0) -> TetMesh:
         raise MeshError(f"{path}: {exc}") from None
 
 
+def _refuse_disjoint_shells(mesh, source: str) -> None:
+    """A surface of closed shells side by side (not one inside another) is several bodies: meshing kept
+    the largest and dropped the rest without a word, so it is refused naming the shells' volumes."""
+    shells = mesh.split(only_watertight=False)
+    if len(shells) < 2:
+        return
+    boxes = np.array([s.bounds for s in shells])
+    order = np.argsort([-abs(s.volume) for s in shells])
+    lo, hi = boxes[order[0]]
+    apart = [i for i in order[1:] if (boxes[i][0] > hi).any() or (boxes[i][1] < lo).any()]
+    if apart:
+        total = sum(abs(s.volume) for s in shells)
+        shares = ", ".join(f"{100 * abs(shells[i].volume) / total:.0f}%" for i in order)
+        raise MeshError(f"{source}: the surface has {len(shells)} separate closed shells (volumes {shares} of the "
+                        f"total) side by side; a body is one connected piece: give each shell its own body "
+                        f"(one file per shell)")
+
+
 class SurfaceSolid:
     """A closed triangle surface as a solid: signed distance and projection for the lattice mesher."""
 
@@ -48,6 +66,7 @@ class SurfaceSolid:
         if not self.mesh.is_watertight:
             open_edges = int(len(trimesh.grouping.group_rows(self.mesh.edges_sorted, require_count=1)))
             raise MeshError(f"{source}: the surface is not closed ({open_edges} edges belong to one face only)")
+        _refuse_disjoint_shells(self.mesh, source)
         if self.mesh.volume < 0:
             self.mesh.invert()
         self.volume = float(self.mesh.volume)
