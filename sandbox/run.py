@@ -47,6 +47,7 @@ def summary(sim: Simulation, *, status: str, wall_seconds: float, timeline: list
         "linear_momentum": m["linear_momentum"], "angular_momentum": m["angular_momentum"],
         "impactor_momentum": m["impactor_momentum"],
         "fragment_masses": m["fragment_masses"], "min_tet_quality": m["min_tet_quality"],
+        "volume_error": m["volume_error"],
         **size_distribution(sim),
         "params": {k: _param_value(v) for k, v in getattr(sim.scene, "params", {}).items()},
         "provenance": provenance(sim),

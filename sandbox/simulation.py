@@ -384,4 +384,5 @@ class Simulation:
                                  + np.cross(px, pm[:, None] * pv).sum(axis=0) + il).tolist(),
             "impactor_momentum": ip.tolist(),
             "min_tet_quality": float(min(b.min_quality for b in self.model.bodies)),
+            "volume_error": {b.name: b.volume_error for b in self.model.bodies},
         }

@@ -232,3 +232,23 @@ def test_a_surface_of_shells_side_by_side_is_refused_naming_them(tmp_path):
     trimesh.util.concatenate([trimesh.creation.icosphere(subdivisions=2, radius=0.3), inner]).export(tmp_path / "hollow.obj")
     hollow = tetrahedralize(sb.shapes.MeshFile(tmp_path / "hollow.obj"), 256)
     assert hollow.tet_count > 100
+
+
+def test_a_coarse_mesh_that_loses_volume_says_so_and_the_metrics_carry_it(cpu):
+    """A 64-tet lattice sphere holds 73% of the ball's volume, so 27% of its mass is missing: a warning
+    says so and `volume_error` carries it; a box meshes exactly and warns of nothing."""
+    import warnings
+
+    for shape, expect_warning in ((sb.shapes.Sphere(radius=0.3), True), (sb.shapes.Box(size=(1, 1, 1)), False)):
+        scene = sb.Scene(name="t", duration=0.1)
+        scene.add_body(shape, material=sb.materials.RUBBER, elements=64, name="b")
+        with warnings.catch_warnings(record=True) as caught:
+            warnings.simplefilter("always")
+            sim = sb.Simulation(scene)
+        error = sim.metrics()["volume_error"]["b"]
+        assert error == pytest.approx(sim.model.tet_rest_volume.sum() / shape.volume - 1, abs=1e-12)
+        said = [str(w.message) for w in caught if "of the shape's volume" in str(w.message)]
+        if expect_warning:
+            assert error < -0.2 and len(said) == 1 and f"{100 * (1 + error):.1f}%" in said[0]
+        else:
+            assert abs(error) < 1e-12 and not said

@@ -19,6 +19,32 @@ def is_cohesive(body) -> bool:
     return resolved_model(body.fracture, body.material) is FractureModel.COHESIVE
 
 
+VOLUME_TOLERANCE = 0.03   # a meshed volume further than this from the shape's is reported as a warning
+
+
+def _volume_error(body, mesh) -> float | None:
+    """Meshed volume / true volume - 1 of a body meshed from a shape, warned about past VOLUME_TOLERANCE:
+    the mass is density x meshed volume, so a coarse lattice that loses volume loses mass."""
+    import warnings
+
+    from ..shapes import Box, Cylinder, MeshFile, Sphere
+
+    if isinstance(body.shape, (Box, Sphere, Cylinder)):
+        true = float(body.shape.volume)
+    elif isinstance(body.shape, MeshFile):
+        from ..mesh.io import SurfaceSolid
+
+        true = SurfaceSolid.load(body.shape.path, scale=body.shape.scale, center=body.shape.center).volume
+    else:
+        return None
+    error = float(mesh.volumes().sum()) / true - 1.0
+    if abs(error) > VOLUME_TOLERANCE:
+        warnings.warn(f"body {body.name!r}: its {mesh.tet_count} tets hold {100 * (1 + error):.1f}% of the shape's "
+                      f"volume, so its mass is {100 * abs(error):.1f}% {'short' if error < 0 else 'over'} "
+                      f"(density x meshed volume); more elements bring it closer", stacklevel=4)
+    return error
+
+
 def lumped_mass(tets: np.ndarray, tet_mass: np.ndarray, vertex_count: int) -> np.ndarray:
     """Each tet gives a quarter of its mass to each of its vertices [kg]."""
     return np.bincount(tets.ravel(), weights=np.repeat(tet_mass / 4.0, 4), minlength=vertex_count)
@@ -37,6 +63,7 @@ class BodyInfo:
     min_quality: float
     pinned_count: int
     mesh: TetMesh = field(repr=False)
+    volume_error: float | None = None   # meshed volume / the shape's true volume - 1 (None: a tet file, as given)
 
 
 @dataclass
@@ -117,7 +144,8 @@ class Model:
             pinned.append(mask)
             vel.append(velocity)
             bodies.append(BodyInfo(body.name or f"body{index}", body.material, v0, v0 + mesh.vertex_count,
-                                   e0, e0 + mesh.tet_count, float(mesh.quality().min()), int(mask.sum()), mesh))
+                                   e0, e0 + mesh.tet_count, float(mesh.quality().min()), int(mask.sum()), mesh,
+                                   _volume_error(body, mesh)))
             v0 += mesh.vertex_count
             e0 += mesh.tet_count
         if not bodies:
