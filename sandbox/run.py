@@ -410,4 +410,7 @@ def _write_json(path, data: dict) -> None:
             return clean(o.item())
         return o
 
-    path.write_text(json.dumps(clean(data), indent=2))
+    # Written beside and renamed over: a reader (or a run killed mid-write) never sees half a JSON.
+    tmp = path.with_name(f".{path.name}.tmp")
+    tmp.write_text(json.dumps(clean(data), indent=2))
+    tmp.replace(path)
