@@ -252,3 +252,40 @@ def test_a_coarse_mesh_that_loses_volume_says_so_and_the_metrics_carry_it(cpu):
             assert error < -0.2 and len(said) == 1 and f"{100 * (1 + error):.1f}%" in said[0]
         else:
             assert abs(error) < 1e-12 and not said
+
+
+def test_surface_defects_are_named_as_they_are():
+    """An open surface names its open edges; a closed one that is not a 2-manifold (two cubes touching
+    along an edge) says so instead of "not closed (0 edges ...)"."""
+    import trimesh
+
+    from sandbox.mesh.io import SurfaceSolid
+
+    a = trimesh.creation.box(extents=(1, 1, 1))
+    b = a.copy()
+    b.apply_translation([1.0, 1.0, 0.0])
+    touching = trimesh.util.concatenate([a, b])
+    touching.merge_vertices()
+    with pytest.raises(sb.MeshError, match=r"closed but not a 2-manifold \(edges shared by more than two faces: 1;"):
+        SurfaceSolid(touching.vertices, touching.faces)
+    with pytest.raises(sb.MeshError, match=r"not closed \(3 edges belong to one face only\)"):
+        SurfaceSolid(a.vertices, a.faces[:-1])
+
+
+def test_a_part_too_thin_for_the_count_asked_warns():
+    """A 5 cm plate asked for 512 lattice tets cannot have them (whole cells do not fit its thickness):
+    a warning says how many it got and why."""
+    import warnings
+
+    import trimesh
+
+    from sandbox.mesh.generate import lattice_mesh
+    from sandbox.mesh.io import SurfaceSolid
+
+    plate = trimesh.creation.box(extents=(1.0, 1.0, 0.05))
+    with warnings.catch_warnings(record=True) as caught:
+        warnings.simplefilter("always")
+        mesh = lattice_mesh(SurfaceSolid(plate.vertices, plate.faces), 512, volume=0.05)
+    said = [str(w.message) for w in caught if "more than 15% off" in str(w.message)]
+    assert abs(mesh.tet_count - 512) > 0.15 * 512          # measured: 368
+    assert len(said) == 1 and f"meshed {mesh.tet_count} tets for the 512 asked" in said[0]

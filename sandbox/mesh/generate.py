@@ -153,6 +153,11 @@ def lattice_mesh(solid, elements: int, *, volume: float) -> TetMesh:
     vertices, tets, near = best
     if len(tets) < 1:
         raise MeshError(f"the shape is too small or thin for {elements} elements")
+    if abs(len(tets) - elements) > 0.15 * elements:
+        import warnings
+
+        warnings.warn(f"meshed {len(tets)} tets for the {elements} asked (more than 15% off): the shape has parts "
+                      f"thinner than the lattice spacing {h:.3g} m, which whole cells cannot fill", stacklevel=3)
     return TetMesh(_snap_to_surface(solid, vertices, tets, near), tets)
 
 

@@ -64,8 +64,12 @@ class SurfaceSolid:
 
         self.mesh = trimesh.Trimesh(vertices, faces, process=True)
         if not self.mesh.is_watertight:
-            open_edges = int(len(trimesh.grouping.group_rows(self.mesh.edges_sorted, require_count=1)))
-            raise MeshError(f"{source}: the surface is not closed ({open_edges} edges belong to one face only)")
+            uses = np.unique(trimesh.grouping.hashable_rows(self.mesh.edges_sorted), return_counts=True)[1]
+            open_edges, shared = int((uses == 1).sum()), int((uses > 2).sum())
+            if open_edges:
+                raise MeshError(f"{source}: the surface is not closed ({open_edges} edges belong to one face only)")
+            raise MeshError(f"{source}: the surface is closed but not a 2-manifold (edges shared by more than two "
+                            f"faces: {shared}; shells that touch along an edge, or duplicated faces)")
         _refuse_disjoint_shells(self.mesh, source)
         if self.mesh.volume < 0:
             self.mesh.invert()
