@@ -15,6 +15,7 @@ import threading
 _requested = False
 _installed = False
 _signal = None
+_previous = {}
 
 
 def _handler(signum, frame):
@@ -30,18 +31,19 @@ def install() -> bool:
     global _installed
     if _installed or threading.current_thread() is not threading.main_thread():
         return False
-    signal.signal(signal.SIGINT, _handler)
-    signal.signal(signal.SIGTERM, _handler)
+    for s in (signal.SIGINT, signal.SIGTERM):
+        _previous[s] = signal.signal(s, _handler)
     _installed = True
     return True
 
 
 def uninstall() -> None:
-    """Give the signals back to Python's defaults and lower the flag."""
+    """Give the signals back to the handlers they had before `install()` and lower the flag."""
     global _installed
     if _installed and threading.current_thread() is threading.main_thread():
-        signal.signal(signal.SIGINT, signal.default_int_handler)
-        signal.signal(signal.SIGTERM, signal.SIG_DFL)
+        for s, handler in _previous.items():
+            signal.signal(s, handler if handler is not None else signal.SIG_DFL)
+        _previous.clear()
         _installed = False
     clear()
 

@@ -117,3 +117,28 @@ def test_an_interrupted_still_and_compare_stop_promptly_and_say_so(tmp_path):
     assert proc.returncode == 1 and time.time() - sent < 5.0
     report = json.loads((out / "compare.json").read_text())
     assert len(report["runs"]) == 2 and {r["status"] for r in report["runs"]} == {"interrupted"}
+
+
+def test_the_handlers_are_given_back_and_the_flag_stops_the_step(cpu):
+    """install() routes both signals to the flag and uninstall() restores the handlers found before; a
+    raised flag stops advance() at its next chunk, leaving the time at a whole substep."""
+    import sandbox as sb
+    from sandbox import interrupt
+
+    before = signal.getsignal(signal.SIGTERM)
+    marker = lambda signum, frame: None
+    signal.signal(signal.SIGTERM, marker)
+    try:
+        assert interrupt.install()
+        assert signal.getsignal(signal.SIGTERM) is not marker
+        sim = sb.Simulation(sb.load_scene("heavy_drop").build(sb.SceneParams(elements=64)))
+        os.kill(os.getpid(), signal.SIGTERM)
+        assert interrupt.requested() and interrupt.name() == "SIGTERM"
+        with pytest.raises(KeyboardInterrupt):
+            sim.advance(0.05)
+        assert sim.time == sim.state.time_at(sim.state.step) and sim.time < 0.05
+        interrupt.uninstall()
+        assert not interrupt.requested() and signal.getsignal(signal.SIGTERM) is marker
+    finally:
+        interrupt.uninstall()
+        signal.signal(signal.SIGTERM, before)
