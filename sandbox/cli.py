@@ -243,6 +243,8 @@ def _render(args) -> int:
         raise BadInput(f"--out must end in .mp4, got {str(out)!r}")
     if args.still is not None and not (0 <= args.still <= 3600):
         raise BadInput(f"--still must be a time in [0, 3600] s, got {args.still}")
+    if args.still is not None and args.frames is not None:
+        raise BadInput("--frames and --still do not go together: --still writes one PNG at --out")
     from .run import check_output
 
     check_output(out, "--out")

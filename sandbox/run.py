@@ -152,6 +152,8 @@ def run(scene, *, video=None, metrics=None, size=(1280, 720), fps: int = 30, sec
     wall_start = time.perf_counter()
     if still is not None and not (is_real(still) and 0 <= still <= 3600):
         raise BadInput(f"still must be a time in [0, 3600] s, got {still!r}")
+    if still is not None and frames_dir is not None:
+        raise BadInput("frames and still do not go together: a still is one PNG (at the video's path with .png)")
     if still is not None:
         check_output(still_path(video, scene), "still")
     else:

@@ -150,6 +150,7 @@ for command in ("render", "compare"):
     CLI += [([command, "--pieces", v], "--pieces") for v in ("-1", "x", "2.5")]
 CLI += [(["render", "--still", v], "--still") for v in ("-1", "x", "nan", "5000")]
 CLI += [(["render", "--color", v], "--color") for v in ("red", "")]
+CLI += [(["render", "--still", "0", "--frames", "frames"], "--frames and --still")]
 CLI += [(["render", "--out", v], "--out") for v in ("x.avi", "/proc/x.mp4", "recordings")]
 CLI += [(["render", "--export", v], "export") for v in ("x.obj", "x", "/proc/x.usdc")]
 CLI += [(["render", "--frames", "/proc/x"], "frames")]
@@ -166,7 +167,7 @@ CLI += [(["render", "--pieces", "200000"], "--pieces"), (["compare", "--pieces",
         (["render", "--export", ""], "export must end"), (["render", "--out", ""], "--out"),
         (["compare", "--out", "/proc/x"], "--out"), (["compare", "--out", ""], "--out"), (["compare", "--size", "1x1"], "--size"),
         (["render", "--seed", ""], "--seed"), (["play", "--param", "x"], "--param"),
-        (["bench", "--json", ""], "--json"), (["render", "--frames", "x.png", "--still", "0", "--out", "/proc/y.png"], "--out"),
+        (["bench", "--json", ""], "--json"), (["render", "--still", "0", "--out", "/proc/y.png"], "--out"),
         (["render", "--param", "speed=1", "--param", "speed=2"], "given twice")]
 CLI += [(["nonsense"], "invalid choice"), ([], "required"), (["render", "--bogus"], "unrecognized"),
         (["scenes", "extra"], "unrecognized")]
