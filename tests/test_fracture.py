@@ -105,6 +105,23 @@ def test_two_tet_splits(kind, split, vertices, fragments):
     assert len(boundary_faces(topo.tets)) == (6 if fragments == 1 else 8)
 
 
+def test_a_stop_request_ends_the_split_pass_between_nodes():
+    """With a stop asked for, the pass splits nothing more and the topology stays whole (the edge-only
+    join keeps its shared vertices; the same call without the flag separates them)."""
+    from sandbox import interrupt
+
+    x, tets = two_tets("edge")
+    topo = NodeSplitter(tets, len(x), 4 * len(tets))
+    interrupt._requested = True
+    try:
+        assert topo.separate_thin_joins(range(len(x))) == []
+    finally:
+        interrupt.clear()
+    assert topo.vertex_count == len(x) and len(set(topo.tets[0]) & set(topo.tets[1])) == 2
+    assert len(topo.separate_thin_joins(range(len(x)))) == 2
+    assert not set(topo.tets[0]) & set(topo.tets[1])
+
+
 def test_split_with_all_tets_on_one_side_does_nothing():
     x, tets = two_tets("face")
     topo = NodeSplitter(tets, len(x), 8)

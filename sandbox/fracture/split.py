@@ -63,9 +63,15 @@ class NodeSplitter:
 
     def separate_thin_joins(self, vertices) -> list[int]:
         """For each vertex, group its tets by shared faces (through the vertex); every group but the
-        largest moves to a new copy of the vertex. Returns the new vertices."""
+        largest moves to a new copy of the vertex. Returns the new vertices. Stops between vertices once
+        Ctrl-C or SIGTERM asked (sandbox.interrupt), leaving a whole topology."""
+        from .. import interrupt
+
         created = []
         for v in vertices:
+            if interrupt.requested():
+                # Between nodes the topology is whole: a stopped run ends here, the rest unsplit.
+                return created
             tets = self.incident[v]
             if len(tets) < 2:
                 continue
