@@ -38,23 +38,6 @@ def open_export(path, sim, *, fps: int, size, view):
     return UsdExport(p, sim, fps=fps, size=size, view=view)
 
 
-class _Faces:
-    """The boundary triangles of the alive tets with their crack flags, kept up to date per snapshot."""
-
-    def __init__(self, sim):
-        from .render.surface import Surface
-
-        self.surface = Surface(sim.model.tets)
-        self._tets = sim.model.tets
-
-    def update(self, snap: dict):
-        tets = snap["tets"]
-        if tets.shape != self._tets.shape or not np.array_equal(tets, self._tets):
-            self.surface.update(tets, snap.get("vertex_origin"))
-            self._tets = tets.copy()
-        return self.surface
-
-
 # ------------------------------------------------------------------------------------------ ParaView
 class PvdExport:
     """`NAME.pvd` beside a folder `NAME/` of `body_KKKKK.vtu` and `debris_KKKKK.vtu`, one pair per frame."""
@@ -121,7 +104,9 @@ class UsdExport:
         stage.SetStartTimeCode(0)
         world = UsdGeom.Xform.Define(stage, "/World")
         stage.SetDefaultPrim(world.GetPrim())
-        self.faces = _Faces(sim)
+        from .render.surface import Surface
+
+        self.surface = Surface(sim.model.tets)      # boundary triangles and crack flags, per snapshot
         model = sim.model
         self.bodies = []
         from .materials import srgb_to_linear
@@ -227,7 +212,7 @@ class UsdExport:
             self.camera_op.Set(self._matrix(view), k)
         from .render.surface import von_mises
 
-        surface = self.faces.update(snap)
+        surface = self.surface.sync(snap)
         x = snap["vertex_pos"]
         face_body = snap["tet_body"][surface.face_tet]
         vm = von_mises(snap["tet_stress"])

@@ -22,7 +22,6 @@ class SceneDrawer:
         self.sim = sim
         self.color = color
         self.surface = Surface(sim.model.tets)
-        self._topology = sim.model.tets
         bodies = sim.model.bodies
         self.body_color = srgb_to_linear(np.array([b.material.color for b in bodies]))
         self.body_interior = srgb_to_linear(np.array([b.material.interior_color for b in bodies]))
@@ -30,11 +29,7 @@ class SceneDrawer:
         self.pieces = PieceDrawer(sim.model.body_pieces, self.body_color, self.body_interior)
 
     def frame(self, snap: dict) -> Frame:
-        tets = snap["tets"]
-        if tets.shape != self._topology.shape or not np.array_equal(tets, self._topology):
-            self.surface.update(tets, snap.get("vertex_origin"))
-            self._topology = tets.copy()
-        s = self.surface
+        s = self.surface.sync(snap)
         drawn = ~self.pieces.has[snap["tet_body"][s.face_tet]]    # bodies with pieces draw those instead
         face_tet, crack = s.face_tet[drawn], s.crack[drawn]
         if drawn.any():

@@ -24,6 +24,15 @@ class Surface:
 
         self._cracks = CrackCounter(rest_tets)
         self.update(rest_tets)
+        self._tets = rest_tets
+
+    def sync(self, snap: dict) -> "Surface":
+        """Follow a snapshot's topology: re-extract only when its tets differ from the last ones seen."""
+        tets = snap["tets"]
+        if tets.shape != self._tets.shape or not np.array_equal(tets, self._tets):
+            self.update(tets, snap.get("vertex_origin"))
+            self._tets = tets.copy()
+        return self
 
     def update(self, tets: np.ndarray, origin: np.ndarray | None = None) -> None:
         """Re-extract from `tets`; `origin` maps split vertices to the rest vertex they came from."""
