@@ -141,7 +141,8 @@ class UsdExport:
                 mesh.CreatePointsAttr(Vt.Vec3fArray.FromNumpy((v - ps.centroid[p]).astype(np.float32)))
                 mesh.CreateFaceVertexCountsAttr(Vt.IntArray.FromNumpy(np.full(len(f), 3, np.int32)))
                 mesh.CreateFaceVertexIndicesAttr(Vt.IntArray.FromNumpy(f.astype(np.int32).ravel()))
-                interior = ps.face_interior[ps.face_piece == p].astype(np.int32)
+                f0, f1 = ps.span(p)[2:]
+                interior = ps.face_interior[f0:f1].astype(np.int32)
                 UsdGeom.PrimvarsAPI(mesh).CreatePrimvar("interior", Sdf.ValueTypeNames.IntArray,
                                                         UsdGeom.Tokens.uniform).Set(Vt.IntArray.FromNumpy(interior))
                 xf = UsdGeom.Xformable(mesh)

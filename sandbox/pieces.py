@@ -110,8 +110,17 @@ class PieceSet:
         """Rest vertices (n, 3) [m] and triangles (t, 3) of one piece, indexed from 0."""
         if not (is_integer(piece) and 0 <= piece < self.count):
             raise BadInput(f"piece must be an integer in [0, {self.count - 1}], got {piece!r}")
-        vid = np.flatnonzero(self.vertex_piece == piece)
-        return self.vertices[vid], self.faces[self.face_piece == piece] - vid[0]
+        v0, v1, f0, f1 = self.span(piece)
+        return self.vertices[v0:v1], self.faces[f0:f1] - v0
+
+    def span(self, piece: int) -> tuple[int, int, int, int]:
+        """(first vertex, end vertex, first face, end face) of a piece: each piece's vertices and faces are
+        stored contiguously, in piece order."""
+        if not hasattr(self, "_starts"):
+            ids = np.arange(self.count + 1)
+            self._starts = (np.searchsorted(self.vertex_piece, ids), np.searchsorted(self.face_piece, ids))
+        v, f = self._starts
+        return int(v[piece]), int(v[piece + 1]), int(f[piece]), int(f[piece + 1])
 
 
 # ------------------------------------------------------------------------------------------- surface

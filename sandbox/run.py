@@ -245,37 +245,36 @@ def _run(scene, *, sim, video, metrics, width, height, fps, seconds, arch, progr
 
         bar = tqdm(total=frame_count, unit="frame", desc=scene.name, dynamic_ncols=True)
     try:
-        if True:
-            if video is not None:
-                from .render.video import VideoWriter
+        if video is not None:
+            from .render.video import VideoWriter
 
-                writer = VideoWriter(video, fps, (width, height))
-            for k in range(frame_count):
-                if sim.interrupt_requested:
-                    raise KeyboardInterrupt
-                t_frame = k / fps
-                t0 = time.perf_counter()
-                sim.advance(max(0.0, t_frame - sim.time))
-                t1 = time.perf_counter()
-                image = picture(k)
-                t2 = time.perf_counter()
-                if writer is not None:
-                    writer.write(image)
-                if frames_dir is not None:
-                    write_png(frames_dir / f"frame_{k:05d}.png", image)
-                t3 = time.perf_counter()
-                timing["simulate_s"] += t1 - t0
-                timing["rasterize_s"] += renderer.timing["rasterize_ms"] / 1e3
-                timing["shade_s"] += renderer.timing["shade_ms"] / 1e3
-                timing["encode_s"] += t3 - t2
-                written += 1
-                m = sim.metrics()
-                timeline.append({"t": sim.time, "fragments": m["fragments"], "debris_particles": m["debris_particles"],
-                                 "kinetic": m["energy"]["kinetic"], "elastic": m["energy"]["elastic"],
-                                 "broken_faces": m["broken_faces"]})
-                if bar is not None:
-                    bar.set_postfix_str(f"t={sim.time:.3f}s")
-                    bar.update(1)
+            writer = VideoWriter(video, fps, (width, height))
+        for k in range(frame_count):
+            if sim.interrupt_requested:
+                raise KeyboardInterrupt
+            t_frame = k / fps
+            t0 = time.perf_counter()
+            sim.advance(max(0.0, t_frame - sim.time))
+            t1 = time.perf_counter()
+            image = picture(k)
+            t2 = time.perf_counter()
+            if writer is not None:
+                writer.write(image)
+            if frames_dir is not None:
+                write_png(frames_dir / f"frame_{k:05d}.png", image)
+            t3 = time.perf_counter()
+            timing["simulate_s"] += t1 - t0
+            timing["rasterize_s"] += renderer.timing["rasterize_ms"] / 1e3
+            timing["shade_s"] += renderer.timing["shade_ms"] / 1e3
+            timing["encode_s"] += t3 - t2
+            written += 1
+            m = sim.metrics()
+            timeline.append({"t": sim.time, "fragments": m["fragments"], "debris_particles": m["debris_particles"],
+                             "kinetic": m["energy"]["kinetic"], "elastic": m["energy"]["elastic"],
+                             "broken_faces": m["broken_faces"]})
+            if bar is not None:
+                bar.set_postfix_str(f"t={sim.time:.3f}s")
+                bar.update(1)
     except KeyboardInterrupt:
         status = "interrupted"
     except SimulationUnstable as exc:

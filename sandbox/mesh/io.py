@@ -117,8 +117,11 @@ class SurfaceSolid:
         # A tiny irrational shift keeps rays off the edges and vertices of axis-aligned surfaces.
         q = p[:, :2] + np.array([1.3e-7, 0.7e-7]) * max(np.ptp(self.mesh.bounds, axis=0).max(), 1e-9)
         crossings = np.zeros(len(p), dtype=np.int64)
+        from .. import interrupt
+
         chunk = max(1, 2_000_000 // max(len(p), 1))
         for f in range(0, len(tri), chunk):
+            interrupt.check()        # a chunk of 2e6 point-triangle pairs: Ctrl-C is honoured between them
             t = tri[f:f + chunk]                                   # (T, 3, 3)
             a, b, c = t[:, 0, :2], t[:, 1, :2], t[:, 2, :2]
             det = (b[:, 1] - c[:, 1]) * (a[:, 0] - c[:, 0]) + (c[:, 0] - b[:, 0]) * (a[:, 1] - c[:, 1])
@@ -135,7 +138,12 @@ class SurfaceSolid:
         return crossings % 2 == 1
 
     def signed_distance(self, p: np.ndarray) -> np.ndarray:
-        dist = self._samples.query(p)[0]
+        from .. import interrupt
+
+        dist = np.empty(len(p))
+        for s in range(0, len(p), 20_000):        # in chunks: Ctrl-C is honoured between them
+            interrupt.check()
+            dist[s:s + 20_000] = self._samples.query(p[s:s + 20_000])[0]
         return np.where(self.inside(p), -dist, dist)
 
     def project(self, p: np.ndarray) -> np.ndarray:
@@ -147,7 +155,10 @@ class SurfaceSolid:
         cand = cand.reshape(len(p), k)
         best = np.empty_like(p)
         best_d = np.full(len(p), np.inf)
+        from .. import interrupt
+
         for j in range(k):
+            interrupt.check()
             c = trimesh.triangles.closest_point(self.triangles[cand[:, j]], p)
             d = np.sum((c - p) ** 2, axis=1)
             better = d < best_d
