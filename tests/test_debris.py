@@ -342,3 +342,27 @@ def test_a_crushed_tet_pays_for_its_new_surface_or_comes_out_coarser():
     assert counts[0] > counts[1] > counts[2] == 1
     assert crushed_tet(debris, tet_mass=mass, rest_volume=volume, x=TET, v=np.zeros((4, 3)),
                        rng=np.random.default_rng(1), strain_energy=1e-6, fracture_energy=140.0) is None
+
+
+def test_a_free_chip_becomes_debris_without_paying_again_for_its_surface():
+    """A tet whose four faces are already free (a chip cut loose by broken cohesive faces, their G_f
+    spent) and at rest has no energy to give, yet turning it into one particle of its own volume makes no
+    new surface (a sphere has less area than the tet), so it converts at no cost; with none of its
+    surface free it cannot. Credit for part of the surface lowers the cost by G_f / 2 per m^2 of it."""
+    from sandbox.debris.convert import crushed_tet
+
+    volume = abs(np.linalg.det(TET[1:] - TET[0])) / 6.0
+    faces = TET[[[1, 2, 3], [0, 2, 3], [0, 1, 3], [0, 1, 2]]]
+    area = float(0.5 * np.linalg.norm(np.cross(faces[:, 1] - faces[:, 0], faces[:, 2] - faces[:, 0]), axis=1).sum())
+    sphere = 4 * np.pi * (3 * volume / (4 * np.pi)) ** (2 / 3)
+    assert area > sphere
+    rest = dict(tet_mass=2400.0 * volume, rest_volume=volume, x=TET, v=np.zeros((4, 3)), strain_energy=0.0,
+                fracture_energy=140.0, debris=sb.Debris(m=0.8))
+    assert crushed_tet(rng=np.random.default_rng(1), **rest) is None
+    pieces, spent, cost = crushed_tet(rng=np.random.default_rng(1), free_surface=area, **rest)
+    assert len(pieces.radius) == 1 and cost == 0.0 and spent == pytest.approx(0.0, abs=1e-12)
+    moving = rest | {"v": np.array([[0.0, 0.0, -1.0], [0.5, 0.0, -1.0], [0.0, 0.5, -1.0], [0.0, 0.0, 0.0]]),
+                     "strain_energy": 3.0}
+    _, _, full = crushed_tet(rng=np.random.default_rng(1), **moving)
+    _, _, part = crushed_tet(rng=np.random.default_rng(1), free_surface=0.25 * sphere, **moving)
+    assert part == pytest.approx(full - 0.5 * 140.0 * 0.25 * sphere, rel=1e-9)

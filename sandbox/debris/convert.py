@@ -73,10 +73,11 @@ def new_surface(pieces: Pieces, r_dust: float, density: float) -> float:
 
 
 def crushed_tet(debris, *, tet_mass: float, rest_volume: float, x: np.ndarray, v: np.ndarray,
-                rng: np.random.Generator, strain_energy: float,
-                fracture_energy: float) -> tuple[Pieces, float, float] | None:
+                rng: np.random.Generator, strain_energy: float, fracture_energy: float,
+                free_surface: float = 0.0) -> tuple[Pieces, float, float] | None:
     """Debris of a crushed tet that pays for the surface it makes (Rittinger: fracture_energy G_f times
-    half the new surface, since each crack makes two faces), out of the tet's strain energy plus its
+    half the new surface, since each crack makes two faces; the tet's faces that are already free,
+    `free_surface` [m^2], were paid for when they opened and are not paid again), out of the tet's strain energy plus its
     kinetic energy relative to its mean motion. Where that is not enough the debris comes out coarser
     (R_dust raised step by step, at last one particle of R_max and no dust); None when even that cannot be
     paid (the tet stays). Of what is left, `debris.spread` goes to the particles' relative motion. Mass
@@ -92,13 +93,13 @@ def crushed_tet(debris, *, tet_mass: float, rest_volume: float, x: np.ndarray, v
     while True:
         coarse = replace(debris, dust_ratio=ratio, spread=0.0)
         pieces = debris_from_tet(coarse, tet_mass=tet_mass, rest_volume=rest_volume, x=x, v=v, rng=rng)
-        cost = 0.5 * fracture_energy * new_surface(pieces, ratio * r_max, density)
+        cost = 0.5 * fracture_energy * max(new_surface(pieces, ratio * r_max, density) - free_surface, 0.0)
         if cost <= budget:
             break
         if ratio >= 0.9:
             pieces = Pieces(x.mean(axis=0)[None], v_mean[None].copy(), np.array([r_max]), np.array([tet_mass]),
                             0.0, np.zeros(3))
-            cost = 0.5 * fracture_energy * 4.0 * math.pi * r_max**2
+            cost = 0.5 * fracture_energy * max(4.0 * math.pi * r_max**2 - free_surface, 0.0)
             if cost > budget:
                 return None
             break

@@ -88,6 +88,14 @@ class CohesiveFaces:
         a, b = a[keep], b[keep]
         self.tet0, self.tet1 = (a // 4).astype(np.int64), (b // 4).astype(np.int64)
         self.local = (a % 4).astype(np.int64)               # face of tet0 (outward: towards tet1)
+        # Per tet slot: the rest neighbour across it and the cohesive face there (-1: none).
+        self.slot_neighbour = np.full(4 * len(tets), -1, dtype=np.int64)
+        self.slot_face = np.full(4 * len(tets), -1, dtype=np.int64)
+        self.slot_neighbour[a], self.slot_neighbour[b] = self.tet1, self.tet0
+        self.slot_face[a] = self.slot_face[b] = np.arange(len(a))
+        corners = model.rest_pos[slots].reshape(-1, 3, 3)
+        self.slot_area = 0.5 * np.linalg.norm(np.cross(corners[:, 1] - corners[:, 0], corners[:, 2] - corners[:, 0]),
+                                              axis=1)
         self.rest_corners = tets[self.tet0[:, None], TET_FACES[self.local]]
         p = model.rest_pos[self.rest_corners]
         self.area = 0.5 * np.linalg.norm(np.cross(p[:, 1] - p[:, 0], p[:, 2] - p[:, 0]), axis=1)
@@ -179,6 +187,15 @@ class CohesiveFaces:
         new = cand[effective >= self.sigma_c[cand]]
         self.state[new] = ACTIVE
         return new
+
+    def free_area(self, tet: int, alive: np.ndarray) -> float:
+        """Rest area of tet's faces that are already free surface [m^2]: on the body's boundary, against
+        a tet gone to debris, or across a broken face (whose G_f has been spent)."""
+        slots = 4 * tet + np.arange(4)
+        neighbour, face = self.slot_neighbour[slots], self.slot_face[slots]
+        free = (neighbour < 0) | ~alive[np.maximum(neighbour, 0)] | \
+            ((face >= 0) & (self.state[np.maximum(face, 0)] == BROKEN))
+        return float(self.slot_area[slots][free].sum())
 
     def corners_now(self, faces: np.ndarray, tets: np.ndarray) -> np.ndarray:
         """Current vertex indices of side 0 of `faces` (F, 3)."""

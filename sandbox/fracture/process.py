@@ -291,7 +291,8 @@ class Fracturing:
             if self.cohesive.tet_is_cohesive[t]:
                 made = crushed_tet(self.debris[body], tet_mass=mass, rest_volume=volume, x=x[corners],
                                    v=vel[corners], rng=self.rng, strain_energy=float(energy[t]),
-                                   fracture_energy=float(self.fracture_energy[t]))
+                                   fracture_energy=float(self.fracture_energy[t]),
+                                   free_surface=self.cohesive.free_area(t, topo.alive))
                 if made is None:
                     continue                      # cannot pay for its surface: it stays
                 pieces, spent, _ = made
