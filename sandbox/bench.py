@@ -126,7 +126,7 @@ def bench_step(elements: int, policy: str, arch: str, seconds: float = 1.0) -> d
 
 class NumpyReference:
     """The same model's explicit step in plain NumPy (vectorised over tets): corotated Hooke stress with the
-    rotation of an SVD polar decomposition, Rayleigh stiffness damping, lumped masses, symplectic Euler,
+    rotation of an SVD polar decomposition, relaxed stiffness damping, lumped masses, symplectic Euler,
     pinned vertices held. No ground, contact or fracture: the element work only, what a user writing
     the step in NumPy would get. `sandbox bench` times it beside the Taichi step on the same mesh, and
     tests/test_fem_single_tet.py checks its forces against the step's."""
@@ -139,12 +139,15 @@ class NumpyReference:
         self.volume = model.tet_rest_volume
         self.lam, self.mu = model.tet_lame[:, 0], model.tet_lame[:, 1]
         self.beta = model.tet_beta
+        self.tau = model.relaxation_times()
         self.mass = model.vertex_mass
         self.gravity = np.asarray(model.gravity, dtype=np.float64)
         self.free = ~np.asarray(model.vertex_pinned, dtype=bool)
+        self.damping_stress = np.zeros((len(model.tets), 3, 3))
 
-    def forces(self, x, v):
-        """Elastic + damping force per vertex (V, 3) [N]."""
+    def forces(self, x, v, dt, store=False):
+        """Elastic + damping force per vertex (V, 3) [N] over a substep dt [s] (`store`: keep the damping
+        stress for the next, as the step does)."""
         import numpy as np
 
         t = self.tets
@@ -158,15 +161,27 @@ class NumpyReference:
         eps = 0.5 * (S + np.swapaxes(S, 1, 2)) - eye
         L = np.einsum("eij,ejk->eik", np.stack([v[t[:, j]] - v[t[:, 0]] for j in (1, 2, 3)], axis=2), self.Dm_inv)
         rate = np.swapaxes(R, 1, 2) @ L
-        eps = eps + self.beta[:, None, None] * 0.5 * (rate + np.swapaxes(rate, 1, 2))
-        sigma = (self.lam * np.trace(eps, axis1=1, axis2=2))[:, None, None] * eye + 2.0 * self.mu[:, None, None] * eps
+
+        def hooke(e):
+            return (self.lam * np.trace(e, axis1=1, axis2=2))[:, None, None] * eye + 2.0 * self.mu[:, None, None] * e
+
+        sigma = hooke(eps)
+        damped = self.beta > 0.0
+        if damped.any():
+            # Kelvin-Voigt, or relaxed over tau where tau > 0 (fem/model.py: relaxation_times), exactly over dt.
+            keep = np.exp(-dt / np.where(self.tau > 0.0, self.tau, 1e-300))[:, None, None]
+            target = self.beta[:, None, None] * hooke(0.5 * (rate + np.swapaxes(rate, 1, 2)))
+            damping = np.where(damped[:, None, None], keep * self.damping_stress + (1.0 - keep) * target, 0.0)
+            sigma = sigma + damping
+            if store:
+                self.damping_stress = damping
         H = -self.volume[:, None, None] * (R @ sigma) @ np.swapaxes(self.Dm_inv, 1, 2)
         corner = np.concatenate([-H.sum(axis=2), H[:, :, 0], H[:, :, 1], H[:, :, 2]])   # (4E, 3)
         index = t.T.ravel()
         return np.stack([np.bincount(index, weights=corner[:, k], minlength=len(x)) for k in range(3)], axis=1)
 
     def step(self, x, v, dt):
-        f = self.forces(x, v)
+        f = self.forces(x, v, dt, store=True)
         v = v + dt * (f / self.mass[:, None] + self.gravity)
         v[~self.free] = 0.0
         return x + dt * v, v

@@ -23,6 +23,17 @@ def _check_color(name: str, value) -> None:
         raise BadInput(f"{name} must be three floats in [0, 1], got {value!r}")
 
 
+# Damping on elements far smaller than their body's typical one (slivers: top frequency omega_e over
+# SMALL_ELEMENT times that of a regular element of the body's mean volume), where Kelvin-Voigt damping
+# (sigma_d = beta C eps') would overdamp their own top modes (zeta_e = beta omega_e / 2 > KELVIN_VOIGT_ZETA)
+# and cut the explicit step as 2 / (beta omega_e^2), relaxes over tau = DAMPING_RELAXATION x beta (a
+# Maxwell branch: tau sigma_d' + sigma_d = beta C eps'), which at most stiffens those modes by
+# 1 + beta / tau = 1.5: their step stays at 2 / (omega_e sqrt(1.5)), 82% of their undamped limit.
+KELVIN_VOIGT_ZETA = 0.225
+SMALL_ELEMENT = 2.0
+DAMPING_RELAXATION = 2.0
+
+
 @dataclass(frozen=True, kw_only=True)
 class Material:
     """An isotropic, linear-elastic material.
@@ -30,8 +41,12 @@ class Material:
     E: Young's modulus [Pa], > 0.  nu: Poisson's ratio, in (-1, 0.5).  density [kg/m^3], > 0.
     tensile_strength, compressive_strength [Pa], > 0 (infinity: never breaks).
     fracture_energy: G_f [J/m^2], > 0, or None when unknown (crack-band scaling then refuses).
-    damping: Rayleigh stiffness-proportional coefficient beta [s], >= 0; a mode of angular frequency
-        omega gets the damping ratio zeta = beta omega / 2.
+    damping: stiffness-proportional coefficient beta [s], >= 0: the damping stress is beta times the
+        stress of the strain rate, so a mode of angular frequency omega gets the damping ratio
+        zeta = beta omega / 2 (Rayleigh). On slivers, where this would overdamp their own top modes and
+        set the step (see KELVIN_VOIGT_ZETA), the stress relaxes over tau = DAMPING_RELAXATION x beta (a
+        standard linear solid, zeta = (beta omega / 2) / (1 + (tau omega)^2): Rayleigh's within 5% below
+        omega = 0.11 / beta, 9 kHz for concrete).
     restitution, friction: contact coefficients in [0, 1] and [0, 10]; a contact between two materials
         uses the geometric means.
     color, interior_color: sRGB in [0, 1] of the outer surface and of fresh crack faces.

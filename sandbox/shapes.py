@@ -181,14 +181,22 @@ class MeshFile:
 
 @dataclass(frozen=True)
 class TetFile:
-    """A tetrahedral mesh read by meshio (gmsh .msh, .vtu, .vtk), used as it is (metres)."""
+    """A tetrahedral mesh read by meshio (gmsh .msh, .vtu, .vtk), used with its own elements.
+
+    `scale` multiplies the file's coordinates (to metres); `center`, when given, moves the centre of
+    the mesh's bounding box there. Quadratic tets (tetra10) are taken as the linear tets of their
+    corner nodes, with a warning.
+    """
 
     path: object
     scale: float = 1.0
+    center: Vec3 | None = None
 
     def __post_init__(self):
         object.__setattr__(self, "path", Path(self.path))
         _positive("TetFile.scale", self.scale)
+        if self.center is not None:
+            object.__setattr__(self, "center", _vec3("TetFile.center", self.center))
         if not self.path.is_file():
             raise BadInput(f"TetFile.path: no such file: {self.path}")
 

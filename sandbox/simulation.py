@@ -32,8 +32,7 @@ def _check_step_floor(model, cfl: float) -> None:
     dt = model.stable_dt(cfl)
     if dt >= STEP_FLOOR:
         return
-    omega = 2.0 * model.tet_wave_speed / model.tet_altitude
-    worst = int(np.argmax(omega))
+    worst = int(np.argmax(model.tet_omega()))
     body = model.bodies[int(model.tet_body[worst])]
     from .mesh.tetmesh import tet_quality
 
@@ -41,6 +40,32 @@ def _check_step_floor(model, cfl: float) -> None:
     raise BadInput(f"body {body.name!r}: its stable time step is {dt:.3g} s, below the floor of {STEP_FLOOR:g} s "
                    f"(tet {worst - body.tet_start}: altitude {model.tet_altitude[worst]:.3g} m, quality {q:.3g}); "
                    f"remesh it with fewer elements, scale it up, or remove the sliver")
+
+
+SLOW_MESH = 10.0    # warn when the mesh's stable step is this many times shorter than a regular mesh's
+
+
+def _warn_slow_mesh(model, cfl: float) -> None:
+    """Warn when the worst element makes the stable step SLOW_MESH times shorter than the same bodies
+    meshed regularly at the same counts would (Kuhn cubes of the mean tet volume, altitude a / sqrt 2
+    for a = (6 V)^(1/3)), naming that element: the run costs that many times more and says why."""
+    dt = model.stable_dt(cfl)
+    regular = model.stable_dt(cfl, regular=True)
+    if regular < SLOW_MESH * dt:
+        return
+    omega = model.tet_omega()
+    worst = int(np.argmax(omega))
+    body = model.bodies[int(model.tet_body[worst])]
+    from .mesh.tetmesh import tet_quality
+
+    q = float(tet_quality(model.rest_pos, model.tets[worst:worst + 1])[0])
+    at = model.rest_pos[model.tets[worst]].mean(axis=0)
+    import warnings
+
+    warnings.warn(f"body {body.name!r}: the stable step is {dt:.3g} s, {regular / dt:.0f}x shorter than a regular mesh "
+                  f"of the same count would give ({regular:.3g} s), so the run takes {regular / dt:.0f}x longer; the "
+                  f"worst element is tet {worst - body.tet_start} at ({at[0]:.3g}, {at[1]:.3g}, {at[2]:.3g}) m "
+                  f"(altitude {model.tet_altitude[worst]:.3g} m, quality {q:.3g})", stacklevel=3)
 
 
 class Simulation:
@@ -78,6 +103,7 @@ class Simulation:
 
         model = self.model = Model.build(scene)
         _check_step_floor(model, cfl)
+        _warn_slow_mesh(model, cfl)
         self.tets = ModelArrays(model)                 # static per-tet data on the device
         self.topology = Topology(model)                # what fracture rewrites
         self.state = State(model, substep(model.stable_dt(cfl)))

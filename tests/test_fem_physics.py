@@ -5,6 +5,7 @@ import numpy as np
 import pytest
 
 import sandbox as sb
+from sandbox.mesh.tetmesh import TetMesh
 from conftest import box_scene
 
 G = 9.81
@@ -215,3 +216,43 @@ def test_a_bad_velocity_field_is_named():
     scene.add_body(box, material=sb.materials.RUBBER, elements=64, velocity=lambda p: p[:, :2], name="bar")
     with pytest.raises(ValueError, match="velocity of body 'bar'.*shape"):
         sb.Simulation(scene)
+
+
+def test_a_sliver_does_not_let_damping_set_the_step_and_the_first_bending_mode_keeps_its_damping(cpu):
+    """A stubby cantilever (0.4 x 0.1 x 0.1 m, 384 tets, beta = 1.1e-4 s) with one top vertex pushed 90%
+    of a cell into it: Kelvin-Voigt damping would overdamp the six slivers (zeta ~ 10) and cut the step
+    to 1.1e-7 s, 1/30 of the undamped one; their damping stress relaxes instead, so the step is within
+    20% of the undamped one (measured 0.81), set by the slivers' size alone. The first bending mode
+    still gets Rayleigh's damping ratio beta omega / 2 within 5% (measured 1.002; the slivers hold
+    almost none of its strain energy)."""
+    import math
+
+    from sandbox.mesh.generate import tetrahedralize
+
+    box = tetrahedralize(sb.shapes.Box(size=(0.4, 0.1, 0.1), center=(0.2, 0, 0)), 384)    # cells 5 x 5 x 2.5 cm
+    v = box.vertices.copy()
+    v[np.isclose(v[:, 2], 0.05) & np.isclose(v[:, 0], 0.2) & np.isclose(v[:, 1], 0.0), 2] -= 0.9 * 0.025
+    beta = 1.1e-4
+    scene = sb.Scene(name="t", duration=1.0, gravity=(0, 0, 0))
+    scene.add_body(TetMesh(v, box.tets), material=sb.Material(E=1e8, nu=0.0, density=1000.0, damping=beta),
+                   elements=None, pinned=lambda p: p[:, 0] < 1e-9,
+                   velocity=lambda p: np.column_stack([0 * p[:, 0], 0 * p[:, 0], 0.05 * (p[:, 0] / 0.4) ** 2]))
+    sim = sb.Simulation(scene)
+    top = sim.model.tet_omega()
+    undamped = 0.5 * np.min(2.0 / top)
+    zeta_top = 0.5 * beta * top
+    kelvin_voigt = 0.5 * np.min(2.0 / top / (np.hypot(1.0, zeta_top) + zeta_top))
+    assert (sim.model.relaxation_times() > 0).sum() == 6
+    assert kelvin_voigt < 0.05 * undamped
+    assert sim.dt >= 0.8 * undamped
+    tip = sim.model.rest_pos[:, 0] > 0.4 - 1e-9
+    z, t = [], []
+    for k in range(300):
+        sim.advance_to((k + 1) * 0.001)
+        z.append(sim.snapshot(stress=False)["vertex_pos"][tip, 2].mean())
+        t.append(sim.time)
+    z, t = np.array(z), np.array(t)
+    peak = [i for i in range(1, len(z) - 1) if z[i] > max(z[i - 1], 0.0) and z[i] >= z[i + 1]]
+    omega = 2 * math.pi / np.diff(t[peak]).mean()
+    zeta = -np.polyfit(t[peak], np.log(z[peak]), 1)[0] / omega
+    assert zeta / (0.5 * beta * omega) == pytest.approx(1.0, abs=0.05)

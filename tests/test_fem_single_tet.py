@@ -101,7 +101,7 @@ def test_mass_is_density_times_volume(cpu):
 
 def test_the_benchmark_s_numpy_reference_computes_the_step_s_forces(cpu):
     """`sandbox bench` compares the step with NumpyReference, the same model written in NumPy (SVD polar
-    rotation, damping on the corotated strain rate). On a rotated, strained and moving 256-tet concrete
+    rotation, relaxed damping on the corotated strain rate). On a rotated, strained and moving 256-tet concrete
     box its vertex forces equal the step's within 1e-8 of the largest (the two rotations agree to
     about 1e-12; the sums run in different orders)."""
     from conftest import box_scene
@@ -117,6 +117,6 @@ def test_the_benchmark_s_numpy_reference_computes_the_step_s_forces(cpu):
     corner = sim.corner_forces()
     ours = np.zeros_like(x)
     np.add.at(ours, sim.model.tets.ravel(), corner.reshape(-1, 3))
-    theirs = NumpyReference(sim.model).forces(x, v)
+    theirs = NumpyReference(sim.model).forces(x, v, sim.dt)
     assert sim.model.tet_beta.max() > 0.0
     assert np.abs(ours - theirs).max() < 1e-8 * np.abs(ours).max()

@@ -1,4 +1,6 @@
 """Meshing: element counts, curved boundaries, validation, and mesh files."""
+import re
+
 import numpy as np
 import pytest
 
@@ -179,3 +181,91 @@ def test_a_tet_file_with_an_index_out_of_range_says_so(tmp_path):
     meshio.write(path, meshio.Mesh(points, [("tetra", np.array([[0, 1, 2, 7]]))]))
     with pytest.raises(sb.MeshError, match=r"bad\.vtu: tet 0 refers to vertex 7.*4 vertices"):
         read_tet_file(path)
+
+
+def test_a_tet_file_placed_by_center_rests_on_the_ground(tmp_path, cpu):
+    """A ball meshed in its own frame (centred on the origin, so straddling the ground as it is) placed with
+    `center` one radius up sits on the ground: no vertex below it, and after 50 ms it has not bounced or
+    flown apart (bounds: 1 mm below the ground is what contact leaves at the settle speed; 0.5 m/s is far
+    below the km/s of a body pushed out of the ground in one substep)."""
+    import meshio
+
+    ball = tetrahedralize(sb.shapes.Sphere(radius=0.1), 300)
+    path = tmp_path / "ball.vtu"
+    meshio.write(path, meshio.Mesh(ball.vertices, [("tetra", ball.tets)]))
+    as_is = sb.Scene(name="t", duration=0.05)
+    as_is.add_ground()
+    as_is.add_body(sb.shapes.TetFile(path), material=sb.materials.RUBBER, elements=None, name="ball")
+    with pytest.raises(sb.BadInput, match=r"body 'ball' starts 0.1 m below the ground"):
+        sb.Simulation(as_is)
+    scene = sb.Scene(name="t", duration=0.05)
+    scene.add_ground()
+    scene.add_body(sb.shapes.TetFile(path, center=(0.0, 0.0, 0.1)), material=sb.materials.RUBBER,
+                   elements=None, name="ball")
+    sim = sb.Simulation(scene)
+    x0 = sim.snapshot(stress=False)["vertex_pos"]
+    assert x0[:, 2].min() == pytest.approx(0.0, abs=1e-12)
+    assert x0.mean(axis=0)[:2] == pytest.approx([0.0, 0.0], abs=1e-3)
+    sim.advance(0.05)
+    snap = sim.snapshot(stress=False)
+    assert snap["vertex_pos"][:, 2].min() > -1e-3
+    assert np.abs(snap["vertex_vel"]).max() < 0.5
+
+
+def test_quadratic_tets_give_their_corner_tets_with_a_warning(tmp_path):
+    """tetra10 cells: the first four nodes are the corners (meshio / VTK order); the mid-edge nodes go."""
+    import meshio
+
+    box = tetrahedralize(sb.shapes.Box(size=(1, 1, 1)), 64)
+    edges = [(0, 1), (1, 2), (0, 2), (0, 3), (1, 3), (2, 3)]
+    mids = box.vertices[box.tets[:, [a for a, _ in edges]]] + box.vertices[box.tets[:, [b for _, b in edges]]]
+    points = np.concatenate([box.vertices, 0.5 * mids.reshape(-1, 3)])
+    cells = np.column_stack([box.tets, len(box.vertices) + np.arange(6 * box.tet_count).reshape(-1, 6)])
+    path = tmp_path / "quadratic.vtu"
+    meshio.write(path, meshio.Mesh(points, [("tetra10", cells)]))
+    with pytest.warns(UserWarning, match=rf"{box.tet_count} quadratic tets \(tetra10\) are used as linear tets"):
+        mesh = read_tet_file(path)
+    assert mesh.tet_count == box.tet_count and mesh.vertex_count == box.vertex_count
+    assert mesh.volumes().sum() == pytest.approx(1.0, rel=1e-12)
+
+
+def test_a_body_starting_inside_another_is_an_error_naming_both(cpu):
+    """Two blocks stacked face to face are fine; a ball sunk into the upper one is refused by name."""
+    scene = sb.Scene(name="t", duration=0.1)
+    scene.add_ground()
+    scene.add_body(sb.shapes.Box(size=(1, 1, 1), center=(0, 0, 0.5)), material=sb.materials.CONCRETE, elements=200,
+                   name="lower")
+    scene.add_body(sb.shapes.Box(size=(1, 1, 1), center=(0.2, 0, 1.5)), material=sb.materials.CONCRETE,
+                   elements=200, name="upper")
+    sb.Simulation(scene)
+    scene.add_body(sb.shapes.Sphere(radius=0.3, center=(0, 0, 2.1)), material=sb.materials.CONCRETE, elements=200,
+                   name="ball")
+    with pytest.raises(sb.BadInput, match=r"body 'upper' starts inside body 'ball'|body 'ball' starts inside body "
+                                          r"'upper'"):
+        sb.Simulation(scene)
+
+
+def test_a_mesh_far_slower_than_a_regular_one_warns_naming_its_worst_element(cpu):
+    """One vertex of a 384-tet block pushed 97% of a cell into the block: its tets' altitude and so the
+    stable step fall 33-fold: a warning naming the body, the factor and the tet. The unspoilt block
+    warns nothing."""
+    import warnings
+
+    box = tetrahedralize(sb.shapes.Box(size=(0.4, 0.4, 0.4), center=(0, 0, 0.2)), 384)
+
+    def simulate(vertices):
+        scene = sb.Scene(name="t", duration=0.1)
+        scene.add_ground()
+        scene.add_body(TetMesh(vertices, box.tets), material=sb.materials.CONCRETE, elements=None, name="slab")
+        with warnings.catch_warnings(record=True) as seen:
+            warnings.simplefilter("always")
+            sb.Simulation(scene)
+        return [str(w.message) for w in seen if "stable step" in str(w.message)]
+
+    assert simulate(box.vertices) == []
+    spoilt = box.vertices.copy()
+    top = np.flatnonzero(np.isclose(spoilt[:, 2], 0.4) & (np.abs(spoilt[:, :2]) < 1e-9).all(axis=1))
+    spoilt[top, 2] -= 0.97 * 0.1
+    (message,) = simulate(spoilt)
+    assert re.match(r"body 'slab': the stable step is .* s, \d+x shorter than a regular mesh of the same count would "
+                    r"give .* the worst element is tet \d+ at .* \(altitude 0.00212 m", message), message

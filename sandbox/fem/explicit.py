@@ -89,7 +89,7 @@ class ExplicitStepper:
         gh, gf, gr, has, gz, gk = self.ground
         return kernels.step_serial(
             n, state.step, self.check_every, m.tet_count, t.vertex_count, state.dt, self.gravity, gh, gf, gr, has,
-            gz, gk, state.x, state.v, t.tet, m.Dm_inv, t.tet_rest_volume, m.lame, m.beta, state.rotation,
+            gz, gk, state.x, state.v, t.tet, m.Dm_inv, t.tet_rest_volume, m.lame, m.damping, state.rotation,
             STEP_ITERATIONS, t.vertex_mass, t.vertex_gravity, t.vertex_pinned, t.adj_offset, t.adj_corner, self.corner_force,
             m.criterion, sc.threshold, sc.flag, im.count, im.table, im.impulse, im.path, t.vertex_contact, c.count,
             c.thickness, c.cv_vertex, c.cv_normal, c.cv_offset, c.cand_face, t.face, t.vertex_omega, c.depth_state,
@@ -133,7 +133,7 @@ class ExplicitStepper:
     def compute_corner_forces(self, state, iterations: int, screen, store: bool) -> None:
         m, t = self.tets, self.topology
         kernels.compute_corner_forces(m.tet_count, state.dt, state.x, state.v, t.tet, m.Dm_inv, t.tet_rest_volume,
-                                      m.lame, m.beta, state.rotation, iterations, self.corner_force, m.criterion,
+                                      m.lame, m.damping, state.rotation, iterations, self.corner_force, m.criterion,
                                       screen.threshold, screen.flag, self.damping_work, self.damping_stress, store)
 
     # ------------------------------------------------------------------------------------ read-outs

@@ -35,15 +35,17 @@ STEP_ACCEPT = 1e-4
 
 @ti.func
 def tet_corner_forces(e, dt, x: ti.template(), v: ti.template(), tet: ti.template(), Dm_inv: ti.template(),
-                      rest_volume: ti.template(), lame: ti.template(), beta: ti.template(),
+                      rest_volume: ti.template(), lame: ti.template(), damping: ti.template(),
                       rotation: ti.template(), iterations, corner_force: ti.template(),
                       criterion: ti.template(), screen: ti.template(), flag: ti.template(),
                       damping_work: ti.template(), damping_stress: ti.template(), store: ti.template()):
-    """Elastic + Rayleigh stiffness-damping forces of tet e into its four corner slots; raises `flag`
-    when the stress may pass the fracture threshold `screen` of a node of the tet. `store`: keep the
-    rotation as the next warm start and book the damping's work at the substep's mean strain rate:
-    dt W (sigma_d + sigma_d_previous) : eps_dot / 2 [J] into `damping_work`, sigma_d kept in
-    `damping_stress` (the step does; a read-out does not)."""
+    """Elastic + stiffness-damping forces of tet e into its four corner slots; raises `flag` when the
+    stress may pass the fracture threshold `screen` of a node of the tet. The damping stress relaxes
+    from the previous substep's, `damping_stress`, towards beta C eps_dot over tau (damping[e] = (beta, tau);
+    tau = 0: Kelvin-Voigt, sigma_d = beta C eps_dot).
+    `store`: keep the rotation as the next warm start and the damping stress, and book the damping's
+    work at the substep's mean: dt W (sigma_d + sigma_d_previous) : eps_dot / 2 [J] into `damping_work`
+    (the step does; a read-out does not, and gives the forces the next substep would apply)."""
     F = deformation(e, x, tet, Dm_inv)
     q = extract_rotation(F, rotation[e], iterations, STEP_ACCEPT if ti.static(store) else 0.0)
     if ti.static(store):
@@ -57,15 +59,20 @@ def tet_corner_forces(e, dt, x: ti.template(), v: ti.template(), tet: ti.templat
         if screen[e] <= 0.0 or 2.0 * (sigma * sigma).sum() >= screen[e] * screen[e]:
             if tet_equivalent_stress(sigma, criterion[e]) >= screen[e]:
                 flag[0] = 1
-    # Stiffness-proportional damping: beta times the stress of the corotated strain rate.
-    if beta[e] > 0.0:
+    # Stiffness-proportional damping: beta times the stress of the corotated strain rate, relaxed over
+    # tau where tau > 0 (exact update of tau sigma_d' + sigma_d = beta C eps' over the substep).
+    beta, tau = damping[e][0], damping[e][1]
+    if beta > 0.0:
         rate = R.transpose() @ deformation(e, v, tet, Dm_inv)
         rate_sym = 0.5 * (rate + rate.transpose())
-        damping = beta[e] * local_stress(rate_sym, lam, mu)
-        sigma += damping
+        sigma_d = beta * local_stress(rate_sym, lam, mu)
+        if tau > 0.0:
+            keep = ti.exp(-dt / tau)
+            sigma_d = keep * damping_stress[e] + (1.0 - keep) * sigma_d
+        sigma += sigma_d
         if ti.static(store):
-            damping_work[e] += 0.5 * dt * rest_volume[e] * ((damping + damping_stress[e]) * rate_sym).sum()
-            damping_stress[e] = damping
+            damping_work[e] += 0.5 * dt * rest_volume[e] * ((sigma_d + damping_stress[e]) * rate_sym).sum()
+            damping_stress[e] = sigma_d
     H = corner_forces_of(rest_volume[e], R @ sigma, Dm_inv[e])
     f0 = vec3(0.0)
     for j in ti.static(range(3)):
@@ -150,11 +157,11 @@ def vertex_impactor_contact(i, x: ti.template(), v: ti.template(), mass: ti.temp
 
 @ti.kernel
 def compute_corner_forces(tet_count: ti.i32, dt: float, x: V3, v: V3, tet: I4, Dm_inv: M3, rest_volume: F1,
-                          lame: L2, beta: F1, rotation: Q4, iterations: ti.i32, corner_force: V3,
+                          lame: L2, damping: L2, rotation: Q4, iterations: ti.i32, corner_force: V3,
                           criterion: I1, screen: F1, flag: I1, damping_work: F1, damping_stress: M3,
                           store: ti.template()):
     for e in range(tet_count):
-        tet_corner_forces(e, dt, x, v, tet, Dm_inv, rest_volume, lame, beta, rotation, iterations, corner_force,
+        tet_corner_forces(e, dt, x, v, tet, Dm_inv, rest_volume, lame, damping, rotation, iterations, corner_force,
                           criterion, screen, flag, damping_work, damping_stress, store)
 
 
@@ -215,7 +222,7 @@ def integrate_impactors(imp_count: ti.i32, dt: float, gravity: vec3, has_ground:
 @ti.kernel
 def step_serial(substeps: ti.i32, first_step: ti.i32, check_every: ti.i32, tet_count: ti.i32, vertex_count: ti.i32,
                 dt: float, gravity: vec3, ground_height: float, ground_friction: float, ground_restitution: float,
-                has_ground: ti.i32, ground_impedance: float, ground_stiffness: float, x: V3, v: V3, tet: I4, Dm_inv: M3, rest_volume: F1, lame: L2, beta: F1,
+                has_ground: ti.i32, ground_impedance: float, ground_stiffness: float, x: V3, v: V3, tet: I4, Dm_inv: M3, rest_volume: F1, lame: L2, damping: L2,
                 rotation: Q4, iterations: ti.i32, mass: F1, gravity_scale: F1, pinned: I1, adj_offset: I1,
                 adj_corner: I1, corner_force: V3, criterion: I1, screen: F1, flag: I1, imp_count: ti.i32, imp: T2,
                 acc: T2, path: P2, vertex_contact: L2, contact_count: ti.i32, thickness: float, cv_vertex: I1,
@@ -231,7 +238,7 @@ def step_serial(substeps: ti.i32, first_step: ti.i32, check_every: ti.i32, tet_c
     stop = 0
     while done < substeps and stop == 0:
         for e in range(tet_count):
-            tet_corner_forces(e, dt, x, v, tet, Dm_inv, rest_volume, lame, beta, rotation, iterations, corner_force,
+            tet_corner_forces(e, dt, x, v, tet, Dm_inv, rest_volume, lame, damping, rotation, iterations, corner_force,
                               criterion, screen, flag, damping_work, damping_stress, True)
         for c in range(cohesive_count):
             interface.face_force(c, x, cohesive_vertex, cohesive_param, cohesive_history, cohesive_force, flag)

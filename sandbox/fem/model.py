@@ -45,6 +45,53 @@ def _volume_error(body, mesh) -> float | None:
     return error
 
 
+OVERLAP_TOLERANCE = 1e-6    # penetration allowed at the start, as a fraction of the body's size (rounding)
+
+
+def refuse_starting_overlaps(scene, bodies) -> None:
+    """A body that starts below the ground or inside another body is pushed out in the first substep at
+    the speed depth / dt (kilometres per second), so it is an error naming both, the depth and the fix."""
+    names = [b.name for b in bodies]
+    size = [float(np.ptp(b.mesh.vertices, axis=0).max()) for b in bodies]
+    ground = getattr(scene, "ground", None)
+    if ground is not None:
+        for b, s in zip(bodies, size):
+            v = b.mesh.vertices
+            depth = float(ground.height - v[:, 2].min())
+            if depth > OVERLAP_TOLERANCE * s:
+                raise BadInput(f"body {b.name!r} starts {depth:.4g} m below the ground (z = {ground.height:g}; its "
+                               f"lowest vertex is at z = {v[:, 2].min():.6g}): move it up by at least that much "
+                               "(for a file, with center=...)")
+    from scipy.spatial import cKDTree
+
+    for i, a in enumerate(bodies):
+        lo_a, hi_a = a.mesh.vertices.min(axis=0), a.mesh.vertices.max(axis=0)
+        for j, b in enumerate(bodies):
+            if i == j:
+                continue
+            vb, tb = b.mesh.vertices, b.mesh.tets
+            lo, hi = np.maximum(lo_a, vb.min(axis=0)), np.minimum(hi_a, vb.max(axis=0))
+            if (lo >= hi).any():
+                continue
+            p = a.mesh.vertices[((a.mesh.vertices > lo) & (a.mesh.vertices < hi)).all(axis=1)]
+            if not len(p):
+                continue
+            corners = vb[tb]
+            k = min(16, len(tb))
+            _, cand = cKDTree(corners.mean(axis=1)).query(p, k=k)
+            cand = cand.reshape(len(p), k)
+            c = corners[cand]                                       # (P, k, 4, 3)
+            T = np.stack([c[..., 1, :] - c[..., 0, :], c[..., 2, :] - c[..., 0, :], c[..., 3, :] - c[..., 0, :]], -1)
+            lam = np.linalg.solve(T, (p[:, None, :] - c[..., 0, :])[..., None])[..., 0]
+            bary = np.concatenate([1.0 - lam.sum(axis=-1, keepdims=True), lam], axis=-1).min(axis=-1)
+            deepest = bary.max(axis=1)
+            if deepest.max() > 1e-3:
+                at = p[int(np.argmax(deepest))]
+                raise BadInput(f"body {names[i]!r} starts inside body {names[j]!r} (its vertex at "
+                               f"({at[0]:.4g}, {at[1]:.4g}, {at[2]:.4g}) m lies in a tet of {names[j]!r}): bodies "
+                               "must start apart or touching; move one of them")
+
+
 def lumped_mass(tets: np.ndarray, tet_mass: np.ndarray, vertex_count: int) -> np.ndarray:
     """Each tet gives a quarter of its mass to each of its vertices [kg]."""
     return np.bincount(tets.ravel(), weights=np.repeat(tet_mass / 4.0, 4), minlength=vertex_count)
@@ -150,6 +197,7 @@ class Model:
             e0 += mesh.tet_count
         if not bodies:
             raise BadInput(f"scene {scene.name!r} has no bodies: add one with scene.add_body(...)")
+        refuse_starting_overlaps(scene, bodies)
         rest_pos = np.concatenate(positions)
         tets = np.concatenate(tets).astype(np.int32)
         tet_body = np.concatenate([np.full(b.tet_stop - b.tet_start, i, np.int32) for i, b in enumerate(bodies)])
@@ -209,24 +257,63 @@ class Model:
             particle_budget=int(scene.particle_budget), camera=scene.camera, body_pieces=tuple(pieces),
         )
 
-    def stable_dt(self, cfl: float) -> float:
-        """CFL limit of the P-wave speed over the smallest altitude, reduced for Rayleigh damping.
+    def tet_omega(self, regular: bool = False) -> np.ndarray:
+        """Each tet's highest angular frequency bound 2 c / h [rad/s] (h its smallest altitude); `regular`:
+        that of a Kuhn tet of the body's mean tet volume instead (altitude a / sqrt 2, a = (6 V)^(1/3))."""
+        altitude = self.tet_altitude
+        if regular:
+            count = np.bincount(self.tet_body)
+            mean = np.bincount(self.tet_body, weights=self.tet_rest_volume) / np.maximum(count, 1)
+            altitude = (6.0 * mean[self.tet_body]) ** (1.0 / 3.0) / np.sqrt(2.0)
+        return 2.0 * self.tet_wave_speed / altitude
 
-        Undamped: dt <= 2 / omega_max with omega_max = 2 c / h. A stiffness-damped mode with
-        zeta = beta omega / 2 is stable for dt <= (2 / omega) (sqrt(1 + zeta^2) - zeta)
-        (Belytschko, Liu & Moran, Nonlinear Finite Elements, 2000, eq. 6.2.30), written as
-        (2 / omega) / (sqrt(1 + zeta^2) + zeta), which does not cancel for large zeta.
+    def relaxation_times(self, regular: bool = False) -> np.ndarray:
+        """Per tet, its damping stress's relaxation time [s] (see relaxation_times; `regular`: on the
+        regular mesh of tet_omega, which has no slivers)."""
+        if regular:
+            return np.zeros(self.tet_count)
+        return relaxation_times(self.tet_beta, self.tet_omega(), self.tet_omega(regular=True))
+
+    def stable_dt(self, cfl: float, regular: bool = False) -> float:
+        """CFL limit of the P-wave speed over the smallest altitude, with the damping (`regular`: what a
+        regular mesh of the same counts would allow, see tet_omega).
+
+        Undamped: dt <= 2 / omega_max with omega_max = 2 c / h. Kelvin-Voigt damping, zeta = beta omega / 2:
+        dt <= (2 / omega) / (sqrt(1 + zeta^2) + zeta) (Belytschko, Liu & Moran 2000, eq. 6.2.30), which
+        falls as 1 / (beta omega^2) on small elements. A relaxed tet (relaxation_times) is stable for
+        dt <= 2 / (omega sqrt(1 + 1 / r)) whatever beta (r = DAMPING_RELAXATION; at high frequency the
+        branch adds the stiffness beta / tau of the elastic one and its damping vanishes) and within the
+        Kelvin-Voigt limit, so it takes the longer. (Checked by the amplification matrix of symplectic
+        Euler with the branch over beta / dt in [1e-4, 1e3]: never above the true limit, which falls to
+        2 / sqrt(1.5) = 1.6330 as beta / dt grows.)
         """
-        omega = 2.0 * self.tet_wave_speed / self.tet_altitude
+        from ..materials import DAMPING_RELAXATION
+
+        omega = self.tet_omega(regular)
         zeta = 0.5 * self.tet_beta * omega
-        return float(cfl * np.min(2.0 / omega / (np.hypot(1.0, zeta) + zeta)))
+        dt = 2.0 / omega / (np.hypot(1.0, zeta) + zeta)
+        relaxed = self.relaxation_times(regular) > 0.0
+        dt[relaxed] = np.maximum(dt[relaxed], 2.0 / (omega[relaxed] * np.sqrt(1.0 + 1.0 / DAMPING_RELAXATION)))
+        return float(cfl * np.min(dt))
+
+
+def relaxation_times(beta: np.ndarray, omega: np.ndarray, omega_regular: np.ndarray) -> np.ndarray:
+    """Per tet, the relaxation time tau of its damping stress [s]: DAMPING_RELAXATION x beta on slivers,
+    tets whose top frequency omega is over SMALL_ELEMENT x that of a regular tet of their body's mean
+    volume (omega_regular) and which Kelvin-Voigt damping would overdamp (beta omega / 2 >
+    KELVIN_VOIGT_ZETA); else 0 (Kelvin-Voigt: Rayleigh's damping exactly). Regular meshes keep
+    Kelvin-Voigt everywhere: relaxing their damping changes what they break (README, Damping)."""
+    from ..materials import DAMPING_RELAXATION, KELVIN_VOIGT_ZETA, SMALL_ELEMENT
+
+    sliver = (omega > SMALL_ELEMENT * omega_regular) & (0.5 * beta * omega > KELVIN_VOIGT_ZETA)
+    return np.where(sliver, DAMPING_RELAXATION * beta, 0.0)
 
 
 class ModelArrays:
     """The per-tet static data on the device (E tets), read-only during a run:
         Dm_inv     (E,) mat3 [1/m]  inverse rest edge matrix
         lame       (E,) vec2 [Pa]   lambda, mu
-        beta       (E,)      [s]    Rayleigh stiffness damping
+        damping    (E,) vec2 [s]    stiffness damping beta and its relaxation time tau (0: none)
         criterion  (E,) i32         Criterion value of the tet's body
     """
 
@@ -236,5 +323,5 @@ class ModelArrays:
         self.tet_count = model.tet_count
         self.Dm_inv = A.from_numpy(A.mat3, model.tet_Dm_inv)
         self.lame = A.from_numpy(A.vec2, model.tet_lame)
-        self.beta = A.from_numpy(None, model.tet_beta)
+        self.damping = A.from_numpy(A.vec2, np.column_stack([model.tet_beta, model.relaxation_times()]))
         self.criterion = A.from_numpy(A.ti.i32, model.tet_criterion)

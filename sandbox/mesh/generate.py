@@ -51,7 +51,7 @@ def tetrahedralize(shape, elements: int | None) -> TetMesh:
     if isinstance(shape, TetFile):
         from .io import read_tet_file
 
-        return read_tet_file(shape.path, scale=shape.scale)
+        return read_tet_file(shape.path, scale=shape.scale, center=shape.center)
     if elements is None:
         raise BadInput(f"elements is required for {type(shape).__name__}")
     check_element_count(elements)

@@ -8,8 +8,10 @@ import numpy as np
 from .tetmesh import MeshError, TetMesh
 
 
-def read_tet_file(path, *, scale: float = 1.0) -> TetMesh:
-    """A tetrahedral mesh from gmsh .msh, .vtu, .vtk or any format meshio reads."""
+def read_tet_file(path, *, scale: float = 1.0, center=None) -> TetMesh:
+    """A tetrahedral mesh from gmsh .msh, .vtu, .vtk or any format meshio reads, scaled by `scale` and,
+    when `center` is given, moved so that its bounding box is centred there. Quadratic tets (tetra10)
+    give the linear tets of their first four (corner) nodes; the mid-edge nodes are dropped."""
     import meshio
 
     path = Path(path)
@@ -18,11 +20,21 @@ def read_tet_file(path, *, scale: float = 1.0) -> TetMesh:
     except Exception as exc:  # meshio raises many types; say which file and why
         raise MeshError(f"{path}: meshio could not read it: {exc}") from None
     blocks = [c.data for c in data.cells if c.type == "tetra"]
+    quadratic = [c.data[:, :4] for c in data.cells if c.type == "tetra10"]
+    if quadratic:
+        import warnings
+
+        warnings.warn(f"{path}: {sum(len(q) for q in quadratic)} quadratic tets (tetra10) are used as linear tets "
+                      "of their corner nodes (sandbox's elements are linear); the mid-edge nodes are dropped",
+                      stacklevel=4)
+        blocks += quadratic
     if not blocks:
         kinds = sorted({c.type for c in data.cells}) or ["none"]
         raise MeshError(f"{path}: no tetrahedra in the file (cell types: {', '.join(kinds)})")
     tets = np.concatenate(blocks).astype(np.int64)
     vertices = np.asarray(data.points, dtype=np.float64)[:, :3] * scale
+    if not np.isfinite(vertices).all():
+        raise MeshError(f"{path}: the file has non-finite coordinates (NaN or infinity)")
     bad = (tets < 0) | (tets >= len(vertices))
     if bad.any():
         row = int(np.flatnonzero(bad.any(axis=1))[0])
@@ -31,8 +43,12 @@ def read_tet_file(path, *, scale: float = 1.0) -> TetMesh:
     used = np.unique(tets)
     remap = np.full(len(vertices), -1, dtype=np.int64)
     remap[used] = np.arange(len(used))
+    vertices = vertices[used]
+    if center is not None:
+        vertices = vertices + (np.asarray(center, dtype=np.float64)
+                               - 0.5 * (vertices.min(axis=0) + vertices.max(axis=0)))
     try:
-        return TetMesh(vertices[used], remap[tets], allow_pieces=True)
+        return TetMesh(vertices, remap[tets], allow_pieces=True)
     except MeshError as exc:
         raise MeshError(f"{path}: {exc}") from None
 
