@@ -71,7 +71,9 @@ class Sphere:
         c = np.array(self.center)
         return c - self.radius, c + self.radius
 
-    def signed_distance(self, p: np.ndarray) -> np.ndarray:
+    def signed_distance(self, p: np.ndarray, cap: float = math.inf) -> np.ndarray:
+        """Exact signed distance [m], negative inside (`cap`: the meshers' hint that values beyond it
+        may be clipped; exact here anyway)."""
         return np.linalg.norm(p - np.array(self.center), axis=1) - self.radius
 
     def project(self, p: np.ndarray) -> np.ndarray:
@@ -125,7 +127,8 @@ class Cylinder:
         c = np.array(self.center)
         return c - ext, c + ext
 
-    def signed_distance(self, p: np.ndarray) -> np.ndarray:
+    def signed_distance(self, p: np.ndarray, cap: float = math.inf) -> np.ndarray:
+        """Exact signed distance [m], negative inside (`cap` as for Sphere)."""
         _, t, radial = self._frame(p)
         dr = np.linalg.norm(radial, axis=1) - self.radius
         dt = np.abs(t) - 0.5 * self.height

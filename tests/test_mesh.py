@@ -132,6 +132,60 @@ def test_obj_surface_loads_through_meshfile(tmp_path):
     assert r.max() <= 0.25 + 1e-9 and r.min() > 0.24
 
 
+def test_the_inside_test_on_its_grid_agrees_with_every_triangle_and_carving_skips_far_distances():
+    """The inside test counts a vertical ray's crossings only with the triangles whose xy box meets the
+    point's grid cell; it must give exactly the parity of all triangles (brute force here) on a torus
+    (4096 faces, a hole through it) and the vase, points in and around their boxes. The carve's
+    distance is capped at h, beyond which the keep test cannot tell values apart: the meshes are those
+    of the uncapped distance."""
+    import trimesh
+
+    from sandbox.mesh.generate import lattice_mesh
+    from sandbox.mesh.io import SurfaceSolid
+
+    rng = np.random.default_rng(4)
+    from sandbox.scenes import scenes_dir
+
+    vase = trimesh.load(scenes_dir() / "assets" / "vase.obj", force="mesh")
+    for surface in (trimesh.creation.torus(1.0, 0.3, 64, 32), vase):
+        solid = SurfaceSolid(np.asarray(surface.vertices), np.asarray(surface.faces))
+        lo, hi = solid.bounds()
+        p = lo + (hi - lo) * rng.uniform(-0.1, 1.1, size=(2000, 3))
+        tri = solid.triangles
+        q = p[:, :2] + np.array([1.3e-7, 0.7e-7]) * np.ptp(solid.mesh.bounds, axis=0).max()
+        a, b, c = tri[:, 0, :2], tri[:, 1, :2], tri[:, 2, :2]
+        det = (b[:, 1] - c[:, 1]) * (a[:, 0] - c[:, 0]) + (c[:, 0] - b[:, 0]) * (a[:, 1] - c[:, 1])
+        ok = np.abs(det) > 1e-300
+        dx, dy = q[:, None, 0] - c[None, ok, 0], q[:, None, 1] - c[None, ok, 1]
+        l1 = ((b[ok, 1] - c[ok, 1]) * dx + (c[ok, 0] - b[ok, 0]) * dy) / det[ok]
+        l2 = ((c[ok, 1] - a[ok, 1]) * dx + (a[ok, 0] - c[ok, 0]) * dy) / det[ok]
+        l3 = 1.0 - l1 - l2
+        z = l1 * tri[ok, 0, 2] + l2 * tri[ok, 1, 2] + l3 * tri[ok, 2, 2]
+        brute = np.sum((l1 >= 0) & (l2 >= 0) & (l3 >= 0) & (z > p[:, None, 2]), axis=1) % 2 == 1
+        assert 0.1 < brute.mean() < 0.6
+        np.testing.assert_array_equal(solid.inside(p), brute)
+
+    class Uncapped:
+        def __init__(self, solid):
+            self.solid = solid
+
+        def bounds(self):
+            return self.solid.bounds()
+
+        def signed_distance(self, p, cap=np.inf):
+            return self.solid.signed_distance(p)
+
+        def project(self, p):
+            return self.solid.project(p)
+
+    solid = SurfaceSolid(np.asarray(vase.vertices), np.asarray(vase.faces))
+    for elements in (300, 2000):
+        capped, exact = lattice_mesh(solid, elements, volume=solid.volume), \
+            lattice_mesh(Uncapped(solid), elements, volume=solid.volume)
+        np.testing.assert_array_equal(capped.tets, exact.tets)
+        np.testing.assert_array_equal(capped.vertices, exact.vertices)
+
+
 def test_open_surface_is_rejected(tmp_path):
     import trimesh
 

@@ -171,7 +171,9 @@ def _carve(solid, h: float, offset) -> tuple[np.ndarray, np.ndarray, np.ndarray]
     start = 0.5 * (lo + hi) - 0.5 * n * h + offset * h
     axes = [start[k] + h * np.arange(n[k] + 1) for k in range(3)]
     vertices, tets = _grid_tets(axes, 6)
-    phi = solid.signed_distance(vertices)
+    # Beyond h the distance is capped: a tet (longest edge sqrt(3) h) with a vertex that far has no vertex
+    # on the other side beyond the snap band (h + 0.75 h > sqrt(3) h), so its keep test is unchanged.
+    phi = solid.signed_distance(vertices, cap=h)
     near = np.abs(phi) < SNAP_BAND * h     # these will snap onto the surface: count them as on it
     phi[near] = 0.0
     on_surface = near[tets].all(axis=1)   # four vertices on a curved surface: a sliver

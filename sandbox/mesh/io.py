@@ -128,38 +128,74 @@ class SurfaceSolid:
         return self.mesh.bounds[0], self.mesh.bounds[1]
 
     def inside(self, p: np.ndarray) -> np.ndarray:
-        """Point-in-solid by the parity of crossings of a vertical ray (z up) with the surface."""
-        tri = self.triangles
-        # A tiny irrational shift keeps rays off the edges and vertices of axis-aligned surfaces.
-        q = p[:, :2] + np.array([1.3e-7, 0.7e-7]) * max(np.ptp(self.mesh.bounds, axis=0).max(), 1e-9)
-        crossings = np.zeros(len(p), dtype=np.int64)
+        """Point-in-solid by the parity of crossings of a vertical ray (z up) with the surface. Only the
+        triangles whose xy bounding box overlaps the point's cell of an xy grid are tested (the grid has
+        about 4 triangles per cell), so the cost is points x a few triangles, not points x triangles."""
         from .. import interrupt
 
-        chunk = max(1, 2_000_000 // max(len(p), 1))
-        for f in range(0, len(tri), chunk):
+        tri = self.triangles
+        span = max(np.ptp(self.mesh.bounds, axis=0).max(), 1e-9)
+        # A tiny irrational shift keeps rays off the edges and vertices of axis-aligned surfaces.
+        q = p[:, :2] + np.array([1.3e-7, 0.7e-7]) * span
+        a, b, c = tri[:, 0, :2], tri[:, 1, :2], tri[:, 2, :2]
+        det = (b[:, 1] - c[:, 1]) * (a[:, 0] - c[:, 0]) + (c[:, 0] - b[:, 0]) * (a[:, 1] - c[:, 1])
+        keep = np.abs(det) > 1e-300                        # triangles seen edge-on from above cross nothing
+        tri, a, b, c, det = tri[keep], a[keep], b[keep], c[keep], det[keep]
+        crossings = np.zeros(len(p), dtype=np.int64)
+        if not len(tri) or not len(p):
+            return crossings % 2 == 1
+        lo, hi = tri[:, :, :2].min(axis=1), tri[:, :, :2].max(axis=1)
+        origin = lo.min(axis=0)
+        n = int(np.clip(np.sqrt(len(tri) / 4.0), 1, 512))
+        cell = np.maximum((hi.max(axis=0) - origin) / n, 1e-300)
+        c0 = np.clip(((lo - origin) / cell).astype(np.int64), 0, n - 1)
+        c1 = np.clip(((hi - origin) / cell).astype(np.int64), 0, n - 1)
+        # (cell, triangle) pairs, grouped by cell (CSR).
+        wx, wy = c1[:, 0] - c0[:, 0] + 1, c1[:, 1] - c0[:, 1] + 1
+        per = wx * wy
+        owner = np.repeat(np.arange(len(tri)), per)
+        k = np.arange(len(owner)) - np.repeat(np.cumsum(per) - per, per)
+        cells = (c0[owner, 0] + k % wx[owner]) * n + c0[owner, 1] + k // wx[owner]
+        order = np.argsort(cells, kind="stable")
+        cell_tri = owner[order]
+        offset = np.searchsorted(cells[order], np.arange(n * n + 1))
+        # A point off the grid takes the nearest edge cell: it can only hit triangles that reach its xy.
+        pc = np.clip(np.floor((q - origin) / cell), 0, n - 1).astype(np.int64)
+        idx = np.arange(len(p))
+        pcell = pc[:, 0] * n + pc[:, 1]
+        count = offset[pcell + 1] - offset[pcell]
+        # (point, triangle) candidate pairs, in chunks of about 2e6.
+        ends = np.cumsum(count)
+        first = 0
+        while first < len(idx):
             interrupt.check()        # a chunk of 2e6 point-triangle pairs: Ctrl-C is honoured between them
-            t = tri[f:f + chunk]                                   # (T, 3, 3)
-            a, b, c = t[:, 0, :2], t[:, 1, :2], t[:, 2, :2]
-            det = (b[:, 1] - c[:, 1]) * (a[:, 0] - c[:, 0]) + (c[:, 0] - b[:, 0]) * (a[:, 1] - c[:, 1])
-            ok = np.abs(det) > 1e-300
-            t, a, b, c, det = t[ok], a[ok], b[ok], c[ok], det[ok]
-            dx = q[:, None, 0] - c[None, :, 0]
-            dy = q[:, None, 1] - c[None, :, 1]
-            l1 = ((b[:, 1] - c[:, 1]) * dx + (c[:, 0] - b[:, 0]) * dy) / det
-            l2 = ((c[:, 1] - a[:, 1]) * dx + (a[:, 0] - c[:, 0]) * dy) / det
+            last = int(np.searchsorted(ends, ends[first] - count[first] + 2_000_000, side="right"))
+            last = max(last, first + 1)
+            cnt = count[first:last]
+            point = np.repeat(idx[first:last], cnt)
+            j = np.arange(int(cnt.sum())) - np.repeat(np.cumsum(cnt) - cnt, cnt)
+            t = cell_tri[np.repeat(offset[pcell[first:last]], cnt) + j]
+            dx = q[point, 0] - c[t, 0]
+            dy = q[point, 1] - c[t, 1]
+            l1 = ((b[t, 1] - c[t, 1]) * dx + (c[t, 0] - b[t, 0]) * dy) / det[t]
+            l2 = ((c[t, 1] - a[t, 1]) * dx + (a[t, 0] - c[t, 0]) * dy) / det[t]
             l3 = 1.0 - l1 - l2
             hit = (l1 >= 0) & (l2 >= 0) & (l3 >= 0)
-            z = l1 * t[:, 0, 2] + l2 * t[:, 1, 2] + l3 * t[:, 2, 2]
-            crossings += np.sum(hit & (z > p[:, None, 2]), axis=1)
+            z = l1 * tri[t, 0, 2] + l2 * tri[t, 1, 2] + l3 * tri[t, 2, 2]
+            crossings += np.bincount(point[hit & (z > p[point, 2])], minlength=len(p))
+            first = last
         return crossings % 2 == 1
 
-    def signed_distance(self, p: np.ndarray) -> np.ndarray:
+    def signed_distance(self, p: np.ndarray, cap: float = np.inf) -> np.ndarray:
+        """Distance to the surface (to its dense samples), negative inside; beyond `cap` [m] it is
+        +-cap (the k-d tree prunes far points), which the lattice's carve cannot tell apart."""
         from .. import interrupt
 
         dist = np.empty(len(p))
         for s in range(0, len(p), 20_000):        # in chunks: Ctrl-C is honoured between them
             interrupt.check()
-            dist[s:s + 20_000] = self._samples.query(p[s:s + 20_000])[0]
+            dist[s:s + 20_000] = self._samples.query(p[s:s + 20_000], distance_upper_bound=cap)[0]
+        dist = np.minimum(dist, cap)
         return np.where(self.inside(p), -dist, dist)
 
     def project(self, p: np.ndarray) -> np.ndarray:
