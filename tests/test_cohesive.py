@@ -143,3 +143,61 @@ def test_a_slowly_bent_notched_beam_stays_stable_and_its_faces_only_spend():
     assert sim.fracture.cohesive.dissipated() == pytest.approx(spent[-1], rel=0.10)
     assert m["crack_area"] > 0.1 * width * (depth - notch)
     print("kinetic", max(kinetic), "spent", spent[-1], "of G_f A", g_f_area, "crack", m["crack_area"])
+
+
+def test_the_closing_penalty_fades_in_so_a_returning_corner_gets_no_kick(cpu):
+    """A fully softened face (every corner past delta_c: no cohesive traction left) whose corner 1 sits
+    7 mm into the other side, torn sideways beyond the penalty's reach, is drawn back inside it: the
+    step's force on it is the gradient of the penalty's potential k A d_n^2 w / 2, which rises from
+    zero at the reach (w = (1 - |d|^2 / r^2)^2), so the work it does along the way is the potential's
+    change (within 2%: the face's normal turns a little as the corner moves, which the force leaves
+    out) and no substep meets a jump. Before, the penalty switched on at full strength at the reach:
+    6.6 kJ into a dropped beam in one substep."""
+    from sandbox.fem import arrays as A
+    from sandbox.fem import interface, kernels
+
+    area3, k = 1.8e-3, 1.5e11
+    reach2 = interface.REACH ** 2 * 6.0 * area3
+    a = np.array([[0.0, 0.0, 0.0], [0.1, 0.0, 0.0], [0.0, 0.1, 0.0]])
+
+    def positions(s):
+        """Side 1 as side 0, corner 1 moved 7 mm down (into side 0) and s x reach sideways."""
+        b = a.copy()
+        b[1] += [0.0, s * np.sqrt(reach2), -0.007]
+        return np.concatenate([a, b])
+
+    def energy(x):
+        m = 0.5 * (x[:3] + x[3:])
+        n = np.cross(m[1] - m[0], m[2] - m[0])
+        n /= np.linalg.norm(n)
+        d = x[3:] - x[:3]
+        dn = np.minimum(d @ n, 0.0)
+        w = np.maximum(1.0 - np.sum(d * d, axis=1) / reach2, 0.0) ** 2
+        return float(np.sum(0.5 * k * area3 * dn * dn * w))
+
+    from sandbox.fracture.cohesive import ivec6
+
+    x_nd = A.new(A.vec3, 6)
+    vertex = A.from_numpy(ivec6, np.arange(6, dtype=np.int32)[None])
+    delta_c = 1e-4
+    param = A.from_numpy(A.vec4, np.array([[area3, 3e6, delta_c, k]]))
+    history = A.from_numpy(A.vec4, np.array([[1.0, 1.0, 1.0, 1.0]]))       # all corners far past delta_c
+    force = A.new(A.vec3, 6, fill=0.0)
+    flag = A.from_numpy(A.ti.i32, np.zeros(1, dtype=np.int32))
+
+    def corner_force(x):
+        x_nd.from_numpy(x)
+        force.fill(0.0)
+        kernels.compute_cohesive_forces(True, 1, x_nd, vertex, param, history, force, flag)
+        return A.read(force)[4]
+
+    path = np.linspace(1.3, 0.3, 401)
+    work, forces = 0.0, []
+    for s0, s1 in zip(path[:-1], path[1:]):
+        x0, x1 = positions(s0), positions(s1)
+        f = 0.5 * (corner_force(x0) + corner_force(x1))
+        work += float(f @ (x1[4] - x0[4]))
+        forces.append(np.linalg.norm(corner_force(x1)))
+    assert energy(positions(0.3)) > 1e3                   # the potential at the end: kJ
+    assert -work == pytest.approx(energy(positions(0.3)) - energy(positions(1.3)), rel=0.02)
+    assert np.max(np.diff(forces)) < 0.02 * np.max(forces)   # no jump from one step to the next

@@ -6,8 +6,8 @@ d_s = d - d_n n, and reduced to the effective opening delta = sqrt(<d_n>^2 + bet
 envelope rises with the stiffness k (about E / h) to the peak sigma_c at delta_0 = sigma_c / k, then
 falls linearly to 0 at delta_c = 2 G_f / sigma_c: its area is G_f. Below the history delta_max the face
 unloads to the origin on the secant T(delta_max) / delta_max. The traction vector is
-T / delta (beta^2 d_s + <d_n> n), and a closing face (d_n < 0) gets the penalty k d_n n while the
-corner is within a tenth of the face's size (REACH). Each corner carries a third of the face's rest area.
+T / delta (beta^2 d_s + <d_n> n), and a closing face (d_n < 0) gets the penalty of the potential
+k <-d_n>^2 w / 2, faded out by w = (1 - |d|^2 / r^2)^2 towards r, a tenth of the face's size (REACH). Each corner carries a third of the face's rest area.
 
 Why the rising branch: the purely extrinsic law (T = sigma_c at delta = 0) has the tangent stiffness
 T / delta in the direction of the traction, unbounded near delta = 0, and a face held at a small
@@ -62,7 +62,11 @@ def face_force(c, x: ti.template(), vertex: ti.template(), param: ti.template(),
             secant = sigma_c * ti.max((delta_c - dmax) / (delta_c - d0), 0.0) / dmax
         t = secant * (BETA2 * ds + dnp * n)
         if dn < 0.0 and d.dot(d) < reach2:
-            t += k * dn * n
+            # The penalty's potential k d_n^2 w / 2 fades out with w = (1 - |d|^2 / reach^2)^2, so a corner
+            # that closed while torn beyond the reach and comes back is not struck at once by k d_n (a
+            # dropped beam took 6.6 kJ in one substep so); -dU/dd also pushes such a corner back out.
+            s2 = d.dot(d) / reach2
+            t += k * dn * (1.0 - s2) * (1.0 - s2) * n - 2.0 * k * dn * dn * (1.0 - s2) / reach2 * d
         if dmax < delta_c:
             broken = 0
         f = area * t

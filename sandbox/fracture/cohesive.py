@@ -272,7 +272,7 @@ class CohesiveFaces:
 
     def stored(self, x: np.ndarray) -> float:
         """Recoverable energy in the active faces at positions x [J]: S delta^2 / 2 per corner and
-        the closing penalty k <-d_n>^2 / 2 within its reach."""
+        the closing penalty k <-d_n>^2 w / 2, w = (1 - |d|^2 / reach^2)^2 within its reach."""
         if not self.count:
             return 0.0
         ids = A.read(self.vertex, self.count)
@@ -288,8 +288,8 @@ class CohesiveFaces:
         delta2 = np.maximum(dn, 0.0) ** 2 + BETA2 * np.maximum(ds2, 0.0)
         s, dc, k = (v[f][:, None] for v in (self.peak, self.delta_c, self.stiffness))
         dmax = np.maximum(h[:, :3], np.sqrt(delta2))
-        near = np.sum(d * d, axis=2) < REACH * REACH * 2.0 * self.area[f][:, None]
-        energy = 0.5 * secant(dmax, s, dc, k) * delta2 + 0.5 * k * np.minimum(dn, 0.0) ** 2 * near
+        fade = np.maximum(1.0 - np.sum(d * d, axis=2) / (REACH * REACH * 2.0 * self.area[f][:, None]), 0.0) ** 2
+        energy = 0.5 * secant(dmax, s, dc, k) * delta2 + 0.5 * k * np.minimum(dn, 0.0) ** 2 * fade
         return float((self.area[f][:, None] / 3.0 * energy).sum())
 
     def broken(self) -> tuple[int, float]:
