@@ -21,6 +21,7 @@ from pathlib import Path
 
 import numpy as np
 from .errors import BadInput
+from .simulation import FRAGMENT_SIEVE
 
 SCALINGS = ("none", "crack_band")
 FRACTURES = ("cohesive", "brittle")
@@ -140,7 +141,8 @@ def _row(record: dict) -> dict:
         "setting": record.get("setting", ""),
         **{f"param_{k}": v for k, v in (record.get("params") or {}).items()},
         "status": record["status"],
-        "fragments": m.get("fragments"), "largest_fragment_fraction": m.get("largest_fragment_fraction"),
+        "fragments": m.get("fragments"), "large_fragments": m.get("large_fragments"),
+        "largest_fragment_fraction": m.get("largest_fragment_fraction"),
         "gs_m": gs.get("m"), "crack_area": m.get("crack_area"), "broken_faces": m.get("broken_faces"),
         "first_fracture_time": m.get("first_fracture_time"), "debris_particles": m.get("debris_particles"),
         "mass_error": m.get("mass_error"), "fracture_energy": spent.get("fracture"),
@@ -150,13 +152,14 @@ def _row(record: dict) -> dict:
 
 
 def verdict(rows: list[dict], variant: str, setting: str = "") -> dict:
-    """How much fragments, fitted m, crack area and fracture energy vary across the (up to) three finest
+    """How much fragments (all, and those of at least FRAGMENT_SIEVE of the mass), fitted m, crack area and
+    fracture energy vary across the (up to) three finest
     resolutions: max / min of the seed means (of one variant at one setting of the scene parameters)."""
     ok = [r for r in rows if r["variant"] == variant and r["status"] == "ok" and r.get("setting", "") == setting]
     counts = sorted({r["elements_requested"] for r in ok})[-3:]
     fracture, scaling = variant.split("/")
     out = {"variant": variant, "fracture": fracture, "scaling": scaling, "setting": setting, "resolutions": counts}
-    for key in ("fragments", "gs_m", "crack_area", "fracture_energy"):
+    for key in ("fragments", "large_fragments", "gs_m", "crack_area", "fracture_energy"):
         means = [np.mean([r[key] for r in ok if r["elements_requested"] == n and r[key] is not None] or [np.nan])
                  for n in counts]
         means = [x for x in means if np.isfinite(x)]
@@ -500,7 +503,8 @@ def compare(scene: str, elements=(64, 256, 1024, 4096, 16384), scalings=SCALINGS
         res = ", ".join(map(str, v["resolutions"])) or "none"
         at = f" at {v['setting']}" if v["setting"] else ""
         echo(f"verdict, {LABEL[v['variant']]}{at}: over {res} elements the fragment count varies "
-             f"{fmt(v['fragments_ratio'], '.2f')}x (max/min), the crack area {fmt(v['crack_area_ratio'], '.2f')}x, "
+             f"{fmt(v['fragments_ratio'], '.2f')}x (max/min; those of at least {100 * FRAGMENT_SIEVE:g}% of the mass "
+             f"{fmt(v['large_fragments_ratio'], '.2f')}x), the crack area {fmt(v['crack_area_ratio'], '.2f')}x, "
              f"the fracture energy {fmt(v['fracture_energy_ratio'], '.2f')}x and the fitted m "
              f"{fmt(v['gs_m_ratio'], '.2f')}x")
     echo(f"{ok_runs} of {len(ordered)} runs ok" + ("" if ok_runs == len(ordered) else

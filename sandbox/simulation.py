@@ -23,6 +23,7 @@ def substep(stable: float) -> float:
     return FRAME_QUANTUM / math.ceil(FRAME_QUANTUM / stable - 1e-9)
 
 
+FRAGMENT_SIEVE = 0.005   # the share of the mass from which metrics()["large_fragments"] counts a fragment
 STEP_FLOOR = 1e-9   # s: a stable step below this is a mesh problem (a sliver, a micron-sized body), not a run
 
 
@@ -386,6 +387,9 @@ class Simulation:
             "dt": self.dt,
             "steps": self.steps,
             "fragments": len(fragment_masses),
+            # Fragments a coarse mesh can also make: at least FRAGMENT_SIEVE of the mass (at 1024 elements,
+            # about 5 tets); the resolution experiment compares these besides every piece.
+            "large_fragments": int((fragment_masses >= FRAGMENT_SIEVE * self.model.total_mass).sum()),
             "largest_fragment_fraction": float(fragment_masses.max() / self.model.total_mass)
             if len(fragment_masses) else 0.0,
             "fragment_masses": sorted(fragment_masses.tolist(), reverse=True),

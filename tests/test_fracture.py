@@ -169,6 +169,9 @@ def test_weak_cantilever_breaks_near_its_support(cpu, criterion):
         assert np.all((owner[t] == -1) | (owner[t] == lab))
         owner[t] = lab
     assert m["fragments"] == labels.max() + 1
+    # Those holding at least 0.5% of the mass, from the labels and the tets' masses.
+    share = np.bincount(labels, weights=sim.model.tet_mass[sim.topology.alive]) / sim.model.total_mass
+    assert m["large_fragments"] == int((share >= 0.005).sum()) and 1 <= m["large_fragments"] <= m["fragments"]
 
 
 def test_strong_cantilever_never_breaks(cpu):
