@@ -1,6 +1,6 @@
 """Ctrl-C (SIGINT) and SIGTERM at several moments of a render: while the bodies are being meshed, in the
 first frames, and during fracture. Every time the process exits with status 1, a playable MP4 and a
-JSON saying "interrupted": within 2 s of the signal, within 5 s while meshing."""
+JSON saying "interrupted": within 2 s of the signal, while meshing too."""
 import json
 import os
 import signal
@@ -16,7 +16,7 @@ SLOW_MESH = '''"""A sphere meshed finely from a surface file: its meshing takes 
 import sandbox as sb
 import trimesh
 
-DEFAULT_ELEMENTS = 60000
+DEFAULT_ELEMENTS = 1000000
 
 
 def build(params):
@@ -67,7 +67,7 @@ def test_an_interrupt_leaves_a_playable_video_and_an_interrupted_json(tmp_path, 
     json_path = out.with_suffix(".json")
     if moment == "meshing":
         # run() writes "running" just before it starts Taichi (under a second) and builds the simulation:
-        # 2.5 s later it is meshing, which takes about 40 s here.
+        # 2.5 s later it is meshing a million tets, which takes about 9 s here.
         wait_for(lambda: json_path.is_file() and "running" in json_path.read_text(), proc)
         time.sleep(2.5)
     elif moment == "first frames":
@@ -80,8 +80,9 @@ def test_an_interrupt_leaves_a_playable_video_and_an_interrupted_json(tmp_path, 
     proc.communicate(timeout=60)
     took = time.time() - sent
     assert proc.returncode == 1
-    # Meshing checks between carve chunks, but its first seconds hold no check yet (measured 1.4-3.6 s).
-    assert took < (5.0 if moment == "meshing" else 2.0), f"exited {took:.1f} s after the signal"
+    # Meshing checks between its chunks of inside tests, distances and projections (a fraction of a
+    # second each since the inside test is grid-accelerated).
+    assert took < 2.0, f"exited {took:.1f} s after the signal"
     data = json.loads(json_path.read_text())
     assert data["status"] == "interrupted"
     assert frame_count(out) == data["frames"] >= 1
