@@ -186,6 +186,21 @@ def test_the_inside_test_on_its_grid_agrees_with_every_triangle_and_carving_skip
         np.testing.assert_array_equal(capped.vertices, exact.vertices)
 
 
+def test_a_plate_s_count_search_settles_instead_of_running_off(tmp_path):
+    """A 1 x 1 x 0.05 m plate surface asked for 8192 elements: the count jumps as lattice layers fit in
+    the plate or not, and the search used to run off to a 1.8-million-tet lattice, then scan 351 lattices
+    around that spacing (47 s) and return 4544 tets holding 38% of the plate. With bounded steps and the
+    scan centred on the best spacing so far it gets the count within 15% and the volume within 5%
+    (measured 8496 tets, 99.5%)."""
+    import trimesh
+
+    path = tmp_path / "plate.obj"
+    trimesh.creation.box((1.0, 1.0, 0.05)).export(path)
+    mesh = tetrahedralize(sb.shapes.MeshFile(path), 8192)
+    assert abs(mesh.tet_count - 8192) <= 0.15 * 8192
+    assert mesh.volumes().sum() == pytest.approx(0.05, rel=0.05)
+
+
 def test_open_surface_is_rejected(tmp_path):
     import trimesh
 

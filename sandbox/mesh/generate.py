@@ -116,40 +116,45 @@ def _grid_tets(axes, per_cell: int) -> tuple[np.ndarray, np.ndarray]:
 
 # ------------------------------------------------------------------------------------------- lattice
 SNAP_BAND = 0.75     # lattice vertices closer than this many spacings to the surface snap onto it
+SCAN_CARVES = 351    # the most lattices the count search scans after its first steps (13 spacings x 27 offsets)
 
 
 def lattice_mesh(solid, elements: int, *, volume: float) -> TetMesh:
     """Carve a Kuhn lattice to `solid` (bounds, signed_distance, project) and snap it to the surface."""
     h = (6.0 * volume / elements) ** (1.0 / 3.0)
-    best = None
+    best, best_h = None, h
 
-    def consider(candidate):
-        nonlocal best
+    def consider(candidate, spacing):
+        nonlocal best, best_h
         if best is None or abs(len(candidate[1]) - elements) < abs(len(best[1]) - elements):
-            best = candidate
+            best, best_h = candidate, spacing
 
     for _ in range(8):
         candidate = _carve(solid, h, 0.0)
-        consider(candidate)
+        consider(candidate, h)
         count = len(candidate[1])
         if abs(count - elements) <= 0.03 * elements or count == 0:
             break
-        h *= (count / elements) ** (1.0 / 3.0)
+        # A thin part's count jumps as lattice layers fit in it or not: a bounded step keeps the search
+        # from running off to spacings a fraction of the part (1.8 million tets for a plate asked 8192).
+        h *= min(max((count / elements) ** (1.0 / 3.0), 0.75), 1.33)
+
     def close() -> bool:
         return abs(len(best[1]) - elements) <= 0.05 * elements
 
     if not close():
-        # Lattices jump in count (most on coarse ones): scan spacings and offsets for the nearest.
+        # Lattices jump in count (most on coarse ones): scan spacings and offsets around the best so
+        # far for the nearest, at most SCAN_CARVES of them.
         spread = 0.3 if elements < 2000 else 0.08
         scales = sorted(np.linspace(1 - spread, 1 + spread, 13), key=lambda c: abs(c - 1))
         offsets = list(itertools.product((0.0, 0.5, 0.25), repeat=3))
-        for scale in scales:
-            for offset in offsets:
-                consider(_carve(solid, h * scale, np.array(offset)))
-                if close():
-                    break
+        centre = best_h
+        trials = [(scale, offset) for scale in scales for offset in offsets][:SCAN_CARVES]
+        for scale, offset in trials:
+            consider(_carve(solid, centre * scale, np.array(offset)), centre * scale)
             if close():
                 break
+    h = best_h
     vertices, tets, near = best
     if len(tets) < 1:
         raise MeshError(f"the shape is too small or thin for {elements} elements")
