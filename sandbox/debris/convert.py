@@ -77,7 +77,8 @@ def crushed_tet(debris, *, tet_mass: float, rest_volume: float, x: np.ndarray, v
                 free_surface: float = 0.0) -> tuple[Pieces, float, float] | None:
     """Debris of a crushed tet that pays for the surface it makes (Rittinger: fracture_energy G_f times
     half the new surface, since each crack makes two faces; the tet's faces that are already free,
-    `free_surface` [m^2], were paid for when they opened and are not paid again), out of the tet's strain energy plus its
+    `free_surface` [m^2], were paid for when they opened and are not paid again), out of the tet's
+    strain energy plus its
     kinetic energy relative to its mean motion. Where that is not enough the debris comes out coarser
     (R_dust raised step by step, at last one particle of R_max and no dust); None when even that cannot be
     paid (the tet stays). Of what is left, `debris.spread` goes to the particles' relative motion. Mass

@@ -7,7 +7,8 @@ envelope rises with the stiffness k (about E / h) to the peak sigma_c at delta_0
 falls linearly to 0 at delta_c = 2 G_f / sigma_c: its area is G_f. Below the history delta_max the face
 unloads to the origin on the secant T(delta_max) / delta_max. The traction vector is
 T / delta (beta^2 d_s + <d_n> n), and a closing face (d_n < 0) gets the penalty of the potential
-k <-d_n>^2 w / 2, faded out by w = (1 - |d|^2 / r^2)^2 towards r, a tenth of the face's size (REACH). Each corner carries a third of the face's rest area.
+k <-d_n>^2 w / 2, faded out by w = (1 - |d|^2 / r^2)^2 towards r, a tenth of the face's size (REACH).
+Each corner carries a third of the face's rest area.
 
 Why the rising branch: the purely extrinsic law (T = sigma_c at delta = 0) has the tangent stiffness
 T / delta in the direction of the traction, unbounded near delta = 0, and a face held at a small

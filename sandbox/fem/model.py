@@ -78,13 +78,15 @@ def refuse_starting_overlaps(scene, bodies) -> None:
                 continue
             corners = vb[tb]
             k = min(16, len(tb))
-            _, cand = cKDTree(corners.mean(axis=1)).query(p, k=k)
-            cand = cand.reshape(len(p), k)
-            c = corners[cand]                                       # (P, k, 4, 3)
-            T = np.stack([c[..., 1, :] - c[..., 0, :], c[..., 2, :] - c[..., 0, :], c[..., 3, :] - c[..., 0, :]], -1)
-            lam = np.linalg.solve(T, (p[:, None, :] - c[..., 0, :])[..., None])[..., 0]
-            bary = np.concatenate([1.0 - lam.sum(axis=-1, keepdims=True), lam], axis=-1).min(axis=-1)
-            deepest = bary.max(axis=1)
+            tree = cKDTree(corners.mean(axis=1))
+            deepest = np.empty(len(p))
+            for s in range(0, len(p), 20_000):              # the 16 nearest tets of each vertex, in chunks
+                q = p[s:s + 20_000]
+                c = corners[tree.query(q, k=k)[1].reshape(len(q), k)]                   # (P, k, 4, 3)
+                T = np.stack([c[..., 1, :] - c[..., 0, :], c[..., 2, :] - c[..., 0, :], c[..., 3, :] - c[..., 0, :]], -1)
+                lam = np.linalg.solve(T, (q[:, None, :] - c[..., 0, :])[..., None])[..., 0]
+                bary = np.concatenate([1.0 - lam.sum(axis=-1, keepdims=True), lam], axis=-1).min(axis=-1)
+                deepest[s:s + 20_000] = bary.max(axis=1)
             if deepest.max() > 1e-3:
                 at = p[int(np.argmax(deepest))]
                 raise BadInput(f"body {names[i]!r} starts inside body {names[j]!r} (its vertex at "
@@ -258,8 +260,10 @@ class Model:
         )
 
     def tet_omega(self, regular: bool = False) -> np.ndarray:
-        """Each tet's highest angular frequency bound 2 c / h [rad/s] (h its smallest altitude); `regular`:
-        that of a Kuhn tet of the body's mean tet volume instead (altitude a / sqrt 2, a = (6 V)^(1/3))."""
+        """Each tet's highest angular frequency estimate 2 c / h [rad/s] (h its smallest altitude; a lone
+        tet's exact one, lumped, is 1.37 to 1.41x that, an assembled mesh's a few per cent above it);
+        `regular`: that of a Kuhn tet of the body's mean tet volume instead (altitude a / sqrt 2,
+        a = (6 V)^(1/3))."""
         altitude = self.tet_altitude
         if regular:
             count = np.bincount(self.tet_body)
