@@ -27,46 +27,47 @@ FRAGMENT_SIEVE = 0.005   # the share of the mass from which metrics()["large_fra
 STEP_FLOOR = 1e-9   # s: a stable step below this is a mesh problem (a sliver, a micron-sized body), not a run
 
 
-def _check_step_floor(model, cfl: float) -> None:
-    """BadInput naming the body and its worst tet when the stable step falls below STEP_FLOOR: such a run
-    would take hours to days for a fraction of a second and says nothing while it does."""
-    dt = model.stable_dt(cfl)
-    if dt >= STEP_FLOOR:
-        return
-    worst = int(np.argmax(model.tet_omega()))
-    body = model.bodies[int(model.tet_body[worst])]
+def _worst_tet(model, dt: np.ndarray) -> tuple:
+    """The tet that sets the step (least of the per-tet limits `dt`), described: body, index in it,
+    place, altitude and quality: (body, text)."""
     from .mesh.tetmesh import tet_quality
 
+    worst = int(np.argmin(dt))
+    body = model.bodies[int(model.tet_body[worst])]
     q = float(tet_quality(model.rest_pos, model.tets[worst:worst + 1])[0])
-    raise BadInput(f"body {body.name!r}: its stable time step is {dt:.3g} s, below the floor of {STEP_FLOOR:g} s "
-                   f"(tet {worst - body.tet_start}: altitude {model.tet_altitude[worst]:.3g} m, quality {q:.3g}); "
-                   f"remesh it with fewer elements, scale it up, or remove the sliver")
+    at = model.rest_pos[model.tets[worst]].mean(axis=0)
+    return body, (f"tet {worst - body.tet_start} at ({at[0]:.3g}, {at[1]:.3g}, {at[2]:.3g}) m (altitude "
+                  f"{model.tet_altitude[worst]:.3g} m, quality {q:.3g})")
+
+
+def _check_step_floor(model, dt: np.ndarray) -> None:
+    """BadInput naming the body and its worst tet when the stable step (the least of the per-tet limits
+    `dt`) falls below STEP_FLOOR: such a run would take hours to days for a fraction of a second and
+    says nothing while it does."""
+    if dt.min() >= STEP_FLOOR:
+        return
+    body, tet = _worst_tet(model, dt)
+    raise BadInput(f"body {body.name!r}: its stable time step is {dt.min():.3g} s, below the floor of {STEP_FLOOR:g} s "
+                   f"({tet}); remesh it with fewer elements, scale it up, or remove the sliver")
 
 
 SLOW_MESH = 10.0    # warn when the mesh's stable step is this many times shorter than a regular mesh's
 
 
-def _warn_slow_mesh(model, cfl: float) -> None:
-    """Warn when the worst element makes the stable step SLOW_MESH times shorter than the same bodies
-    meshed regularly at the same counts would (Kuhn cubes of the mean tet volume, altitude a / sqrt 2
-    for a = (6 V)^(1/3)), naming that element: the run costs that many times more and says why."""
-    dt = model.stable_dt(cfl)
-    regular = model.stable_dt(cfl, regular=True)
-    if regular < SLOW_MESH * dt:
+def _warn_slow_mesh(model, cfl: float, dt: np.ndarray) -> None:
+    """Warn when the worst element makes the stable step (the least of the per-tet limits `dt`)
+    SLOW_MESH times shorter than the same bodies meshed regularly at the same counts would (Kuhn cubes
+    of the mean tet volume, altitude a / sqrt 2 for a = (6 V)^(1/3)), naming that element: the run
+    costs that many times more and says why."""
+    step, regular = float(dt.min()), model.stable_dt(cfl, regular=True)
+    if regular < SLOW_MESH * step:
         return
-    omega = model.tet_omega()
-    worst = int(np.argmax(omega))
-    body = model.bodies[int(model.tet_body[worst])]
-    from .mesh.tetmesh import tet_quality
-
-    q = float(tet_quality(model.rest_pos, model.tets[worst:worst + 1])[0])
-    at = model.rest_pos[model.tets[worst]].mean(axis=0)
     import warnings
 
-    warnings.warn(f"body {body.name!r}: the stable step is {dt:.3g} s, {regular / dt:.0f}x shorter than a regular mesh "
-                  f"of the same count would give ({regular:.3g} s), so the run takes {regular / dt:.0f}x longer; the "
-                  f"worst element is tet {worst - body.tet_start} at ({at[0]:.3g}, {at[1]:.3g}, {at[2]:.3g}) m "
-                  f"(altitude {model.tet_altitude[worst]:.3g} m, quality {q:.3g})", stacklevel=3)
+    body, tet = _worst_tet(model, dt)
+    warnings.warn(f"body {body.name!r}: the stable step is {step:.3g} s, {regular / step:.0f}x shorter than a regular "
+                  f"mesh of the same count would give ({regular:.3g} s), so the run takes {regular / step:.0f}x longer; "
+                  f"the worst element is {tet}", stacklevel=3)
 
 
 class Simulation:
@@ -103,11 +104,12 @@ class Simulation:
         from .impactors import ImpactorSet
 
         model = self.model = Model.build(scene)
-        _check_step_floor(model, cfl)
-        _warn_slow_mesh(model, cfl)
+        tet_dt = model.tet_stable_dt(cfl)
+        _check_step_floor(model, tet_dt)
+        _warn_slow_mesh(model, cfl, tet_dt)
         self.tets = ModelArrays(model)                 # static per-tet data on the device
         self.topology = Topology(model)                # what fracture rewrites
-        self.state = State(model, substep(model.stable_dt(cfl)))
+        self.state = State(model, substep(float(tet_dt.min())))
         self.impactors = ImpactorSet(model.impactors, spare=spare_impactors)
         self.supports = SupportMotion(model.support_motions)
         self.contact = BodyContact(model.vertex_capacity, enabled=model.body_contact)

@@ -291,6 +291,10 @@ class Model:
         Euler with the branch over beta / dt in [1e-4, 1e3]: never above the true limit, which falls to
         2 / sqrt(1.5) = 1.6330 as beta / dt grows.)
         """
+        return float(np.min(self.tet_stable_dt(cfl, regular)))
+
+    def tet_stable_dt(self, cfl: float, regular: bool = False) -> np.ndarray:
+        """Each tet's own limit of stable_dt [s]: the smallest sets the step."""
         from ..materials import DAMPING_RELAXATION
 
         omega = self.tet_omega(regular)
@@ -298,7 +302,7 @@ class Model:
         dt = 2.0 / omega / (np.hypot(1.0, zeta) + zeta)
         relaxed = self.relaxation_times(regular) > 0.0
         dt[relaxed] = np.maximum(dt[relaxed], 2.0 / (omega[relaxed] * np.sqrt(1.0 + 1.0 / DAMPING_RELAXATION)))
-        return float(cfl * np.min(dt))
+        return cfl * dt
 
 
 def relaxation_times(beta: np.ndarray, omega: np.ndarray, omega_regular: np.ndarray) -> np.ndarray:

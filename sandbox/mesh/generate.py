@@ -116,7 +116,6 @@ def _grid_tets(axes, per_cell: int) -> tuple[np.ndarray, np.ndarray]:
 
 # ------------------------------------------------------------------------------------------- lattice
 SNAP_BAND = 0.75     # lattice vertices closer than this many spacings to the surface snap onto it
-SCAN_CARVES = 351    # the most lattices the count search scans after its first steps (13 spacings x 27 offsets)
 
 
 def lattice_mesh(solid, elements: int, *, volume: float) -> TetMesh:
@@ -144,13 +143,12 @@ def lattice_mesh(solid, elements: int, *, volume: float) -> TetMesh:
 
     if not close():
         # Lattices jump in count (most on coarse ones): scan spacings and offsets around the best so
-        # far for the nearest, at most SCAN_CARVES of them.
+        # far for the nearest.
         spread = 0.3 if elements < 2000 else 0.08
         scales = sorted(np.linspace(1 - spread, 1 + spread, 13), key=lambda c: abs(c - 1))
         offsets = list(itertools.product((0.0, 0.5, 0.25), repeat=3))
         centre = best_h
-        trials = [(scale, offset) for scale in scales for offset in offsets][:SCAN_CARVES]
-        for scale, offset in trials:
+        for scale, offset in itertools.product(scales, offsets):
             consider(_carve(solid, centre * scale, np.array(offset)), centre * scale)
             if close():
                 break

@@ -161,18 +161,17 @@ class SurfaceSolid:
         offset = np.searchsorted(cells[order], np.arange(n * n + 1))
         # A point off the grid takes the nearest edge cell: it can only hit triangles that reach its xy.
         pc = np.clip(np.floor((q - origin) / cell), 0, n - 1).astype(np.int64)
-        idx = np.arange(len(p))
         pcell = pc[:, 0] * n + pc[:, 1]
         count = offset[pcell + 1] - offset[pcell]
         # (point, triangle) candidate pairs, in chunks of about 2e6.
         ends = np.cumsum(count)
         first = 0
-        while first < len(idx):
+        while first < len(p):
             interrupt.check()        # a chunk of 2e6 point-triangle pairs: Ctrl-C is honoured between them
             last = int(np.searchsorted(ends, ends[first] - count[first] + 2_000_000, side="right"))
             last = max(last, first + 1)
             cnt = count[first:last]
-            point = np.repeat(idx[first:last], cnt)
+            point = np.repeat(np.arange(first, last), cnt)
             j = np.arange(int(cnt.sum())) - np.repeat(np.cumsum(cnt) - cnt, cnt)
             t = cell_tri[np.repeat(offset[pcell[first:last]], cnt) + j]
             dx = q[point, 0] - c[t, 0]
