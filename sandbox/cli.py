@@ -114,6 +114,9 @@ def build_parser() -> argparse.ArgumentParser:
     render.add_argument("--no-hud", action="store_true", help="hide the text overlay")
     render.add_argument("--check", action="store_true", help="run the scene's check(result); exit 1 if it fails")
     render.add_argument("--arch", choices=("cpu", "cuda", "vulkan", "auto"), default="cpu")
+    render.add_argument("--integrator", choices=("explicit", "implicit"), default="explicit",
+                        help="explicit (stress waves; the default) or implicit (backward Euler at 1/120 s: "
+                             "slow loading; brittle fracture only)")
     render.add_argument("--export", action="append", metavar="PATH",
                         help="also write the run as a USD stage (.usd/.usda/.usdc) or a ParaView series (.pvd); repeatable")
     render.add_argument("--param", type=_param, action="append", metavar="NAME=VALUE",
@@ -256,7 +259,7 @@ def _render(args) -> int:
     check_output(args.frames, "--frames", folder=True)
     result = run(scene, video=out, metrics=out.with_suffix(".json"), size=args.size, fps=args.fps,
                  seconds=args.seconds, arch=args.arch, progress=True, color=args.color, frames_dir=args.frames,
-                 still=args.still, hud=not args.no_hud, export=args.export)
+                 still=args.still, hud=not args.no_hud, export=args.export, integrator=args.integrator)
     if result.still is not None:
         print(f"still:   {result.still}")
     else:

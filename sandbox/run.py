@@ -123,7 +123,8 @@ def size_distribution(sim: Simulation) -> dict:
 
 def run(scene, *, video=None, metrics=None, size=(1280, 720), fps: int = 30, seconds: float | None = None,
         arch: str = "cpu", progress: bool = True, color: str = "material", frames_dir=None, still=None,
-        hud: bool = True, simulation: Simulation | None = None, export=None) -> RunResult:
+        hud: bool = True, simulation: Simulation | None = None, export=None,
+        integrator: str = "explicit") -> RunResult:
     """Simulate `scene`, render every frame offscreen and stream it to `video` (MP4), write `metrics` (JSON).
 
     Frames are taken at t = k / fps for k = 0 .. floor(seconds * fps), whatever the substep: the last one
@@ -133,7 +134,8 @@ def run(scene, *, video=None, metrics=None, size=(1280, 720), fps: int = 30, sec
     Ctrl-C or SIGTERM stop the run with status "interrupted", an unstable run with "unstable"; either
     way the video is closed (playable) and the metrics are written. `export` (a path or a list of them)
     also writes the run at the frame times as a USD stage (.usd, .usda, .usdc) or a ParaView series
-    (.pvd); an interrupted or unstable run keeps what it exported so far.
+    (.pvd); an interrupted or unstable run keeps what it exported so far. `integrator` is Simulation's
+    (explicit | implicit), when `simulation` is not given.
 
     >>> import sandbox as sb
     >>> scene = sb.load_scene("wall_impact").build(sb.SceneParams(elements=256))
@@ -173,14 +175,14 @@ def run(scene, *, video=None, metrics=None, size=(1280, 720), fps: int = 30, sec
     try:
         return _run(scene, sim=simulation, video=video, metrics=metrics, width=width, height=height, fps=fps,
                     seconds=seconds, arch=arch, progress=progress, color=color, frames_dir=frames_dir, still=still,
-                    hud=hud, exports=exports, wall_start=wall_start)
+                    hud=hud, exports=exports, wall_start=wall_start, integrator=integrator)
     finally:
         if mine:
             interrupt.uninstall()
 
 
 def _run(scene, *, sim, video, metrics, width, height, fps, seconds, arch, progress, color, frames_dir, still, hud,
-         exports, wall_start) -> RunResult:
+         exports, wall_start, integrator) -> RunResult:
     from . import interrupt
     from .export import open_export
     from .render.draw import SceneDrawer
@@ -189,7 +191,7 @@ def _run(scene, *, sim, video, metrics, width, height, fps, seconds, arch, progr
 
     try:
         interrupt.check()
-        sim = sim or Simulation(scene, arch=arch)
+        sim = sim or Simulation(scene, arch=arch, integrator=integrator)
         interrupt.check()
         drawer = SceneDrawer(sim, color=color)
         renderer = Renderer(width, height)
@@ -211,7 +213,7 @@ def _run(scene, *, sim, video, metrics, width, height, fps, seconds, arch, progr
             e.write(snap, k, now)
         image = renderer.render(drawer.frame(snap), now)
         if hud:
-            lines = [f"{scene.name}", f"t = {sim.time:6.3f} s", f"elements {sim.model.tet_count}",
+            lines = [f"{scene.name}", f"t = {sim.time:6.3f} s", f"elements {sim.model.tet_count}   {sim.integrator}",
                      f"fragments {len(np.unique(sim.fracture.labels))}   debris {sim.particles.count}"]
             draw_hud(image, lines, stress_range=drawer.stress_range if color == "stress" else None)
         return image

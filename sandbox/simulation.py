@@ -23,6 +23,9 @@ def substep(stable: float) -> float:
     return FRAME_QUANTUM / math.ceil(FRAME_QUANTUM / stable - 1e-9)
 
 
+INTEGRATORS = ("explicit", "implicit")
+IMPLICIT_DT = 1.0 / 120.0   # s: the implicit step; divides FRAME_QUANTUM's frame intervals of 10 to 120 fps
+
 FRAGMENT_SIEVE = 0.005   # the share of the mass from which metrics()["large_fragments"] counts a fragment
 STEP_FLOOR = 1e-9   # s: a stable step below this is a mesh problem (a sliver, a micron-sized body), not a run
 
@@ -76,6 +79,9 @@ class Simulation:
     `cfl` scales the stable time step (<= 1); `policy` picks the kernel launch strategy
     (auto | serial | parallel). `precision` is f64 or f32 (default: f64 on the CPU, f32 on a GPU).
     `spare_impactors` reserves room for impactors added while running (`add_impactor`).
+    `integrator`: "explicit" (symplectic Euler at the stable step: stress waves, the default),
+    "implicit" (backward Euler at `implicit_dt`, fem/implicit.py: unconditionally stable, dissipative;
+    brittle fracture only).
 
     >>> import sandbox as sb
     >>> scene = sb.Scene(name="drop", duration=0.1)
@@ -88,9 +94,15 @@ class Simulation:
     """
 
     def __init__(self, scene, arch: str = "cpu", *, cfl: float = 0.5, policy: str = "auto",
-                 precision: str | None = None, spare_impactors: int = 0):
+                 precision: str | None = None, spare_impactors: int = 0, integrator: str = "explicit",
+                 implicit_dt: float = IMPLICIT_DT):
         if not (is_real(cfl) and 0.0 < cfl <= 1.0):
             raise BadInput(f"cfl must be in (0, 1], got {cfl!r}")
+        if integrator not in INTEGRATORS:
+            raise BadInput(f"integrator must be one of {', '.join(INTEGRATORS)}, got {integrator!r}")
+        if not (is_real(implicit_dt) and 1e-6 <= implicit_dt <= 0.1):
+            raise BadInput(f"implicit_dt must be in [1e-06, 0.1] s, got {implicit_dt!r}")
+        self.integrator = integrator
         self.scene = scene            # as given; after build the simulation reads only the model
         self.runtime = runtime.ensure(arch, precision)
         from .debris.system import ParticleSystem
@@ -105,20 +117,31 @@ class Simulation:
 
         model = self.model = Model.build(scene)
         tet_dt = model.tet_stable_dt(cfl)
-        _check_step_floor(model, tet_dt)
-        _warn_slow_mesh(model, cfl, tet_dt)
+        if integrator == "explicit":
+            _check_step_floor(model, tet_dt)
+            _warn_slow_mesh(model, cfl, tet_dt)
         self.tets = ModelArrays(model)                 # static per-tet data on the device
         self.topology = Topology(model)                # what fracture rewrites
-        self.state = State(model, substep(float(tet_dt.min())))
+        self.state = State(model, substep(float(tet_dt.min())) if integrator == "explicit" else float(implicit_dt))
         self.impactors = ImpactorSet(model.impactors, spare=spare_impactors)
         self.supports = SupportMotion(model.support_motions)
         self.contact = BodyContact(model.vertex_capacity, enabled=model.body_contact)
         self.particles = ParticleSystem(model.particle_budget, model.tet_count)
         self.fracture = Fracturing(model, self.tets, self.topology, self.state, self.particles,
                                    stress_energy=self._readout, contact=self.contact)
-        self.stepper = ExplicitStepper(model, self.tets, self.topology, self.impactors, self.supports, self.contact,
-                                       self.fracture.screen, self.fracture.cohesive, policy=policy,
-                                       is_gpu=self.runtime.is_gpu)
+        if integrator == "implicit":
+            if self.fracture.cohesive.body_is_cohesive.any():
+                name = model.bodies[int(np.flatnonzero(self.fracture.cohesive.body_is_cohesive)[0])].name
+                raise BadInput(f"integrator='implicit' integrates no cohesive crack faces (body {name!r} has "
+                               "FractureModel.COHESIVE): give it sandbox.Fracture(model=sandbox.FractureModel.BRITTLE) "
+                               "or use integrator='explicit'")
+            from .fem.implicit import ImplicitStepper
+            stepper = ImplicitStepper
+        else:
+            stepper = ExplicitStepper
+        self.stepper = stepper(model, self.tets, self.topology, self.impactors, self.supports, self.contact,
+                               self.fracture.screen, self.fracture.cohesive, policy=policy,
+                               is_gpu=self.runtime.is_gpu)
         # Detection does ~10x a step's work per tet: parallel pays off on far smaller meshes.
         self.fracture.serial = self.stepper.policy == "serial" and model.tet_count < 4000
         self.steps = 0                     # substeps taken, pseudo-time (settle) included
@@ -388,6 +411,9 @@ class Simulation:
             "time": self.time,
             "dt": self.dt,
             "steps": self.steps,
+            "integrator": self.integrator,
+            **({"cg_iterations_per_step": self.stepper.iterations_total / max(self.steps, 1)}
+               if self.integrator == "implicit" else {}),
             "fragments": len(fragment_masses),
             # Fragments a coarse mesh can also make: at least FRAGMENT_SIEVE of the mass (at 1024 elements,
             # about 5 tets); the resolution experiment compares these besides every piece.

@@ -1,0 +1,399 @@
+"""Backward Euler for the corotational model, linearised once per step with warped stiffness.
+
+Mueller et al. 2002 ("stable real-time deformations"), Baraff & Witkin 1998: with the rotations R_e
+frozen at the step's start, the element stiffness is K_e = R_e K0_e R_e^T (K0_e the linear tet's) and
+one step of h solves
+
+    (M + K_c) dv = h (f + M g) - K_c v,   K_c = sum_e (h^2 + h beta_e) K_e,
+    v' = v + dv,   x' = x + h v',
+
+f the corotated elastic forces at x (SEED.md section 3: summing the elements gives the global
+stiffness equation). K_c p is evaluated matrix-free by the tet loop (the linear stress of the
+rotated displacement gradient, gathered through the corner slots in a fixed order), and the system is
+solved by conjugate gradients with a 3x3 block-Jacobi preconditioner, warm-started from the previous
+step's dv. Constrained rows are filtered (Baraff & Witkin's modified PCG, as FEMFX's MPCG): pinned
+vertices take their prescribed velocity; a vertex on the ground at the step's start has its normal
+velocity held at zero, released when the ground would have to pull it (then the system is solved
+once more). Vertices that reach the ground during the step are projected onto it afterwards with
+restitution and Coulomb friction, as in the explicit step; impactors act after the solve as there.
+
+Contact between bodies and fragments enters as the explicit step's penalty forces, evaluated at the
+step's start (body_contact.py: its spring is tuned to the step, (omega h)^2 = ALPHA, so it stays
+stable; a resting piece sinks g h^2 / ALPHA into the one below it, 7 mm at h = 1/120 s).
+
+It is unconditionally stable for the linear model and dissipative: an undamped free vibration loses
+energy, and stress waves, which the explicit step resolves, are smeared over a step. Cohesive faces,
+whose softening the explicit step integrates at its own step, are not part of this system:
+`Simulation` refuses them with integrator="implicit".
+"""
+
+import numpy as np
+import taichi as ti
+
+from . import arrays as A
+from . import body_contact, contact, kernels
+from .explicit import STEP_ITERATIONS, ExplicitStepper
+from .kernels import F1, I1, I3, I4, L2, M3, P2, Q4, V3
+from .tetmath import corner_forces_of, coulomb_friction, corotated_strain_stress, deformation, extract_rotation, local_stress, \
+    quat_to_matrix, tet_equivalent_stress
+
+vec3 = ti.math.vec3
+mat3 = ti.math.mat3
+
+CONTACT_OMEGA_H = 10.0  # a contact spring's angular frequency x the step (explicit: sqrt(ALPHA) = 0.32)
+TOLERANCE = 1e-6       # CG stops at |r| <= TOLERANCE |b| in the preconditioner's norm (relative)
+MAX_ITERATIONS = 400   # CG iterations per solve at most (the solve then goes on from there next step)
+GROUND_SLACK = 1e-9    # m: a vertex this close above the ground at a step's start is on it
+
+
+@ti.func
+def stiffness_apply(tet_count, vertex_count, dt, p: ti.template(), out: ti.template(), tet: ti.template(),
+                    Dm_inv: ti.template(), rest_volume: ti.template(), lame: ti.template(), damping: ti.template(),
+                    frozen: ti.template(), corner: ti.template(), adj_offset: ti.template(),
+                    adj_corner: ti.template(), mass: ti.template(), with_mass, pairs, cv_vertex: ti.template(),
+                    face: ti.template(), pair_face: ti.template(), pair_normal: ti.template(),
+                    pair_weight: ti.template(), pair_k: ti.template()):
+    """out = (with_mass M +) K_c p, K_c = sum_e (dt^2 + dt beta_e) R_e K0_e R_e^T + dt^2 sum_pairs k n n^T
+    (on the gap n . (p_i - sum_j w_j p_j)), in a fixed order: each tet's -K_e p into its corner slots (the
+    linear Hooke stress of R^T grad p), the CSR gather, then the contact pairs in list order."""
+    for e in range(tet_count):
+        R = frozen[e]
+        dF = R.transpose() @ deformation(e, p, tet, Dm_inv)
+        lam, mu = lame[e][0], lame[e][1]
+        stress = local_stress(0.5 * (dF + dF.transpose()), lam, mu)
+        c = dt * dt + dt * damping[e][0]
+        H = corner_forces_of(c * rest_volume[e], R @ stress, Dm_inv[e])
+        f0 = vec3(0.0)
+        for j in ti.static(range(3)):
+            fj = vec3(H[0, j], H[1, j], H[2, j])
+            corner[4 * e + j + 1] = fj
+            f0 -= fj
+        corner[4 * e] = f0
+    for i in range(vertex_count):
+        s = vec3(0.0)
+        for k in range(adj_offset[i], adj_offset[i + 1]):
+            s -= corner[adj_corner[k]]
+        if with_mass:
+            s += mass[i] * p[i]
+        out[i] = s
+    for c in range(pairs):
+        if pair_face[c] >= 0:
+            i, f, n, w = cv_vertex[c], face[pair_face[c]], pair_normal[c], pair_weight[c]
+            gap = n.dot(p[i] - w[0] * p[f[0]] - w[1] * p[f[1]] - w[2] * p[f[2]])
+            s = dt * dt * pair_k[c] * gap * n
+            out[i] += s
+            for j in ti.static(range(3)):
+                out[f[j]] -= w[j] * s
+
+
+@ti.func
+def filter_row(i, r, pinned: ti.template(), on_ground: ti.template()):
+    """The row with its constrained components removed: all three at a pinned vertex, z on the ground."""
+    keep = vec3(1.0)
+    if pinned[i] != 0:
+        keep = vec3(0.0)
+    elif on_ground[i] != 0:
+        keep = vec3(1.0, 1.0, 0.0)
+    return r * keep
+
+
+@ti.kernel
+def contact_pairs(count: ti.i32, dt: float, thickness: float, cv_vertex: I1, cv_normal: V3, cv_offset: I1,
+                  cand_face: I1, face: I3, x: V3, mass: F1, pinned: I1, vertex_contact: L2, vertex_omega: F1,
+                  pair_face: I1, pair_normal: V3, pair_weight: V3, pair_depth: F1, pair_k: F1, pair_mu: F1):
+    """Each listed contact vertex's pair for this step: the shallowest listed triangle it is behind, by
+    the explicit narrow phase's rules (body_contact.vertex_contact_force), with the penetration, the
+    normal, the barycentric weights, the friction coefficient and a spring k = m_eff (CONTACT_OMEGA_H /
+    h)^2 (at most the softer side's own element frequency), which enters the step's matrix: stable at
+    any stiffness, so a resting piece sinks only g h^2 / CONTACT_OMEGA_H^2 times its mass over the
+    touching vertices' into the one below. pair_face = -1: no pair."""
+    for c in range(count):
+        i = cv_vertex[c]
+        xi = x[i]
+        best = -1
+        best_d = -thickness
+        best_n = vec3(0.0)
+        best_w = vec3(0.0)
+        for k in range(cv_offset[c], cv_offset[c + 1]):
+            f = face[cand_face[k]]
+            d, n, w = contact.triangle_projection(xi, x[f[0]], x[f[1]], x[f[2]])
+            if d < 0.0 and d > best_d and n.dot(cv_normal[c]) < body_contact.FACING and \
+                    w.min() >= -body_contact.BARY_TOLERANCE:
+                best, best_d, best_n = cand_face[k], d, n
+                w = ti.max(w, 0.0)
+                best_w = w / w.sum()
+        pair_face[c] = -1
+        if best >= 0:
+            f = face[best]
+            inv = 0.0
+            if pinned[i] == 0 and mass[i] > 0.0:
+                inv = 1.0 / mass[i]
+            for j in ti.static(range(3)):
+                if pinned[f[j]] == 0 and mass[f[j]] > 0.0:
+                    inv += best_w[j] ** 2 / mass[f[j]]
+            if inv > 0.0:
+                omega = ti.min(CONTACT_OMEGA_H / dt, vertex_omega[i], vertex_omega[f[0]])
+                pair_face[c] = best
+                pair_normal[c] = best_n
+                pair_weight[c] = best_w
+                pair_depth[c] = -best_d
+                pair_k[c] = omega * omega / inv
+                pair_mu[c] = ti.sqrt(vertex_contact[i][1] * vertex_contact[f[0]][1])
+
+
+@ti.kernel
+def implicit_step(tet_count: ti.i32, vertex_count: ti.i32, dt: float, gravity: vec3, ground_height: float,
+                  ground_friction: float, ground_restitution: float, has_ground: ti.i32, x: V3, v: V3, tet: I4,
+                  Dm_inv: M3, rest_volume: F1, lame: L2, damping: L2, rotation: Q4, iterations: ti.i32,
+                  mass: F1, gravity_scale: F1, pinned: I1, adj_offset: I1, adj_corner: I1, corner: V3,
+                  criterion: I1, screen: F1, flag: I1, support: I1, rest: V3, motion: P2, dv: V3, cg_b: V3, cg_r: V3,
+                  cg_z: V3, cg_p: V3, cg_q: V3, block: M3, vblock: M3, frozen: M3, on_ground: I1, tolerance: float,
+                  max_iterations: ti.i32, pairs: ti.i32, cv_vertex: I1, face: I3, pair_face: I1,
+                  pair_normal: V3, pair_weight: V3, pair_depth: F1, pair_k: F1, pair_mu: F1, stats: F1):
+    """One backward-Euler step (module docstring), serial on the CPU so its sums repeat bitwise.
+    stats = (CG iterations, final relative residual, solves, vertices released from the ground)."""
+    ti.loop_config(serialize=True)
+    for _once in range(1):
+        # Rotations at the step's start (warm-started), the elastic forces f into the corner slots, the
+        # fracture screen on this stress (the previous solve's result), and each corner's diagonal block.
+        for e in range(tet_count):
+            F = deformation(e, x, tet, Dm_inv)
+            qe = extract_rotation(F, rotation[e], iterations, kernels.STEP_ACCEPT)
+            rotation[e] = qe
+            R = quat_to_matrix(qe)
+            frozen[e] = R
+            lam, mu = lame[e][0], lame[e][1]
+            _, sigma = corotated_strain_stress(F, R, lam, mu)
+            if screen[e] < 1e300:
+                if screen[e] <= 0.0 or 2.0 * (sigma * sigma).sum() >= screen[e] * screen[e]:
+                    if tet_equivalent_stress(sigma, criterion[e]) >= screen[e]:
+                        flag[0] = 1
+            H = corner_forces_of(rest_volume[e], R @ sigma, Dm_inv[e])
+            f0 = vec3(0.0)
+            for j in ti.static(range(3)):
+                fj = vec3(H[0, j], H[1, j], H[2, j])
+                corner[4 * e + j + 1] = fj
+                f0 -= fj
+            corner[4 * e] = f0
+            # Diagonal block of (dt^2 + dt beta) K_e at corner a: W c [mu |g|^2 I + (lam + mu) (R g)(R g)^T].
+            c = (dt * dt + dt * damping[e][0]) * rest_volume[e]
+            Di = Dm_inv[e]
+            g0 = vec3(0.0)
+            for a in ti.static((1, 2, 3, 0)):
+                g = -g0
+                if ti.static(a > 0):
+                    g = vec3(Di[a - 1, 0], Di[a - 1, 1], Di[a - 1, 2])
+                    g0 += g
+                rg = R @ g
+                block[4 * e + a] = c * (mu * g.dot(g) * ti.Matrix.identity(float, 3) + (lam + mu) * rg.outer_product(rg))
+        # Right-hand side dt (f + M g) (the K_c v term below), constraints, the preconditioner's blocks.
+        for i in range(vertex_count):
+            f = vec3(0.0)
+            D = mass[i] * ti.Matrix.identity(float, 3)
+            for k in range(adj_offset[i], adj_offset[i + 1]):
+                f += corner[adj_corner[k]]
+                D += block[adj_corner[k]]
+            cg_b[i] = dt * (f + mass[i] * gravity_scale[i] * gravity)
+            on_ground[i] = 0
+            if has_ground != 0 and pinned[i] == 0 and mass[i] > 0.0 and x[i][2] <= ground_height + GROUND_SLACK:
+                on_ground[i] = 1
+            vblock[i] = D
+        # The contact springs: their force at the step's start into b, their stiffness into the blocks.
+        for c in range(pairs):
+            if pair_face[c] >= 0:
+                i, f, n, w = cv_vertex[c], face[pair_face[c]], pair_normal[c], pair_weight[c]
+                push = dt * pair_k[c] * pair_depth[c] * n
+                nn = dt * dt * pair_k[c] * n.outer_product(n)
+                cg_b[i] += push
+                vblock[i] += nn
+                for j in ti.static(range(3)):
+                    cg_b[f[j]] -= w[j] * push
+                    vblock[f[j]] += w[j] * w[j] * nn
+        for i in range(vertex_count):
+            D = vblock[i]
+            vblock[i] = mat3(0.0)
+            if mass[i] > 0.0:
+                vblock[i] = D.inverse()
+        stiffness_apply(tet_count, vertex_count, dt, v, cg_q, tet, Dm_inv, rest_volume, lame, damping, frozen, corner,
+                        adj_offset, adj_corner, mass, False, pairs, cv_vertex, face, pair_face,
+                        pair_normal, pair_weight, pair_k)
+        for i in range(vertex_count):
+            cg_b[i] -= cg_q[i]
+            # The constrained values: a pinned vertex's prescribed velocity, zero normal velocity on the ground.
+            if pinned[i] != 0:
+                target = vec3(0.0)
+                if support[i] >= 0:
+                    target = (rest[i] + motion[0, support[i]] - x[i]) / dt
+                dv[i] = target - v[i]
+            elif on_ground[i] != 0:
+                held = dv[i]
+                held[2] = -v[i][2]
+                dv[i] = held
+            if mass[i] <= 0.0:
+                dv[i] = vec3(0.0)
+        total = 0
+        residual = 0.0
+        solves = 0
+        released = 0
+        again = 1
+        while again != 0 and solves < 2:
+            again = 0
+            solves += 1
+            # Preconditioned CG on the free rows, from the warm start dv.
+            stiffness_apply(tet_count, vertex_count, dt, dv, cg_q, tet, Dm_inv, rest_volume, lame, damping, frozen,
+                            corner, adj_offset, adj_corner, mass, True, pairs, cv_vertex, face,
+                            pair_face, pair_normal, pair_weight, pair_k)
+            rz = 0.0
+            bnorm = 0.0
+            for i in range(vertex_count):
+                cg_r[i] = filter_row(i, cg_b[i] - cg_q[i], pinned, on_ground)
+                cg_z[i] = filter_row(i, vblock[i] @ cg_r[i], pinned, on_ground)
+                cg_p[i] = cg_z[i]
+                rz += cg_r[i].dot(cg_z[i])
+                bb = filter_row(i, cg_b[i], pinned, on_ground)
+                bnorm += bb.dot(vblock[i] @ bb)
+            goal = tolerance * tolerance * ti.max(bnorm, 1e-300)
+            it = 0
+            while it < max_iterations and rz > goal:
+                stiffness_apply(tet_count, vertex_count, dt, cg_p, cg_q, tet, Dm_inv, rest_volume, lame, damping, frozen,
+                                corner, adj_offset, adj_corner, mass, True, pairs, cv_vertex, face,
+                            pair_face, pair_normal, pair_weight, pair_k)
+                pq = 0.0
+                for i in range(vertex_count):
+                    cg_q[i] = filter_row(i, cg_q[i], pinned, on_ground)
+                    pq += cg_p[i].dot(cg_q[i])
+                alpha = rz / ti.max(pq, 1e-300)
+                rz_new = 0.0
+                for i in range(vertex_count):
+                    dv[i] += alpha * cg_p[i]
+                    cg_r[i] -= alpha * cg_q[i]
+                    cg_z[i] = filter_row(i, vblock[i] @ cg_r[i], pinned, on_ground)
+                    rz_new += cg_r[i].dot(cg_z[i])
+                beta = rz_new / ti.max(rz, 1e-300)
+                rz = rz_new
+                for i in range(vertex_count):
+                    cg_p[i] = cg_z[i] + beta * cg_p[i]
+                it += 1
+            total += it
+            residual = ti.sqrt(rz / ti.max(bnorm, 1e-300))
+            # The ground's reaction, (A dv - cg_b)_z: a vertex it would have to pull is released.
+            if solves == 1:
+                stiffness_apply(tet_count, vertex_count, dt, dv, cg_q, tet, Dm_inv, rest_volume, lame, damping, frozen,
+                                corner, adj_offset, adj_corner, mass, True, pairs, cv_vertex, face,
+                            pair_face, pair_normal, pair_weight, pair_k)
+                for i in range(vertex_count):
+                    if on_ground[i] != 0 and cg_q[i][2] - cg_b[i][2] < 0.0:
+                        on_ground[i] = 0
+                        released += 1
+                        again = 1
+        # Coulomb friction at the contact pairs on the solved velocities: the tangential impulse that stops the
+        # relative sliding, at most mu times the spring's impulse h k (depth - h v_n) (coulomb_friction).
+        for c in range(pairs):
+            if pair_face[c] >= 0:
+                i, f, n, w = cv_vertex[c], face[pair_face[c]], pair_normal[c], pair_weight[c]
+                rel = v[i] + dv[i]
+                inv = 0.0
+                if pinned[i] == 0:
+                    inv = 1.0 / mass[i]
+                for j in ti.static(range(3)):
+                    rel -= w[j] * (v[f[j]] + dv[f[j]])
+                    if pinned[f[j]] == 0 and mass[f[j]] > 0.0:
+                        inv += w[j] * w[j] / mass[f[j]]
+                vn = rel.dot(n)
+                jn = dt * pair_k[c] * ti.max(pair_depth[c] + dt * vn, 0.0)
+                P = coulomb_friction(rel - vn * n, inv, pair_mu[c], jn)
+                if pinned[i] == 0:
+                    dv[i] -= P / mass[i]
+                for j in ti.static(range(3)):
+                    if pinned[f[j]] == 0 and mass[f[j]] > 0.0:
+                        dv[f[j]] += w[j] * P / mass[f[j]]
+        # The update, the ground's reaction impulse as friction, new contacts projected.
+        if has_ground != 0:
+            stiffness_apply(tet_count, vertex_count, dt, dv, cg_q, tet, Dm_inv, rest_volume, lame, damping, frozen,
+                            corner, adj_offset, adj_corner, mass, True, pairs, cv_vertex, face,
+                            pair_face, pair_normal, pair_weight, pair_k)
+        for i in range(vertex_count):
+            if mass[i] > 0.0:
+                vi = v[i] + dv[i]
+                xi = x[i] + dt * vi
+                if pinned[i] == 0 and has_ground != 0:
+                    if on_ground[i] != 0:
+                        # The normal impulse J = (A dv - cg_b)_z held the vertex: friction up to mu J.
+                        vi = contact.slide_on_ground(vi, ground_friction, ti.max(cg_q[i][2] - cg_b[i][2], 0.0) / mass[i])
+                        xi = x[i] + dt * vi
+                        xi[2] = ti.max(xi[2], ground_height)
+                    else:
+                        xi, vi = contact.ground_response(xi, vi, 0.0, ground_height, ground_friction,
+                                                         ground_restitution)
+                v[i] = vi
+                x[i] = xi
+        stats[0] = total
+        stats[1] = residual
+        stats[2] = solves
+        stats[3] = released
+
+
+class ImplicitStepper(ExplicitStepper):
+    """The explicit stepper's arrays and read-outs, stepped by backward Euler (module docstring). One
+    step of state.dt per substep; impactors act after each solve, as in the explicit step."""
+
+    def __init__(self, *args, tolerance: float = TOLERANCE, max_iterations: int = MAX_ITERATIONS, **kwargs):
+        super().__init__(*args, **kwargs)
+        cap, E = self.model.vertex_capacity, self.model.tet_count
+        self.tolerance, self.max_iterations = float(tolerance), int(max_iterations)
+        self.dv = A.new(A.vec3, cap, fill=0.0)          # (C,) [m/s] the last step's velocity change: warm start
+        self.work = [A.new(A.vec3, cap, fill=0.0) for _ in range(5)]   # b, r, z, p, q of CG
+        self.block = A.new(A.mat3, 4 * E, fill=0.0)     # (4E,) each corner's diagonal block of K_c
+        self.vblock = A.new(A.mat3, cap, fill=0.0)      # (C,) the preconditioner: inverse diagonal blocks
+        self.frozen = A.new(A.mat3, E, fill=0.0)        # (E,) the rotations the step's stiffness is warped by
+        self.on_ground = A.new(A.ti.i32, cap, fill=0)
+        self.stats = A.new(None, 4, fill=0.0)
+        self._grow_pairs(64)
+        self.last = {"iterations": 0, "residual": 0.0, "solves": 0, "released": 0}
+        self.iterations_total, self.solves_total = 0, 0
+
+    def _grow_pairs(self, n: int) -> None:
+        """Room for n contact pairs: face (-1: none), normal, weights, depth [m], spring [N/m], friction."""
+        self.pair_face = A.new(A.ti.i32, n, fill=-1)
+        self.pair_normal, self.pair_weight = A.new(A.vec3, n, fill=0.0), A.new(A.vec3, n, fill=0.0)
+        self.pair_depth, self.pair_k, self.pair_mu = (A.new(None, n, fill=0.0) for _ in range(3))
+
+    def step(self, state, substeps: int) -> tuple[int, bool]:
+        """Up to `substeps` implicit steps of state.dt; stops after a step whose stress raised the
+        fracture screen's flag (checked after every step: a step is long)."""
+        m, t, im, sc = self.tets, self.topology, self.impactors, self.screen
+        gh, gf, gr, has, _, _ = self.ground
+        b, r, z, p, q = self.work
+        c = self.contact
+        for s in range(substeps):
+            self._prepare_paths(state, 1)
+            self._window(state, 1)
+            pairs = c.count
+            if pairs:
+                if self.pair_face.shape[0] < pairs:
+                    self._grow_pairs(2 * pairs)
+                contact_pairs(pairs, state.dt, c.thickness, c.cv_vertex, c.cv_normal, c.cv_offset, c.cand_face, t.face,
+                              state.x, t.vertex_mass, t.vertex_pinned, t.vertex_contact, t.vertex_omega, self.pair_face,
+                              self.pair_normal, self.pair_weight, self.pair_depth, self.pair_k, self.pair_mu)
+            implicit_step(m.tet_count, t.vertex_count, state.dt, self.gravity, gh, gf, gr, has, state.x, state.v,
+                          t.tet, m.Dm_inv, t.tet_rest_volume, m.lame, m.damping, state.rotation, STEP_ITERATIONS,
+                          t.vertex_mass, t.vertex_gravity, t.vertex_pinned, t.adj_offset, t.adj_corner,
+                          self.corner_force, m.criterion, sc.threshold, sc.flag, t.vertex_support, t.vertex_rest,
+                          self.supports.path, self.dv, b, r, z, p, q, self.block, self.vblock, self.frozen, self.on_ground, self.tolerance,
+                          self.max_iterations, pairs, c.cv_vertex, t.face, self.pair_face,
+                          self.pair_normal, self.pair_weight, self.pair_depth, self.pair_k, self.pair_mu, self.stats)
+            if im.count:
+                kernels.collide_vertices_impactors(self.serial_sums, t.vertex_count, state.x, state.v, t.vertex_mass,
+                                                   t.vertex_pinned, im.count, im.table, im.impulse,
+                                                   t.vertex_contact, self.touched, self.ledger)
+                kernels.integrate_impactors(im.count, state.dt, self.gravity, has, gh, gf, gr, im.table, im.impulse,
+                                            im.path, 0)
+            stats = self.stats.to_numpy()
+            self.last = {"iterations": int(stats[0]), "residual": float(stats[1]), "solves": int(stats[2]),
+                         "released": int(stats[3])}
+            self.iterations_total += self.last["iterations"]
+            self.solves_total += self.last["solves"]
+            state.step += 1
+            if sc.active and sc.raised():
+                return s + 1, True
+        return substeps, False

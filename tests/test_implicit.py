@@ -1,0 +1,167 @@
+"""The implicit integrator (backward Euler, warped stiffness, PCG) against analytic solutions, the explicit
+integrator, stability at frame-sized steps, and its energy behaviour."""
+import dataclasses
+
+import numpy as np
+import pytest
+
+import sandbox as sb
+from conftest import box_scene
+from test_fem_physics import cantilever_sag
+
+G = 9.81
+
+
+RUBBER = dataclasses.replace(sb.materials.RUBBER, tensile_strength=float("inf"))   # unbreakable
+
+
+def energy(sim) -> float:
+    e = sim.metrics()["energy"]
+    return e["kinetic"] + e["elastic"]
+
+
+def test_free_fall_is_exact(cpu):
+    """Gravity is linear: backward Euler gives v_n = v0 - g n h, x_n = x0 + v0 t - g h^2 n (n + 1) / 2."""
+    scene = box_scene(size=(0.2, 0.2, 0.2), center=(0, 0, 5.0), elements=64, gravity=(0, 0, -G),
+                      velocity=(1.0, 0.0, 2.0), material=RUBBER)
+    sim = sb.Simulation(scene, integrator="implicit", implicit_dt=1 / 60)
+    start = sim.snapshot()["vertex_pos"]
+    sim.advance(0.5)
+    n, h = sim.steps, sim.dt
+    assert n == 30 and h == 1 / 60
+    moved = sim.snapshot()["vertex_pos"] - start
+    # The body moves rigidly (no strain arises), to the CG tolerance: 1e-9 m is far below a step's g h^2.
+    assert np.abs(moved[:, 0] - 1.0 * n * h).max() < 1e-9
+    assert np.abs(moved[:, 2] - (2.0 * n * h - 0.5 * G * h * h * n * (n + 1))).max() < 1e-9
+
+
+def test_static_cantilever_sag_matches_the_explicit_integrator(cpu):
+    """The static solution does not depend on the integrator: backward Euler's numerical damping
+    (amplitude x 1/sqrt(1 + (omega h)^2) per step, 0.88 for the first mode here) leaves the sag after
+    1.5 s; the issue asks for 2%, measured 1e-6."""
+    material = sb.Material(E=1e8, nu=0.0, density=1000.0, damping=1e-5)
+    scene = box_scene(size=(1.0, 0.1, 0.1), center=(0.5, 0, 0), material=material, elements=384,
+                      gravity=(0, 0, -G), pinned=lambda p: p[:, 0] < 1e-9)
+    sim = sb.Simulation(scene, integrator="implicit", implicit_dt=1 / 60)
+    sim.advance(1.5)
+    x, rest = sim.snapshot()["vertex_pos"], sim.model.rest_pos
+    tip = rest[:, 0] > 1.0 - 1e-9
+    implicit = -(x[tip, 2] - rest[tip, 2]).mean()
+    explicit = cantilever_sag(384)[0] * (1000.0 * G * 0.01 / (8 * 1e8 * 0.1 ** 4 / 12))
+    assert implicit == pytest.approx(explicit, rel=0.02)
+
+
+def test_hanging_bar_elongation(cpu):
+    """rho g L^2 / (2 E) (nu = 0: exactly 1D; linear tets hold the linear stress exactly), within 1% as
+    for the explicit integrator."""
+    material = sb.Material(E=1e6, nu=0.0, density=1000.0, damping=1e-4)
+    scene = box_scene(size=(0.1, 0.1, 1.0), center=(0, 0, -0.5), material=material, elements=800,
+                      gravity=(0, 0, -G), pinned=lambda p: p[:, 2] > -1e-9)
+    sim = sb.Simulation(scene, integrator="implicit", implicit_dt=1 / 60)
+    sim.advance(2.0)
+    x, rest = sim.snapshot()["vertex_pos"], sim.model.rest_pos
+    bottom = rest[:, 2] < -1.0 + 1e-9
+    elongation = -(x[bottom, 2] - rest[bottom, 2]).mean()
+    assert elongation == pytest.approx(1000.0 * G / (2 * 1e6), rel=1e-2)
+
+
+def test_energy_never_rises_in_undamped_free_vibration(cpu):
+    """Backward Euler only loses energy: a bar set vibrating (no damping, no gravity) has a kinetic plus
+    elastic energy that falls step after step (to the CG tolerance, 1e-9 of it)."""
+    material = dataclasses.replace(RUBBER, damping=0.0)
+    scene = box_scene(size=(0.4, 0.1, 0.1), elements=256, material=material,
+                      velocity=lambda p: np.stack([2.0 * p[:, 0], 0 * p[:, 0], 0 * p[:, 0]], axis=1))
+    sim = sb.Simulation(scene, integrator="implicit", implicit_dt=1 / 240)
+    energies, elastic = [energy(sim)], []
+    for _ in range(40):
+        sim.advance(sim.dt)
+        energies.append(energy(sim))
+        elastic.append(sim.metrics()["energy"]["elastic"])
+    energies = np.array(energies)
+    assert np.all(np.diff(energies) <= 1e-9 * energies[0])
+    # It does vibrate (the kinetic energy turns elastic: the bar's 37 Hz stretch mode, omega h = 1) and it
+    # loses energy (backward Euler's amplitude factor 1 / sqrt(1 + (omega h)^2) per step): not a frozen bar.
+    assert max(elastic) > 0.2 * energies[0]
+    assert energies[-1] < 0.5 * energies[0]
+
+
+def concrete_drop(elements, seconds, h):
+    material = dataclasses.replace(sb.materials.CONCRETE, tensile_strength=float("inf"))
+    scene = box_scene(size=(2.0, 0.25, 1.5), center=(0, 0, 0.95), material=material, elements=elements,
+                      gravity=(0, 0, -G), ground={}, fracture=None)
+    sim = sb.Simulation(scene, integrator="implicit", implicit_dt=h)
+    sim.advance(seconds)
+    return sim
+
+
+def test_concrete_is_stable_at_a_frame_step_and_comes_to_rest(cpu):
+    """A concrete wall dropped 0.2 m at h = 1/60 s (1700 times its explicit stable step): no blow-up,
+    nothing below the ground, and it lies still on it after a second (a vertex's speed below 1 mm/s)."""
+    sim = concrete_drop(1024, 1.0, 1 / 60)
+    assert sim.dt > 1000 * sim.model.stable_dt(0.5)
+    s = sim.snapshot()
+    assert s["vertex_pos"][:, 2].min() >= -1e-9
+    assert np.abs(s["vertex_vel"]).max() < 1e-3
+    assert sim.stepper.last["residual"] < 1e-5
+
+
+def test_concrete_is_stable_at_a_frame_step_at_16k(cpu):
+    """The same at 16384 elements over 0.25 s (the drop and the landing): bounded speeds, no NaN."""
+    sim = concrete_drop(16384, 0.25, 1 / 60)
+    v = sim.snapshot()["vertex_vel"]
+    assert np.isfinite(v).all() and np.abs(v).max() < 3.0     # the landing speed is sqrt(2 g 0.2) = 2 m/s
+
+
+def test_resting_block_does_not_drift(cpu):
+    """A block on the ground for 10 s at h = 1/60 s stays where it is: no sinking, no creep (< 1 mm)."""
+    scene = box_scene(size=(0.5, 0.5, 0.5), center=(0, 0, 0.25), material=sb.materials.CONCRETE, elements=256,
+                      gravity=(0, 0, -G), ground={}, fracture=None)
+    sim = sb.Simulation(scene, integrator="implicit", implicit_dt=1 / 60)
+    start = sim.snapshot()["vertex_pos"]
+    sim.advance(10.0)
+    moved = sim.snapshot()["vertex_pos"] - start
+    assert np.abs(moved).max() < 1e-3
+    assert sim.snapshot()["vertex_pos"][:, 2].min() >= -1e-9
+
+
+def test_same_run_twice_is_bitwise_equal(cpu):
+    a = concrete_drop(256, 0.3, 1 / 60).snapshot()["vertex_pos"]
+    b = concrete_drop(256, 0.3, 1 / 60).snapshot()["vertex_pos"]
+    assert np.array_equal(a, b)
+
+
+def test_bad_integrator_arguments_are_refused(cpu):
+    scene = box_scene(elements=64)
+    with pytest.raises(sb.BadInput, match="integrator must be one of explicit, implicit"):
+        sb.Simulation(scene, integrator="backward")
+    with pytest.raises(sb.BadInput, match=r"implicit_dt must be in \[1e-06, 0.1\] s"):
+        sb.Simulation(scene, integrator="implicit", implicit_dt=0.5)
+    cohesive = box_scene(elements=64, material=sb.materials.CONCRETE)
+    with pytest.raises(sb.BadInput, match="no cohesive crack faces.*FractureModel.BRITTLE"):
+        sb.Simulation(cohesive, integrator="implicit")
+
+
+def test_block_stack_stands_without_drift(cpu):
+    """Three concrete blocks stacked (each 2 cm off the one below) on the ground for 10 s at h = 1/60 s:
+    the contact springs are in the step's matrix (k = m_eff (10 / h)^2), so the upper blocks sink by
+    g h^2 / 100 times the block's mass over its touching vertices' (measured 0.6 and 0.9 mm). The landing
+    on the springs leaves a slow sway (0.1 to 0.2 mm, decaying: 2.5 mm/s at 1 s, 0.16 mm/s at 10 s),
+    and no drift: the top block's mean moves less than 0.2 mm from 5 s to 10 s (measured 0.09 mm)."""
+    scene = sb.Scene(name="stack", duration=10.0)
+    scene.add_ground()
+    for k in range(3):
+        scene.add_body(sb.shapes.Box(size=(0.5, 0.5, 0.5), center=(0.02 * k, 0, 0.25 + 0.5 * k)),
+                       material=sb.materials.CONCRETE, elements=256, fracture=None, name=f"block{k}")
+    sim = sb.Simulation(scene, integrator="implicit", implicit_dt=1 / 60)
+    top = slice(sim.model.bodies[2].vertex_start, sim.model.bodies[2].vertex_stop)
+    start = sim.snapshot()["vertex_pos"]
+    sim.advance(5.0)
+    early = sim.snapshot()["vertex_pos"][top].mean(axis=0)
+    sim.advance(5.0)
+    s = sim.snapshot()
+    late = s["vertex_pos"]
+    assert sim.contact.count > 0
+    assert np.abs(late - start).max() < 2e-3
+    assert np.linalg.norm(late[top].mean(axis=0) - early) < 2e-4
+    assert np.abs(s["vertex_vel"]).max() < 1e-3
+    assert -2e-3 < (late - start)[top, 2].mean() < -1e-4      # it rests on the springs, not in the air
