@@ -224,6 +224,25 @@ def _repeat(call, seconds: float, warm_up: int = 1, at_least: int = 3) -> tuple[
     return time.perf_counter() - start, count
 
 
+def bench_implicit(elements: int, arch: str = "cpu", steps: int = 4) -> dict:
+    """The implicit step (backward Euler at 1/120 s) on the concrete wall: ms per step, CG iterations,
+    simulated seconds per wall second, beside the explicit step's (same wall, same run)."""
+    import taichi as ti
+
+    from .simulation import Simulation
+
+    sim = Simulation(_wall_scene(elements), arch=arch, integrator="implicit")
+    sim._step(1)        # compile, warm up
+    ti.sync()
+    start, its = time.perf_counter(), sim.stepper.iterations_total
+    sim._step(steps)
+    ti.sync()
+    wall = time.perf_counter() - start
+    return {"elements": sim.model.tet_count, "dt": sim.dt, "steps": steps, "ms_per_step": 1e3 * wall / steps,
+            "cg_iterations_per_step": (sim.stepper.iterations_total - its) / steps,
+            "realtime_factor": sim.dt * steps / wall}
+
+
 def bench_particles(count: int = 100_000, seconds: float = 1.0) -> dict:
     """One debris step (gravity, the particle hash, particle collisions, the ground) for `count` particles
     of 5 mm radius in a loose block (12 mm apart, jittered) above the ground, moving at random."""
@@ -365,7 +384,7 @@ def bench_pieces(elements: int = 256, pieces: int = 4000, size=(1280, 720), seco
 
 
 def bench_play(elements=(256, 1024), scene: str = "wall_impact", frames: int = 240, size=(800, 450),
-               arch: str = "cpu") -> list[dict]:
+               arch: str = "cpu", integrators=("explicit", "hybrid"), params: dict | None = None) -> list[dict]:
     """The `sandbox play` loop without a screen (the image is still packed for the window): frames per
     second and the simulated-to-wall time ratio, with one shot fired at the wall one second in. The
     first second (kernel compilation, splash) is left out of the figures."""
@@ -377,18 +396,25 @@ def bench_play(elements=(256, 1024), scene: str = "wall_impact", frames: int = 2
 
     out = []
     warm = TARGET_FPS
-    for n in elements:
+    for n, integrator in ((n, i) for n in elements for i in integrators):
         window = OffscreenWindow(size, {warm: [Event("press", "LMB", (0.5, 0.5))]})
-        player = Player(scene, elements=n, size=size, arch=arch, window=window, frames=frames + warm, echo=lambda s: None)
+        player = Player(scene, elements=n, size=size, arch=arch, window=window, frames=frames + warm,
+                        echo=lambda s: None, integrator=integrator, params=params)
         player.run()
         f = np.array(player.frame_seconds[warm:])
         paced = np.maximum(f, 1.0 / player.fps)      # a frame shorter than the period waits for it
         sim = player.simulated_seconds[warm:]
-        out.append({"scene": scene, "elements": player.sim.model.tet_count, "size": list(size), "frames": len(f),
-                    "target_fps": player.fps, "fps": float(len(f) / paced.sum()),
+        s = player.sim
+        out.append({"scene": scene, "params": dict(params or {}), "elements": s.model.tet_count,
+                    "integrator": integrator, "size": list(size),
+                    "frames": len(f), "target_fps": player.fps, "fps": float(len(f) / paced.sum()),
                     "frame_ms_median": float(1e3 * np.median(f)), "frame_ms_p90": float(1e3 * np.percentile(f, 90)),
                     "frames_over_50ms": int((f > 0.05).sum()),
-                    "sim_wall_ratio": float(np.sum(sim) / paced.sum()), "debris": player.sim.particles.count})
+                    "sim_wall_ratio": float(np.sum(sim) / paced.sum()), "debris": s.particles.count,
+                    "implicit_share": s.stepper.implicit_steps * s._implicit_dt / max(s.time, 1e-12)
+                    if integrator != "explicit" else 0.0,
+                    "cg_iterations_per_step": s.stepper.iterations_total / max(s.stepper.implicit_steps, 1)
+                    if integrator != "explicit" else None})
     return out
 
 
@@ -440,6 +466,16 @@ def run(elements=DEFAULT_ELEMENTS, arch: str = "cpu", json_path=None, seconds: f
         echo(f"cohesive faces, {c['elements']} tets: step {c['step_ms']:.3f} ms with none active, "
              f"{c['step_active_ms']:.3f} ms with {c['active_faces']} of {c['candidate_faces']} active "
              f"({100 * c['overhead']:+.0f}%)")
+    report["implicit"] = []
+    for n in (1024, 16384):
+        r = bench_implicit(n, arch=arch)
+        explicit = [x["realtime_factor"] for x in results if x["elements"] == r["elements"]]
+        r["explicit_realtime_factor"] = max(explicit) if explicit else None
+        report["implicit"].append(r)
+        versus = f" (explicit {r['explicit_realtime_factor']:.2e}: {r['realtime_factor'] / r['explicit_realtime_factor']:.0f}x)" \
+            if explicit else ""
+        echo(f"implicit step, concrete wall, {r['elements']} tets, h={r['dt']:.4g} s: {r['ms_per_step']:.1f} ms/step, "
+             f"{r['cg_iterations_per_step']:.0f} CG iterations, sim s / wall s {r['realtime_factor']:.3g}{versus}")
     p = bench_particles(seconds=seconds)
     report["particles"] = p
     echo(f"debris particles, {p['particles']}: {p['ms_per_step']:.1f} ms per particle step")
@@ -463,12 +499,15 @@ def run(elements=DEFAULT_ELEMENTS, arch: str = "cpu", json_path=None, seconds: f
              f"({r['intact_triangles']} triangles, {r['intact_ratio']:.2f}x), every tet apart {r['apart_ms']:.0f} ms "
              f"({r['apart_triangles']} triangles, {r['apart_ratio']:.2f}x)")
     if play:
-        report["play"] = bench_play(arch=arch)
+        # The scene as it is (its ball flies in at once), and waiting for the player's shot (speed=0).
+        report["play"] = bench_play(arch=arch) + bench_play(elements=(1024,), arch=arch, params={"speed": 0.0})
         for p in report["play"]:
-            echo(f"play {p['scene']} {p['size'][0]}x{p['size'][1]}, {p['elements']} tets: {p['fps']:.1f} fps "
+            what = "".join(f" {k}={v:g}" for k, v in p["params"].items())
+            echo(f"play {p['scene']}{what} {p['integrator']} {p['size'][0]}x{p['size'][1]}, {p['elements']} tets: {p['fps']:.1f} fps "
                  f"(aim {p['target_fps']}; frame median {p['frame_ms_median']:.0f} ms, p90 {p['frame_ms_p90']:.0f} ms, "
                  f"{p['frames_over_50ms']} of {p['frames']} over 50 ms), simulated/wall {p['sim_wall_ratio']:.3g}, "
-                 f"{p['debris']} debris")
+                 f"{p['debris']} debris" + (f", implicit {100 * p['implicit_share']:.0f}% of the time"
+                                             if p["integrator"] != "explicit" else ""))
     if json_path is not None:
         path = Path(json_path)
         path.parent.mkdir(parents=True, exist_ok=True)

@@ -114,9 +114,9 @@ def build_parser() -> argparse.ArgumentParser:
     render.add_argument("--no-hud", action="store_true", help="hide the text overlay")
     render.add_argument("--check", action="store_true", help="run the scene's check(result); exit 1 if it fails")
     render.add_argument("--arch", choices=("cpu", "cuda", "vulkan", "auto"), default="cpu")
-    render.add_argument("--integrator", choices=("explicit", "implicit"), default="explicit",
-                        help="explicit (stress waves; the default) or implicit (backward Euler at 1/120 s: "
-                             "slow loading; brittle fracture only)")
+    render.add_argument("--integrator", choices=("explicit", "implicit", "hybrid"), default="explicit",
+                        help="explicit (stress waves; the default), implicit (backward Euler at 1/120 s: slow "
+                             "loading) or hybrid (implicit while nothing happens)")
     render.add_argument("--export", action="append", metavar="PATH",
                         help="also write the run as a USD stage (.usd/.usda/.usdc) or a ParaView series (.pvd); repeatable")
     render.add_argument("--param", type=_param, action="append", metavar="NAME=VALUE",
@@ -169,6 +169,9 @@ def build_parser() -> argparse.ArgumentParser:
     play.add_argument("--seed", type=_nonnegative_int, default=0)
     play.add_argument("--param", type=_param, action="append", metavar="NAME=VALUE", help="set a scene parameter")
     play.add_argument("--arch", choices=("cpu", "cuda", "vulkan", "auto"), default="cpu")
+    play.add_argument("--integrator", choices=("hybrid", "explicit", "implicit"), default="hybrid",
+                      help="hybrid (the default: implicit while nothing happens, explicit for impacts and "
+                           "cracks), explicit or implicit")
     return parser
 
 
@@ -289,7 +292,7 @@ def _play(args) -> int:
     from .interactive import Player, speed_text
 
     player = Player(args.scene, elements=args.elements, size=args.size, arch=args.arch, seed=args.seed,
-                    frames=args.frames, fps=args.fps, params=_params(args.param))
+                    frames=args.frames, fps=args.fps, params=_params(args.param), integrator=args.integrator)
     s = player.run()          # opens the window first; a scene whose build fails raises before a frame
     print(f"played {s['frames']} frames in {s['wall_s']:.1f} s ({s['fps']:.1f} fps) at {s['elements']} tets; "
           f"simulated {s['simulated_s']:.3f} s ({speed_text(s['sim_wall_ratio'])}), {s['shots']} shots")

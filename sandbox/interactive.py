@@ -20,6 +20,7 @@ from .errors import BadInput, is_integer, is_real
 PLAY_ELEMENTS = 1024      # default resolution: the largest that plays at 20 fps or more here (sandbox bench)
 SHOTS = 32                # balls alive at once; the oldest is reused after that
 TARGET_FPS = 24
+IMPLICIT_BUDGET = 0.3     # of a frame's period, an implicit step's CG may take at most (converging over frames)
 SHADOW_MAP = 512          # texels a side: 1/16 of the recordings' 2048^2, still soft-edged (3x3 PCF)
 MIN_SIMULATE_S = 0.004    # the simulation budget's floor (before the late-frame share), so a slow render cannot stall it
 
@@ -48,6 +49,13 @@ def warm_up(arch: str) -> None:
                               position=(0.0, 0.0, 0.3), velocity=(0.0, 0.0, -5.0)))
     sim.advance(0.004)
     sim.advance(0.002)
+    # The implicit step (the hybrid's quiet phases), with a contact pair and an active cohesive face.
+    still = Scene(name="warm_up", duration=0.1)
+    still.add_ground()
+    still.add_body(shapes.Box(size=(0.2, 0.2, 0.2), center=(0.0, 0.0, 0.1)), material=weak, elements=64)
+    still.add_body(shapes.Box(size=(0.2, 0.2, 0.2), center=(0.0, 0.0, 0.3)), material=weak, elements=64)
+    quiet = Simulation(still, arch=arch, integrator="implicit")
+    quiet.advance(2 * quiet.dt)
     _warm.add(arch)
 
 
@@ -56,7 +64,8 @@ class Player:
 
     def __init__(self, scene="wall_impact", *, elements: int | None = None, size=(800, 450), arch: str = "cpu",
                  seed: int = 0, window=None, frames: int | None = None, out_dir="recordings",
-                 fps: int = TARGET_FPS, echo=print, pace: bool = True, params: dict | None = None):
+                 fps: int = TARGET_FPS, echo=print, pace: bool = True, params: dict | None = None,
+                 integrator: str = "hybrid"):
         from .scenes import load_scene
 
         if frames is not None and (not is_integer(frames) or frames < 1):
@@ -65,7 +74,12 @@ class Player:
             raise BadInput(f"fps must be an integer in [1, 240], got {fps!r}")
         self.module = load_scene(scene)
         self.elements = elements or min(getattr(self.module, "DEFAULT_ELEMENTS", PLAY_ELEMENTS), PLAY_ELEMENTS)
+        from .simulation import INTEGRATORS
+
+        if integrator not in INTEGRATORS:
+            raise BadInput(f"integrator must be one of {', '.join(INTEGRATORS)}, got {integrator!r}")
         self.size, self.arch, self.seed, self.fps = tuple(size), arch, seed, fps
+        self.integrator = integrator
         self.params = dict(params or {})          # scene parameters (--param), the same at every rebuild
         self.frames_limit, self.out_dir, self.echo, self.pace = frames, Path(out_dir), echo, pace
         self.window = window
@@ -90,7 +104,9 @@ class Player:
         from .simulation import Simulation
 
         scene = build_scene(self.module, SceneParams(elements=elements, seed=self.seed, values=self.params))
-        sim = Simulation(scene, arch=self.arch, spare_impactors=SHOTS)
+        sim = Simulation(scene, arch=self.arch, spare_impactors=SHOTS, integrator=self.integrator)
+        if self.integrator != "explicit":
+            sim.stepper.budget = IMPLICIT_BUDGET / self.fps    # an implicit step fits in a frame
         self.sim, self.scene = sim, scene
         self.elements = elements
         self.drawer = SceneDrawer(sim, color=self.controls.color if self.controls else "material")
@@ -104,7 +120,7 @@ class Player:
             self.controls = Controls(camera, w / h, elements, ball_radius=_ball_radius(sim))
             self.renderer = Renderer(w, h, supersample=1, shadow_resolution=SHADOW_MAP)
         self._frame = None
-        self._step_cost = None       # wall seconds per substep, measured
+        self._rate = {}              # simulated seconds per wall second, measured per integrator mode
         self._other_cost = None      # wall seconds per frame outside the simulation, measured
         self._share = 1.0            # of the budget the simulation may use: lowered while frames run late
         self._failed = None
@@ -189,21 +205,34 @@ class Player:
 
         sim = self.sim
         budget = self._share * max(MIN_SIMULATE_S, period - (self._other_cost or period))
-        most = max(1, int(period / sim.dt))
-        steps = most if self._step_cost is None else int(np.clip(budget / self._step_cost, 1, most))
-        if self._step_cost is None:
-            steps = min(steps, 16)      # the first call compiles: measure on a few substeps
         t0 = time.perf_counter()
-        try:
-            sim.advance(steps * sim.dt)
-        except SimulationUnstable as exc:
-            self._failed = str(exc)
-            print(f"sandbox: {exc}", file=sys.stderr)
-            self._say("unstable: press r to reset")
-            return time.perf_counter() - t0
+        start, deadline = sim.time, t0 + budget
+        # In pieces sized by the rate measured per mode (a hybrid run's implicit steps simulate ~100x
+        # faster than its explicit ones, and it may switch within a frame), until the budget is spent or
+        # the frame's real time is simulated; at least one piece.
+        while True:
+            mode, before, t1 = sim.mode, sim.time, time.perf_counter()
+            rate = self._rate.get(mode)
+            left = start + period - before
+            if not rate:
+                piece = min(16 * sim.dt, left)      # measure on a few steps (the first compiles)
+            else:
+                piece = float(np.clip((deadline - t1) * rate, sim.dt, max(left, sim.dt)))
+            try:
+                sim.advance(piece)
+            except SimulationUnstable as exc:
+                self._failed = str(exc)
+                print(f"sandbox: {exc}", file=sys.stderr)
+                self._say("unstable: press r to reset")
+                return time.perf_counter() - t0
+            took = time.perf_counter() - t1
+            if sim.mode == mode and sim.time > before:
+                measured = (sim.time - before) / max(took, 1e-6)
+                # The first piece of a mode compiles its kernels: it only marks the mode as met.
+                self._rate[mode] = 0.0 if rate is None else measured if rate == 0.0 else 0.7 * rate + 0.3 * measured
+            if rate is None or time.perf_counter() >= deadline or sim.time >= start + period - 0.5 * sim.dt:
+                break
         spent = time.perf_counter() - t0
-        cost = spent / steps
-        self._step_cost = cost if self._step_cost is None else 0.7 * self._step_cost + 0.3 * cost
         self.stats["simulate_s"] += spent
         return spent
 
@@ -235,7 +264,7 @@ class Player:
         ratio = sum(s for _, s in recent[1:]) / max(now - recent[0][0], 1e-9) if len(recent) > 1 else 0.0
         state = "PAUSED (space)" if c.paused else ("FAILED (r resets)" if self._failed else speed_text(ratio))
         lines = [f"{self.scene.name}   {sim.model.tet_count} tets   [{c.color}]",
-                 f"t = {sim.time:6.3f} s   {state}",
+                 f"t = {sim.time:6.3f} s   {state}   {sim.mode}",
                  f"fragments {len(np.unique(sim.fracture.labels))}   debris {sim.particles.count}",
                  f"fps {fps:4.1f}   ball {c.ball_radius:.3g} m at {c.ball_speed:.3g} m/s",
                  "h: help"]

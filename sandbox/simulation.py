@@ -23,8 +23,12 @@ def substep(stable: float) -> float:
     return FRAME_QUANTUM / math.ceil(FRAME_QUANTUM / stable - 1e-9)
 
 
-INTEGRATORS = ("explicit", "implicit")
+INTEGRATORS = ("explicit", "implicit", "hybrid")
 IMPLICIT_DT = 1.0 / 120.0   # s: the implicit step; divides FRAME_QUANTUM's frame intervals of 10 to 120 fps
+HYBRID_HOLD = 0.05          # s: the hybrid stays explicit this long after a fracture pass or an impactor's approach
+HYBRID_LOOK = 0.01          # s: while explicit, the hybrid looks at the scene this often (each look reads the state)
+GHOST_SHARE = 0.1           # the hybrid's implicit step may stretch a spinning element by this x its cracking strain
+GHOST_UNBREAKABLE = 1e-4    # ... or by this strain in a scene with nothing breakable
 
 FRAGMENT_SIEVE = 0.005   # the share of the mass from which metrics()["large_fragments"] counts a fragment
 STEP_FLOOR = 1e-9   # s: a stable step below this is a mesh problem (a sliver, a micron-sized body), not a run
@@ -80,8 +84,10 @@ class Simulation:
     (auto | serial | parallel). `precision` is f64 or f32 (default: f64 on the CPU, f32 on a GPU).
     `spare_impactors` reserves room for impactors added while running (`add_impactor`).
     `integrator`: "explicit" (symplectic Euler at the stable step: stress waves, the default),
-    "implicit" (backward Euler at `implicit_dt`, fem/implicit.py: unconditionally stable, dissipative;
-    brittle fracture only).
+    "implicit" (backward Euler at `implicit_dt`, fem/implicit.py: unconditionally stable, dissipative),
+    "hybrid" (explicit substeps while something is happening: an impactor near a body, a fracture
+    pass in the last HYBRID_HOLD seconds, cohesive damage growing; implicit steps otherwise; `mode`
+    says which runs now).
 
     >>> import sandbox as sb
     >>> scene = sb.Scene(name="drop", duration=0.1)
@@ -117,7 +123,7 @@ class Simulation:
 
         model = self.model = Model.build(scene)
         tet_dt = model.tet_stable_dt(cfl)
-        if integrator == "explicit":
+        if integrator != "implicit":
             _check_step_floor(model, tet_dt)
             _warn_slow_mesh(model, cfl, tet_dt)
         self.tets = ModelArrays(model)                 # static per-tet data on the device
@@ -129,12 +135,7 @@ class Simulation:
         self.particles = ParticleSystem(model.particle_budget, model.tet_count)
         self.fracture = Fracturing(model, self.tets, self.topology, self.state, self.particles,
                                    stress_energy=self._readout, contact=self.contact)
-        if integrator == "implicit":
-            if self.fracture.cohesive.body_is_cohesive.any():
-                name = model.bodies[int(np.flatnonzero(self.fracture.cohesive.body_is_cohesive)[0])].name
-                raise BadInput(f"integrator='implicit' integrates no cohesive crack faces (body {name!r} has "
-                               "FractureModel.COHESIVE): give it sandbox.Fracture(model=sandbox.FractureModel.BRITTLE) "
-                               "or use integrator='explicit'")
+        if integrator != "explicit":
             from .fem.implicit import ImplicitStepper
             stepper = ImplicitStepper
         else:
@@ -142,6 +143,17 @@ class Simulation:
         self.stepper = stepper(model, self.tets, self.topology, self.impactors, self.supports, self.contact,
                                self.fracture.screen, self.fracture.cohesive, policy=policy,
                                is_gpu=self.runtime.is_gpu)
+        # The two steps of a hybrid run; it starts explicit and looks at the scene before every chunk.
+        self._explicit_dt, self._implicit_dt = substep(float(tet_dt.min())), float(implicit_dt)
+        self._last_event = -math.inf       # when the last fracture pass ran [s]
+        self._next_look = 0.0              # when an explicit hybrid run looks at the scene next [s]
+        cracking = [b.material.tensile_strength / b.material.E for b in model.bodies
+                    if math.isfinite(b.material.tensile_strength)]
+        ghost = GHOST_SHARE * min(cracking) if cracking else GHOST_UNBREAKABLE
+        self._spin_limit = math.sqrt(2.0 * ghost) / self._implicit_dt   # [rad/s] (ImplicitStepper.largest_spin)
+        if integrator == "hybrid":
+            self.stepper.implicit = False
+            self.state.dt = self._explicit_dt
         # Detection does ~10x a step's work per tet: parallel pays off on far smaller meshes.
         self.fracture.serial = self.stepper.policy == "serial" and model.tet_count < 4000
         self.steps = 0                     # substeps taken, pseudo-time (settle) included
@@ -198,20 +210,77 @@ class Simulation:
         from .fem.explicit import SERIAL_CHUNK
 
         self._target = max(self._target, float(t))
-        remaining = self.state.steps_until(self._target)
-        while remaining > 0:
+        while True:
+            limit = self._choose_mode() if self.integrator == "hybrid" else SERIAL_CHUNK
+            remaining = self.state.steps_until(self._target)
+            if remaining <= 0:
+                break
             if self.interrupt_requested:
                 self._target = self.time
                 raise KeyboardInterrupt("interrupted")
-            n = min(remaining, SERIAL_CHUNK)
+            n = min(remaining, SERIAL_CHUNK, limit)
             every = self.particle_every
             if self.particles.count:
                 n = min(n, every - self.state.step % every)    # stop where the particles fall due
-            done = self._step(n)
-            remaining -= done
+            self._step(n)
             if self.particles.count and self.state.step % every == 0:
                 self._step_particles(every * self.dt)
         self._check_stable()
+
+    @property
+    def mode(self) -> str:
+        """The integrator stepping now: explicit or implicit (a hybrid run switches between them)."""
+        if self.integrator == "hybrid":
+            return "implicit" if self.stepper.implicit else "explicit"
+        return self.integrator
+
+    def _active(self) -> bool:
+        """Is something happening that the explicit step must resolve (the hybrid's test)? Cohesive damage
+        growing, a fracture pass in the last HYBRID_HOLD seconds, or an impactor within what it can
+        travel in that time (plus its size) of a body's bounding box, or an element spinning so fast that
+        a linearised step would stretch it by a tenth of its cracking strain."""
+        if self.time - self._last_event < HYBRID_HOLD or self.stepper.cohesive_loading(self.state):
+            return True
+        if self.stepper.largest_spin(self.state) > self._spin_limit:
+            return True
+        if not self.impactors.count:
+            return False
+        n = self.topology.vertex_count
+        x = self.state.positions(n)
+        low, high = x.min(axis=0), x.max(axis=0)
+        imp = self.impactors.state()
+        reach = np.linalg.norm(imp["size"], axis=1) + np.linalg.norm(imp["vel"], axis=1) * HYBRID_HOLD + 0.01
+        gap = np.linalg.norm(np.maximum(np.maximum(low - imp["pos"], imp["pos"] - high), 0.0), axis=1)
+        return bool((gap < reach).any())
+
+    def _choose_mode(self) -> int:
+        """Switch a hybrid run's step where the scene asks for it; returns how many substeps may run before
+        the next look. Implicit steps start only on their own time grid (multiples of implicit_dt, so
+        frames stay on steps): an explicit run that may go implicit runs up to the next grid point."""
+        from .fem.explicit import SERIAL_CHUNK
+
+        h = self._implicit_dt
+        if not self.stepper.implicit and self.time < self._next_look:
+            return max(1, round((self._next_look - self.time) / self._explicit_dt))
+        active = self._active()
+        self._next_look = self.time + HYBRID_LOOK
+        if self.stepper.implicit:
+            if active:
+                self.stepper.implicit = False
+                self.state.dt = self._explicit_dt
+                self.contact.stale = True
+                return SERIAL_CHUNK
+            return 1
+        if active:
+            return SERIAL_CHUNK
+        to_grid = math.ceil(self.time / h - 1e-9) * h - self.time
+        if to_grid > 1e-9 * h:
+            self._next_look = self.time + to_grid
+            return max(1, round(to_grid / self._explicit_dt))
+        self.stepper.implicit = True
+        self.state.dt = h
+        self.contact.stale = True
+        return 1
 
     def add_impactor(self, impactor) -> int:
         """Add a dynamic `Impactor` at the current time (a shot); returns its row in the impactor table.
@@ -230,6 +299,7 @@ class Simulation:
         self.steps += done
         if flagged and self.fracture.screen.active:
             self.fracture.process(self.time)   # its kernel lowers the flag
+            self._last_event = self.time
         return done
 
     def settle(self, max_seconds: float = 5.0, tolerance: float = 1e-10, chunk: int = 10) -> float:
@@ -412,8 +482,9 @@ class Simulation:
             "dt": self.dt,
             "steps": self.steps,
             "integrator": self.integrator,
-            **({"cg_iterations_per_step": self.stepper.iterations_total / max(self.steps, 1)}
-               if self.integrator == "implicit" else {}),
+            **({"implicit_steps": self.stepper.implicit_steps,
+                "cg_iterations_per_step": self.stepper.iterations_total / max(self.stepper.implicit_steps, 1)}
+               if self.integrator != "explicit" else {}),
             "fragments": len(fragment_masses),
             # Fragments a coarse mesh can also make: at least FRAGMENT_SIEVE of the mass (at 1024 elements,
             # about 5 tets); the resolution experiment compares these besides every piece.

@@ -270,9 +270,12 @@ def test_bad_player_arguments_name_the_parameter(tmp_path):
 def test_bench_play_reports_frame_rate_and_slowdown(cpu):
     from sandbox.bench import bench_play
 
-    (r,) = bench_play(elements=(64,), frames=6, size=SIZE)
-    assert r["frames"] == 6 and 0 < r["fps"] <= r["target_fps"] + 1e-9
-    assert r["sim_wall_ratio"] > 0 and r["frame_ms_median"] > 0
+    rows = bench_play(elements=(64,), frames=6, size=SIZE)
+    assert [r["integrator"] for r in rows] == ["explicit", "hybrid"]
+    for r in rows:
+        assert r["frames"] == 6 and 0 < r["fps"] <= r["target_fps"] + 1e-9
+        assert r["sim_wall_ratio"] > 0 and r["frame_ms_median"] > 0
+    assert 0.0 <= rows[1]["implicit_share"] <= 1.0
 
 
 # ------------------------------------------------------------------------------------------ display

@@ -21,19 +21,26 @@ Contact between bodies and fragments enters as the explicit step's penalty force
 step's start (body_contact.py: its spring is tuned to the step, (omega h)^2 = ALPHA, so it stays
 stable; a resting piece sinks g h^2 / ALPHA into the one below it, 7 mm at h = 1/120 s).
 
+Active cohesive faces enter as springs too: their force at the step's start (interface.face_force,
+which also advances their history) and, in the matrix, each corner's secant of that history (and the
+closing penalty's normal stiffness), which is the law itself on unloading and reloading. On the
+softening envelope the secant lags the damage by a step, so the hybrid integrator leaves growing
+damage to the explicit step (`cohesive_loading`).
+
 It is unconditionally stable for the linear model and dissipative: an undamped free vibration loses
-energy, and stress waves, which the explicit step resolves, are smeared over a step. Cohesive faces,
-whose softening the explicit step integrates at its own step, are not part of this system:
-`Simulation` refuses them with integrator="implicit".
+energy, and stress waves, which the explicit step resolves, are smeared over a step. The energy
+ledger books no damping, contact or cohesive work for implicit steps: backward Euler's own loss goes
+to the balance's residual.
 """
 
-import numpy as np
+import time
+
 import taichi as ti
 
 from . import arrays as A
-from . import body_contact, contact, kernels
+from . import body_contact, contact, interface, kernels
 from .explicit import STEP_ITERATIONS, ExplicitStepper
-from .kernels import F1, I1, I3, I4, L2, M3, P2, Q4, V3
+from .kernels import F1, I1, I3, I4, I6, L2, M3, P2, Q4, V3, V4
 from .tetmath import corner_forces_of, coulomb_friction, corotated_strain_stress, deformation, extract_rotation, local_stress, \
     quat_to_matrix, tet_equivalent_stress
 
@@ -41,8 +48,10 @@ vec3 = ti.math.vec3
 mat3 = ti.math.mat3
 
 CONTACT_OMEGA_H = 10.0  # a contact spring's angular frequency x the step (explicit: sqrt(ALPHA) = 0.32)
+MIN_ITERATIONS = 20    # a time budget never caps a solve below this
 TOLERANCE = 1e-6       # CG stops at |r| <= TOLERANCE |b| in the preconditioner's norm (relative)
-MAX_ITERATIONS = 400   # CG iterations per solve at most (the solve then goes on from there next step)
+MAX_ITERATIONS = 1000  # CG iterations per solve at most (the solve then goes on from there next step)
+LOADING = 1e-3         # a cohesive corner within this share of its history opening is loading (hybrid)
 GROUND_SLACK = 1e-9    # m: a vertex this close above the ground at a step's start is on it
 
 
@@ -52,7 +61,8 @@ def stiffness_apply(tet_count, vertex_count, dt, p: ti.template(), out: ti.templ
                     frozen: ti.template(), corner: ti.template(), adj_offset: ti.template(),
                     adj_corner: ti.template(), mass: ti.template(), with_mass, pairs, cv_vertex: ti.template(),
                     face: ti.template(), pair_face: ti.template(), pair_normal: ti.template(),
-                    pair_weight: ti.template(), pair_k: ti.template()):
+                    pair_weight: ti.template(), pair_k: ti.template(), faces, x: ti.template(),
+                    co_vertex: ti.template(), co_param: ti.template(), co_history: ti.template()):
     """out = (with_mass M +) K_c p, K_c = sum_e (dt^2 + dt beta_e) R_e K0_e R_e^T + dt^2 sum_pairs k n n^T
     (on the gap n . (p_i - sum_j w_j p_j)), in a fixed order: each tet's -K_e p into its corner slots (the
     linear Hooke stress of R^T grad p), the CSR gather, then the contact pairs in list order."""
@@ -84,6 +94,84 @@ def stiffness_apply(tet_count, vertex_count, dt, p: ti.template(), out: ti.templ
             out[i] += s
             for j in ti.static(range(3)):
                 out[f[j]] -= w[j] * s
+    for c in range(faces):
+        for j in ti.static(range(3)):
+            a, b, S = cohesive_spring(c, j, x, co_vertex, co_param, co_history)
+            s = dt * dt * (S @ (p[a] - p[b]))
+            out[a] += s
+            out[b] -= s
+
+
+@ti.func
+def cohesive_spring(c, j, x: ti.template(), vertex: ti.template(), param: ti.template(), history: ti.template()):
+    """Corner j of active cohesive face c as a linear spring for the step (interface.face_force's law at
+    the step's start): the corners (a, b) and the 3x3 stiffness S, force on a = S (x_b - x_a) area.
+    Open (d_n >= 0): the secant of the history, s (beta^2 (I - n n^T) + n n^T); closing: the secant on
+    the shear only plus the penalty's normal stiffness k w (its fade's gradient left out)."""
+    ids = vertex[c]
+    pr = param[c]
+    area, sigma_c, delta_c, k = pr[0], pr[1], pr[2], pr[3]
+    m0 = 0.5 * (x[ids[0]] + x[ids[3]])
+    m1 = 0.5 * (x[ids[1]] + x[ids[4]])
+    m2 = 0.5 * (x[ids[2]] + x[ids[5]])
+    n = (m1 - m0).cross(m2 - m0)
+    n /= ti.max(n.norm(), 1e-300)
+    a, b = ids[j], ids[j + 3]
+    d = x[b] - x[a]
+    dn = d.dot(n)
+    dmax = history[c][j]
+    secant = k
+    if dmax > sigma_c / k:
+        secant = sigma_c * ti.max((delta_c - dmax) / (delta_c - sigma_c / k), 0.0) / dmax
+    nn = n.outer_product(n)
+    S = secant * interface.BETA2 * (ti.Matrix.identity(float, 3) - nn)
+    reach2 = interface.REACH * interface.REACH * 6.0 * area
+    if dn >= 0.0:
+        S += secant * nn
+    elif d.dot(d) < reach2:
+        s2 = d.dot(d) / reach2
+        S += k * (1.0 - s2) * (1.0 - s2) * nn
+    return a, b, area * S
+
+
+@ti.kernel
+def largest_spin(tet_count: ti.i32, v: V3, tet: I4, Dm_inv: M3, alive_volume: F1) -> float:
+    """The largest spin |omega| [rad/s] of a live tet, the axial vector of skew(grad v), grad v = Dv Dm^-1.
+    A step of h linearised at its start moves a spinning element along tangents: a ghost stretch of
+    (|omega| h)^2 / 2."""
+    top = 0.0
+    for e in range(tet_count):
+        if alive_volume[e] > 0.0:
+            L = deformation(e, v, tet, Dm_inv)
+            spin = 0.5 * vec3(L[2, 1] - L[1, 2], L[0, 2] - L[2, 0], L[1, 0] - L[0, 1])
+            ti.atomic_max(top, spin.norm())
+    return top
+
+
+@ti.kernel
+def cohesive_loading(count: ti.i32, x: V3, vertex: I6, param: V4, history: V4) -> ti.i32:
+    """Corners of active cohesive faces on the softening envelope now (opened to their history and past
+    the peak, not yet at delta_c): the damage is growing there, which the hybrid leaves to the explicit
+    step (unloaded faces are linear springs, which the implicit step holds)."""
+    loading = 0
+    for c in range(count):
+        ids = vertex[c]
+        pr = param[c]
+        m0 = 0.5 * (x[ids[0]] + x[ids[3]])
+        m1 = 0.5 * (x[ids[1]] + x[ids[4]])
+        m2 = 0.5 * (x[ids[2]] + x[ids[5]])
+        n = (m1 - m0).cross(m2 - m0)
+        n /= ti.max(n.norm(), 1e-300)
+        for j in ti.static(range(3)):
+            d = x[ids[j + 3]] - x[ids[j]]
+            dn = d.dot(n)
+            ds = d - dn * n
+            dnp = ti.max(dn, 0.0)
+            delta = ti.sqrt(dnp * dnp + interface.BETA2 * ds.dot(ds))
+            dmax = history[c][j]
+            if delta >= (1.0 - LOADING) * dmax and delta > pr[1] / pr[3] and dmax < pr[2]:
+                loading += 1
+    return loading
 
 
 @ti.func
@@ -149,7 +237,8 @@ def implicit_step(tet_count: ti.i32, vertex_count: ti.i32, dt: float, gravity: v
                   criterion: I1, screen: F1, flag: I1, support: I1, rest: V3, motion: P2, dv: V3, cg_b: V3, cg_r: V3,
                   cg_z: V3, cg_p: V3, cg_q: V3, block: M3, vblock: M3, frozen: M3, on_ground: I1, tolerance: float,
                   max_iterations: ti.i32, pairs: ti.i32, cv_vertex: I1, face: I3, pair_face: I1,
-                  pair_normal: V3, pair_weight: V3, pair_depth: F1, pair_k: F1, pair_mu: F1, stats: F1):
+                  pair_normal: V3, pair_weight: V3, pair_depth: F1, pair_k: F1, pair_mu: F1, faces: ti.i32,
+                  co_vertex: I6, co_param: V4, co_history: V4, co_force: V3, stats: F1):
     """One backward-Euler step (module docstring), serial on the CPU so its sums repeat bitwise.
     stats = (CG iterations, final relative residual, solves, vertices released from the ground)."""
     ti.loop_config(serialize=True)
@@ -193,7 +282,8 @@ def implicit_step(tet_count: ti.i32, vertex_count: ti.i32, dt: float, gravity: v
             for k in range(adj_offset[i], adj_offset[i + 1]):
                 f += corner[adj_corner[k]]
                 D += block[adj_corner[k]]
-            cg_b[i] = dt * (f + mass[i] * gravity_scale[i] * gravity)
+            cg_b[i] = dt * (f + co_force[i] + mass[i] * gravity_scale[i] * gravity)
+            co_force[i] = vec3(0.0)
             on_ground[i] = 0
             if has_ground != 0 and pinned[i] == 0 and mass[i] > 0.0 and x[i][2] <= ground_height + GROUND_SLACK:
                 on_ground[i] = 1
@@ -209,6 +299,11 @@ def implicit_step(tet_count: ti.i32, vertex_count: ti.i32, dt: float, gravity: v
                 for j in ti.static(range(3)):
                     cg_b[f[j]] -= w[j] * push
                     vblock[f[j]] += w[j] * w[j] * nn
+        for c in range(faces):
+            for j in ti.static(range(3)):
+                a, bb, S = cohesive_spring(c, j, x, co_vertex, co_param, co_history)
+                vblock[a] += dt * dt * S
+                vblock[bb] += dt * dt * S
         for i in range(vertex_count):
             D = vblock[i]
             vblock[i] = mat3(0.0)
@@ -216,7 +311,7 @@ def implicit_step(tet_count: ti.i32, vertex_count: ti.i32, dt: float, gravity: v
                 vblock[i] = D.inverse()
         stiffness_apply(tet_count, vertex_count, dt, v, cg_q, tet, Dm_inv, rest_volume, lame, damping, frozen, corner,
                         adj_offset, adj_corner, mass, False, pairs, cv_vertex, face, pair_face,
-                        pair_normal, pair_weight, pair_k)
+                        pair_normal, pair_weight, pair_k, faces, x, co_vertex, co_param, co_history)
         for i in range(vertex_count):
             cg_b[i] -= cg_q[i]
             # The constrained values: a pinned vertex's prescribed velocity, zero normal velocity on the ground.
@@ -242,7 +337,7 @@ def implicit_step(tet_count: ti.i32, vertex_count: ti.i32, dt: float, gravity: v
             # Preconditioned CG on the free rows, from the warm start dv.
             stiffness_apply(tet_count, vertex_count, dt, dv, cg_q, tet, Dm_inv, rest_volume, lame, damping, frozen,
                             corner, adj_offset, adj_corner, mass, True, pairs, cv_vertex, face,
-                            pair_face, pair_normal, pair_weight, pair_k)
+                            pair_face, pair_normal, pair_weight, pair_k, faces, x, co_vertex, co_param, co_history)
             rz = 0.0
             bnorm = 0.0
             for i in range(vertex_count):
@@ -257,7 +352,7 @@ def implicit_step(tet_count: ti.i32, vertex_count: ti.i32, dt: float, gravity: v
             while it < max_iterations and rz > goal:
                 stiffness_apply(tet_count, vertex_count, dt, cg_p, cg_q, tet, Dm_inv, rest_volume, lame, damping, frozen,
                                 corner, adj_offset, adj_corner, mass, True, pairs, cv_vertex, face,
-                            pair_face, pair_normal, pair_weight, pair_k)
+                            pair_face, pair_normal, pair_weight, pair_k, faces, x, co_vertex, co_param, co_history)
                 pq = 0.0
                 for i in range(vertex_count):
                     cg_q[i] = filter_row(i, cg_q[i], pinned, on_ground)
@@ -280,7 +375,7 @@ def implicit_step(tet_count: ti.i32, vertex_count: ti.i32, dt: float, gravity: v
             if solves == 1:
                 stiffness_apply(tet_count, vertex_count, dt, dv, cg_q, tet, Dm_inv, rest_volume, lame, damping, frozen,
                                 corner, adj_offset, adj_corner, mass, True, pairs, cv_vertex, face,
-                            pair_face, pair_normal, pair_weight, pair_k)
+                            pair_face, pair_normal, pair_weight, pair_k, faces, x, co_vertex, co_param, co_history)
                 for i in range(vertex_count):
                     if on_ground[i] != 0 and cg_q[i][2] - cg_b[i][2] < 0.0:
                         on_ground[i] = 0
@@ -311,7 +406,7 @@ def implicit_step(tet_count: ti.i32, vertex_count: ti.i32, dt: float, gravity: v
         if has_ground != 0:
             stiffness_apply(tet_count, vertex_count, dt, dv, cg_q, tet, Dm_inv, rest_volume, lame, damping, frozen,
                             corner, adj_offset, adj_corner, mass, True, pairs, cv_vertex, face,
-                            pair_face, pair_normal, pair_weight, pair_k)
+                            pair_face, pair_normal, pair_weight, pair_k, faces, x, co_vertex, co_param, co_history)
         for i in range(vertex_count):
             if mass[i] > 0.0:
                 vi = v[i] + dv[i]
@@ -350,7 +445,22 @@ class ImplicitStepper(ExplicitStepper):
         self.stats = A.new(None, 4, fill=0.0)
         self._grow_pairs(64)
         self.last = {"iterations": 0, "residual": 0.0, "solves": 0, "released": 0}
-        self.iterations_total, self.solves_total = 0, 0
+        self.iterations_total, self.solves_total, self.implicit_steps = 0, 0, 0
+        # A wall-time budget per step [s] (None: none): the iteration cap follows from the measured cost
+        # of an iteration (the next steps, warm-started from this one's dv, go on converging).
+        self.budget = None
+        self._iteration_cost = None
+        self.implicit = True       # False: ExplicitStepper's step (a hybrid run's explicit phase)
+
+    def largest_spin(self, state) -> float:
+        """The largest spin of a live tet [rad/s] (largest_spin)."""
+        return largest_spin(self.tets.tet_count, state.v, self.topology.tet, self.tets.Dm_inv,
+                                 self.topology.tet_rest_volume)
+
+    def cohesive_loading(self, state) -> int:
+        """Corners of active cohesive faces whose damage is growing now (cohesive_loading)."""
+        co = self.cohesive
+        return cohesive_loading(co.count, state.x, co.vertex, co.param, co.history) if co.count else 0
 
     def _grow_pairs(self, n: int) -> None:
         """Room for n contact pairs: face (-1: none), normal, weights, depth [m], spring [N/m], friction."""
@@ -361,10 +471,12 @@ class ImplicitStepper(ExplicitStepper):
     def step(self, state, substeps: int) -> tuple[int, bool]:
         """Up to `substeps` implicit steps of state.dt; stops after a step whose stress raised the
         fracture screen's flag (checked after every step: a step is long)."""
+        if not self.implicit:
+            return ExplicitStepper.step(self, state, substeps)
         m, t, im, sc = self.tets, self.topology, self.impactors, self.screen
         gh, gf, gr, has, _, _ = self.ground
         b, r, z, p, q = self.work
-        c = self.contact
+        c, co = self.contact, self.cohesive
         for s in range(substeps):
             self._prepare_paths(state, 1)
             self._window(state, 1)
@@ -375,13 +487,21 @@ class ImplicitStepper(ExplicitStepper):
                 contact_pairs(pairs, state.dt, c.thickness, c.cv_vertex, c.cv_normal, c.cv_offset, c.cand_face, t.face,
                               state.x, t.vertex_mass, t.vertex_pinned, t.vertex_contact, t.vertex_omega, self.pair_face,
                               self.pair_normal, self.pair_weight, self.pair_depth, self.pair_k, self.pair_mu)
+            if co.count:
+                kernels.compute_cohesive_forces(self.serial_sums, co.count, state.x, co.vertex, co.param, co.history,
+                                                self.cohesive_force, sc.flag)
+            cap = self.max_iterations
+            if self.budget is not None and self._iteration_cost:
+                cap = int(min(cap, max(MIN_ITERATIONS, self.budget / self._iteration_cost)))
+            start = time.perf_counter()
             implicit_step(m.tet_count, t.vertex_count, state.dt, self.gravity, gh, gf, gr, has, state.x, state.v,
                           t.tet, m.Dm_inv, t.tet_rest_volume, m.lame, m.damping, state.rotation, STEP_ITERATIONS,
                           t.vertex_mass, t.vertex_gravity, t.vertex_pinned, t.adj_offset, t.adj_corner,
                           self.corner_force, m.criterion, sc.threshold, sc.flag, t.vertex_support, t.vertex_rest,
                           self.supports.path, self.dv, b, r, z, p, q, self.block, self.vblock, self.frozen, self.on_ground, self.tolerance,
-                          self.max_iterations, pairs, c.cv_vertex, t.face, self.pair_face,
-                          self.pair_normal, self.pair_weight, self.pair_depth, self.pair_k, self.pair_mu, self.stats)
+                          cap, pairs, c.cv_vertex, t.face, self.pair_face,
+                          self.pair_normal, self.pair_weight, self.pair_depth, self.pair_k, self.pair_mu, co.count,
+                          co.vertex, co.param, co.history, self.cohesive_force, self.stats)
             if im.count:
                 kernels.collide_vertices_impactors(self.serial_sums, t.vertex_count, state.x, state.v, t.vertex_mass,
                                                    t.vertex_pinned, im.count, im.table, im.impulse,
@@ -389,10 +509,14 @@ class ImplicitStepper(ExplicitStepper):
                 kernels.integrate_impactors(im.count, state.dt, self.gravity, has, gh, gf, gr, im.table, im.impulse,
                                             im.path, 0)
             stats = self.stats.to_numpy()
+            if stats[0] > 0:
+                cost = (time.perf_counter() - start) / stats[0]
+                self._iteration_cost = cost if self._iteration_cost is None else 0.7 * self._iteration_cost + 0.3 * cost
             self.last = {"iterations": int(stats[0]), "residual": float(stats[1]), "solves": int(stats[2]),
                          "released": int(stats[3])}
             self.iterations_total += self.last["iterations"]
             self.solves_total += self.last["solves"]
+            self.implicit_steps += 1
             state.step += 1
             if sc.active and sc.raised():
                 return s + 1, True
