@@ -498,6 +498,7 @@ class Simulation:
             "total_mass": total_mass,
             "mass_error": abs(total_mass - expected) / expected,
             "debris_particles": ps.count,
+            "debris_sleeping": ps.sleeping(),
             "debris_mass": fr.debris_mass,
             "dust_mass": fr.dust_mass,
             "debris_dropped": ps.dropped,

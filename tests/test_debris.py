@@ -366,3 +366,45 @@ def test_a_free_chip_becomes_debris_without_paying_again_for_its_surface():
     _, _, full = crushed_tet(rng=np.random.default_rng(1), **moving)
     _, _, part = crushed_tet(rng=np.random.default_rng(1), free_surface=0.25 * sphere, **moving)
     assert part == pytest.approx(full - 0.5 * 140.0 * 0.25 * sphere, rel=1e-9)
+
+
+def _settled_pile(n=2000):
+    from sandbox.debris.system import ParticleSystem
+    from sandbox.scene import Ground
+
+    rng = np.random.default_rng(0)
+    ps = ParticleSystem(n, 1)
+    ps.add(rng.random((n, 3)) * [0.3, 0.3, 0.6] + [0, 0, 0.02], np.zeros((n, 3)), np.full(n, 0.01),
+           np.full(n, 1e-3), np.ones((n, 3)))
+    ground = Ground()
+    ps.advance(2.0, (0, 0, -9.81), ground, False)
+    return ps, ground
+
+
+def test_a_resting_debris_pile_sleeps(cpu):
+    """2000 particles dropped into a pile: after 2 s about half sleep (measured 51%: the projected
+    collisions keep the rest jittering at a few cm/s), the sleepers do not move at all, and the pile's
+    creep over the next second falls tenfold (mean displacement 0.22 mm; 2.4 mm without sleeping)."""
+    from sandbox.debris.particles import SLEEP_STEPS
+
+    ps, ground = _settled_pile()
+    before, asleep_before = ps.positions(), ps.rest.to_numpy()[:ps.count] >= SLEEP_STEPS
+    assert asleep_before.mean() > 0.4
+    ps.advance(1.0, (0, 0, -9.81), ground, False)
+    after, asleep_after = ps.positions(), ps.rest.to_numpy()[:ps.count] >= SLEEP_STEPS
+    moved = np.linalg.norm(after - before, axis=1)
+    slept = asleep_before & asleep_after
+    assert slept.mean() > 0.35 and np.median(moved[slept]) == 0.0
+    assert moved.mean() < 5e-4
+    assert ps.sleeping() == int(asleep_after.sum())
+
+
+def test_a_sleeper_whose_support_goes_falls(cpu):
+    """The pile, its ground taken away: every WAKE_EVERY steps the sleepers take a real step, find
+    themselves falling and wake, so the whole pile falls (0.1 s: g t^2 / 2 = 49 mm, less the first
+    wake-up's wait of at most 10 ms)."""
+    ps, _ = _settled_pile()
+    before = ps.positions()
+    ps.advance(0.1, (0, 0, -9.81), None, False)
+    drop = before[:, 2] - ps.positions()[:, 2]
+    assert drop.min() > 0.5 * 9.81 * 0.09 ** 2 * 0.9 and ps.sleeping() == 0

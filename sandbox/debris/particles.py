@@ -15,6 +15,15 @@ from ..fem.tetmath import coulomb_friction
 
 vec3 = ti.math.vec3
 AIR_DENSITY = 1.2     # kg/m^3, sea level
+# Sleeping: a particle slower than SLEEP_SPEED after SLEEP_STEPS steps in a row is asleep: it is not moved
+# and two sleepers do not collide, until a push leaves it faster than that. Every WAKE_EVERY steps the
+# sleepers take one real step (gravity included) and, if they end it slower than SLEEP_SPEED and not
+# falling (v_z above -g dt / 2: a supported particle's is projected to zero), go back to where they
+# were: a particle whose support went away falls, and a pile does not creep. (The projected collisions
+# leave a pile jittering at a few cm/s: a quarter of a settled pile above 3 cm/s.)
+SLEEP_SPEED = 0.05    # m/s
+SLEEP_STEPS = 20
+WAKE_EVERY = 10
 DRAG_COEFFICIENT = 0.47   # a sphere
 
 
@@ -43,12 +52,20 @@ def bucket_starts(table_size, cell_count: ti.template(), cell_start: ti.template
         cell_fill[c] = cell_start[c]
 
 
+@ti.func
+def asleep(i, rest: ti.template(), wake):
+    return rest[i] >= SLEEP_STEPS and wake == 0
+
+
 @ti.kernel
 def integrate_particles(n: ti.i32, dt: float, gravity: vec3, drag: ti.i32, pos: V3, vel: V3, radius: F1,
-                        mass: F1, ledger: V3):
-    """Kick with gravity and quadratic air drag, a = -3 rho_air C_d |v| v / (8 rho_p r), then drift. The
-    kinetic energy drag takes goes to ledger[i][0]."""
+                        mass: F1, ledger: V3, rest: I1, start: V3, wake: ti.i32):
+    """Kick with gravity and quadratic air drag, a = -3 rho_air C_d |v| v / (8 rho_p r), then drift (not a
+    sleeper, unless `wake`: see SLEEP_SPEED). The kinetic energy drag takes goes to ledger[i][0]."""
     for i in range(n):
+        start[i] = pos[i]
+        if asleep(i, rest, wake):
+            continue
         v = vel[i] + dt * gravity
         if drag != 0:
             rho_p = mass[i] / (4.0 / 3.0 * 3.141592653589793 * radius[i] ** 3)
@@ -80,7 +97,7 @@ def build_hash(n: ti.i32, table_size: ti.i32, cell_size: float, pos: V3, cell_co
 @ti.kernel
 def collide_particles(n: ti.i32, table_size: ti.i32, cell_size: float, restitution: float, pos: V3, vel: V3,
                       radius: F1, mass: F1, cell_count: I1, cell_start: I1, sorted_index: I1, sorted_cell: I3,
-                      dpos: V3, dvel: V3):
+                      dpos: V3, dvel: V3, rest: I1, wake: ti.i32):
     for i in range(n):
         xi, vi, ri, mi = pos[i], vel[i], radius[i], mass[i]
         base = cell_of(xi, cell_size)
@@ -93,13 +110,15 @@ def collide_particles(n: ti.i32, table_size: ti.i32, cell_size: float, restituti
                 j = sorted_index[k]
                 # Only the particles of this very cell: two neighbour cells may share a bucket, and a
                 # pair must count once from each side (or momentum would not balance).
-                if j != i and all(sorted_cell[k] == here):
+                if j != i and all(sorted_cell[k] == here) and not (asleep(i, rest, wake) and asleep(j, rest, wake)):
                     d = xi - pos[j]
                     dist = d.norm()
                     overlap = ri + radius[j] - dist
                     if overlap > 0.0 and dist > 1e-12:
                         nrm = d / dist
                         share = mass[j] / (mi + mass[j])
+                        if asleep(j, rest, wake):
+                            share = 1.0      # a sleeper is immovable to a slow neighbour (its push is undone)
                         dx += share * overlap * nrm
                         vn = (vi - vel[j]).dot(nrm)
                         if vn < 0.0:
@@ -138,9 +157,29 @@ def apply_corrections(serial: ti.template(), n: ti.i32, pos: V3, vel: V3, radius
 
 
 @ti.kernel
+def settle_particles(n: ti.i32, dt: float, gravity: vec3, pos: V3, vel: V3, mass: F1, start: V3, rest: I1,
+                     ledger: V3):
+    """After the step: count the steps each particle has been slower than SLEEP_SPEED (and not falling);
+    a sleeper still that slow goes back to where the step found it, at rest (the kinetic energy that
+    takes, below m SLEEP_SPEED^2 / 2, to ledger[i][1]); a faster one is awake."""
+    for i in range(n):
+        v = vel[i]
+        if v.norm() < SLEEP_SPEED and v.dot(gravity) < 0.5 * dt * gravity.dot(gravity):
+            if rest[i] >= SLEEP_STEPS:
+                ledger[i][1] += 0.5 * mass[i] * v.dot(v)
+                pos[i] = start[i]
+                vel[i] = vec3(0.0)
+            else:
+                rest[i] += 1
+        else:
+            rest[i] = 0
+
+
+@ti.kernel
 def write_particles(start: ti.i32, count: ti.i32, new_pos: V3, new_vel: V3, new_radius: F1, new_mass: F1,
-                    pos: V3, vel: V3, radius: F1, mass: F1):
+                    pos: V3, vel: V3, radius: F1, mass: F1, rest: I1):
     for k in range(count):
+        rest[start + k] = 0
         pos[start + k] = new_pos[k]
         vel[start + k] = new_vel[k]
         radius[start + k] = new_radius[k]

@@ -3,6 +3,8 @@
 Device arrays (P = the particle budget):
     pos, vel (P,) vec3 [m], [m/s];  radius (P,) [m];  mass (P,) [kg]
     ledger (P,) vec3 [J]: kinetic energy taken out by air drag, contacts and the ground, so far
+    rest (P,) i32: steps in a row each has been slower than particles.SLEEP_SPEED (asleep from SLEEP_STEPS);
+    start (P,) vec3: positions at the step's start
     dpos, dvel, touched, hit_face, hit_impulse, hit_weight: per-step scratch of the collision passes
     cell_count, cell_start, cell_fill, sorted_index, sorted_cell: the particle hash (cells of the largest
     diameter; each listed particle with its cell)
@@ -45,6 +47,9 @@ class ParticleSystem:
         self.touched, self.hit_face = A.new(i32, cap), A.new(i32, cap)
         self.hit_impulse, self.hit_weight = A.new(vec3, cap), A.new(vec3, cap)
         self.ledger = A.new(vec3, cap, fill=0.0)   # (drag, contact, ground) [J] each particle took out so far
+        self.rest = A.new(i32, cap, fill=0)         # steps in a row slower than SLEEP_SPEED (asleep from SLEEP_STEPS)
+        self.start = A.new(vec3, cap)               # positions at the step's start (a sleeper goes back there)
+        self.steps = 0                              # particle steps taken (the sleepers' wake-up cadence)
         self.table_size = _table(cap)
         self.cell_count, self.cell_start = A.new(i32, self.table_size), A.new(i32, self.table_size)
         self.cell_fill, self.sorted_index = A.new(i32, self.table_size), A.new(i32, cap)
@@ -91,7 +96,7 @@ class ParticleSystem:
             raise BadInput("particle budget exceeded")  # callers check room() first
         new = [A.from_numpy(dtype, data) for data, dtype in ((pos, A.vec3), (vel, A.vec3), (radius, None),
                                                                (mass, None))]
-        particles.write_particles(self.count, n, *new, self.pos, self.vel, self.radius, self.mass)
+        particles.write_particles(self.count, n, *new, self.pos, self.vel, self.radius, self.mass, self.rest)
         self.count += n
         self.host_radius = np.concatenate([self.host_radius, radius])
         self.host_mass = np.concatenate([self.host_mass, mass])
@@ -113,13 +118,15 @@ class ParticleSystem:
         n = self.count
         cell = 2.0 * float(self.host_radius.max())
         impactors = impactors if impactors is not None else self._no_impactors()
+        wake = int(self.steps % k.WAKE_EVERY == 0)
+        self.steps += 1
         k.integrate_particles(n, dt, A.vec3(*gravity), int(drag), self.pos, self.vel, self.radius, self.mass,
-                              self.ledger)
+                              self.ledger, self.rest, self.start, wake)
         k.build_hash(n, self.table_size, cell, self.pos, self.cell_count, self.cell_start, self.cell_fill,
                      self.sorted_index, self.sorted_cell)
         k.collide_particles(n, self.table_size, cell, RESTITUTION, self.pos, self.vel, self.radius, self.mass,
                             self.cell_count, self.cell_start, self.sorted_index, self.sorted_cell, self.dpos,
-                            self.dvel)
+                            self.dvel, self.rest, wake)
         k.apply_corrections(self.serial, n, self.pos, self.vel, self.radius, self.mass, RESTITUTION, FRICTION,
                             self.dpos, self.dvel, impactors.count, impactors.table, impactors.impulse, self.touched,
                             self.ledger)
@@ -143,6 +150,7 @@ class ParticleSystem:
             # Ground last: nothing ends below it, whatever pushed the particle.
             k.ground_particles(n, ground.height, ground.friction, ground.restitution, self.pos, self.vel,
                                self.radius, self.mass, self.ledger)
+        k.settle_particles(n, dt, A.vec3(*gravity), self.pos, self.vel, self.mass, self.start, self.rest, self.ledger)
 
     def _no_impactors(self):
         if getattr(self, "_empty", None) is None:
@@ -157,6 +165,12 @@ class ParticleSystem:
             return {"drag": 0.0, "contact": 0.0, "ground": 0.0}
         total = A.read_rows(self.ledger, self.count).sum(axis=0)
         return {"drag": float(total[0]), "contact": float(total[1]), "ground": float(total[2])}
+
+    def sleeping(self) -> int:
+        """Particles asleep now (particles.SLEEP_SPEED)."""
+        from .particles import SLEEP_STEPS
+
+        return int((self.rest.to_numpy()[: self.count] >= SLEEP_STEPS).sum()) if self.count else 0
 
     def positions(self) -> np.ndarray:
         return A.read_rows(self.pos, self.count)
