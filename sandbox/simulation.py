@@ -27,7 +27,7 @@ INTEGRATORS = ("explicit", "implicit", "hybrid")
 IMPLICIT_DT = 1.0 / 120.0   # s: the implicit step; divides FRAME_QUANTUM's frame intervals of 10 to 120 fps
 HYBRID_HOLD = 0.05          # s: the hybrid stays explicit this long after a fracture pass or an impactor's approach
 HYBRID_LOOK = 0.01          # s: while explicit, the hybrid looks at the scene this often (each look reads the state)
-GHOST_SHARE = 0.1           # the hybrid's implicit step may stretch a spinning element by this x its cracking strain
+GHOST_SHARE = 0.1           # an implicit solve may stretch a spinning element by this x its cracking strain
 GHOST_UNBREAKABLE = 1e-4    # ... or by this strain in a scene with nothing breakable
 
 FRAGMENT_SIEVE = 0.005   # the share of the mass from which metrics()["large_fragments"] counts a fragment
@@ -150,7 +150,8 @@ class Simulation:
         cracking = [b.material.tensile_strength / b.material.E for b in model.bodies
                     if math.isfinite(b.material.tensile_strength)]
         ghost = GHOST_SHARE * min(cracking) if cracking else GHOST_UNBREAKABLE
-        self._spin_limit = math.sqrt(2.0 * ghost) / self._implicit_dt   # [rad/s] (ImplicitStepper.largest_spin)
+        if integrator != "explicit":
+            self.stepper.spin_angle = math.sqrt(2.0 * ghost)    # [rad] per solve (ImplicitStepper.splits)
         if integrator == "hybrid":
             self.stepper.implicit = False
             self.state.dt = self._explicit_dt
@@ -237,11 +238,9 @@ class Simulation:
     def _active(self) -> bool:
         """Is something happening that the explicit step must resolve (the hybrid's test)? Cohesive damage
         growing, a fracture pass in the last HYBRID_HOLD seconds, or an impactor within what it can
-        travel in that time (plus its size) of a body's bounding box, or an element spinning so fast that
-        a linearised step would stretch it by a tenth of its cracking strain."""
+        travel in that time (plus its size) of a body's bounding box. (Spinning pieces need no explicit
+        step: the implicit one splits itself so that no element turns more than it can follow.)"""
         if self.time - self._last_event < HYBRID_HOLD or self.stepper.cohesive_loading(self.state):
-            return True
-        if self.stepper.largest_spin(self.state) > self._spin_limit:
             return True
         if not self.impactors.count:
             return False

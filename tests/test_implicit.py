@@ -183,10 +183,11 @@ def knock(integrator):
 
 def test_hybrid_steps_implicitly_until_the_impact_and_matches_the_explicit_run(cpu):
     """The hybrid runs backward Euler while the ball is far (more than its size plus its travel in
-    HYBRID_HOLD from the block), explicit substeps through the impact and while the knocked block
-    tumbles; frames stay on exact times through the switches. The impact is the explicit step's, so
-    the outcome matches the explicit run: the ball's rebound within 1% (measured 0.04%), the block's
-    travel within 5% (measured 0.4%)."""
+    HYBRID_HOLD from the block), explicit substeps through the impact and its fracture-free aftermath,
+    then steps the knocked block's flight and tumble implicitly; frames stay on exact times through the
+    switches. The impact is the explicit step's, so the ball's rebound matches the explicit run within
+    1%; the block's travel within 15% (measured 8%: an implicit ground contact is inelastic, so the
+    block does not hop as it does explicitly, with restitution 0.2, and slides less far)."""
     explicit, _, _ = knock("explicit")
     hybrid, modes, times = knock("hybrid")
     assert modes[0] == "implicit" and "explicit" in modes
@@ -195,7 +196,7 @@ def test_hybrid_steps_implicitly_until_the_impact_and_matches_the_explicit_run(c
     ball = [s.impactors.state()["vel"][0] for s in (explicit, hybrid)]
     assert ball[1][1] == pytest.approx(ball[0][1], rel=0.01)
     travel = [s.snapshot()["vertex_pos"][:, 1].mean() for s in (explicit, hybrid)]
-    assert travel[0] > 1.0 and travel[1] == pytest.approx(travel[0], rel=0.05)
+    assert travel[0] > 1.0 and travel[1] == pytest.approx(travel[0], rel=0.15)
 
 
 def test_hybrid_is_implicit_where_nothing_happens(cpu):
@@ -228,3 +229,26 @@ def test_a_time_budget_caps_the_iterations(cpu):
     sim.stepper.budget = 1e-9
     sim._step(1)
     assert sim.stepper.last["iterations"] == MIN_ITERATIONS
+
+
+@pytest.mark.parametrize("split", [True, False])
+def test_a_spinning_block_is_split_into_solves_it_can_follow(cpu, split):
+    """A concrete block spinning at 10 rad/s (no gravity): a linearised step of 1/120 s moves it along
+    tangents, a ghost stretch of (omega h)^2 / 2 = 3.5e-3, 100 MPa, which cracks it (the control, split
+    off). Split into solves that turn no element by more than sqrt(2 x 0.1 f_t / E) (here ~19 a step),
+    it spins uncracked, its stress below 0.5 MPa (measured 0.4 MPa; 105 MPa unsplit)."""
+    import math
+
+    scene = sb.Scene(name="spin", duration=1.0, gravity=(0, 0, 0))
+    scene.add_body(sb.shapes.Box(size=(0.6, 0.3, 0.3), center=(0, 0, 1)), material=sb.materials.CONCRETE,
+                   elements=256, angular_velocity=(0, 0, 10.0))
+    sim = sb.Simulation(scene, integrator="implicit")
+    if not split:
+        sim.stepper.spin_angle = math.inf
+    sim.advance(0.3)          # half a turn: the spin estimate must hold at every orientation
+    stress = np.abs(sim.stress_energy()[0]).max()
+    if split:
+        assert sim.stepper.splits_total / sim.stepper.implicit_steps > 10
+        assert stress < 0.5e6 and sim.fracture.cohesive.count == 0 and sim.metrics()["fragments"] == 1
+    else:
+        assert sim.metrics()["broken_faces"] > 0

@@ -33,13 +33,15 @@ ledger books no damping, contact or cohesive work for implicit steps: backward E
 to the balance's residual.
 """
 
+import math
 import time
 
+import numpy as np
 import taichi as ti
 
 from . import arrays as A
 from . import body_contact, contact, interface, kernels
-from .explicit import STEP_ITERATIONS, ExplicitStepper
+from .explicit import EXACT_ITERATIONS, STEP_ITERATIONS, ExplicitStepper
 from .kernels import F1, I1, I3, I4, I6, L2, M3, P2, Q4, V3, V4
 from .tetmath import corner_forces_of, coulomb_friction, corotated_strain_stress, deformation, extract_rotation, local_stress, \
     quat_to_matrix, tet_equivalent_stress
@@ -48,6 +50,8 @@ vec3 = ti.math.vec3
 mat3 = ti.math.mat3
 
 CONTACT_OMEGA_H = 10.0  # a contact spring's angular frequency x the step (explicit: sqrt(ALPHA) = 0.32)
+SPIN_ANGLE = 0.014      # rad: a solve's turn at most by default, (omega h)^2 / 2 = 1e-4 of ghost stretch
+MAX_SPLITS = 64         # solves per step at most
 MIN_ITERATIONS = 20    # a time budget never caps a solve below this
 TOLERANCE = 1e-6       # CG stops at |r| <= TOLERANCE |b| in the preconditioner's norm (relative)
 MAX_ITERATIONS = 1000  # CG iterations per solve at most (the solve then goes on from there next step)
@@ -63,16 +67,16 @@ def stiffness_apply(tet_count, vertex_count, dt, p: ti.template(), out: ti.templ
                     face: ti.template(), pair_face: ti.template(), pair_normal: ti.template(),
                     pair_weight: ti.template(), pair_k: ti.template(), faces, x: ti.template(),
                     co_vertex: ti.template(), co_param: ti.template(), co_history: ti.template()):
-    """out = (with_mass M +) K_c p, K_c = sum_e (dt^2 + dt beta_e) R_e K0_e R_e^T + dt^2 sum_pairs k n n^T
-    (on the gap n . (p_i - sum_j w_j p_j)), in a fixed order: each tet's -K_e p into its corner slots (the
-    linear Hooke stress of R^T grad p), the CSR gather, then the contact pairs in list order."""
+    """out = (with_mass M +) K_c p, K_c = sum_e (dt^2 + dt beta_e) K_e + dt^2 sum_pairs k n n^T (on the gap
+    n . (p_i - sum_j w_j p_j)) + the cohesive springs, in a fixed order: each tet's -K_e p into its corner
+    slots (the linear Hooke stress of sym(grad p) over the tet's present shape, `frozen`), the CSR gather,
+    then the pairs and faces in list order."""
     for e in range(tet_count):
-        R = frozen[e]
-        dF = R.transpose() @ deformation(e, p, tet, Dm_inv)
+        G = deformation(e, p, tet, frozen)          # grad p over the present shape (frozen: its gradients)
         lam, mu = lame[e][0], lame[e][1]
-        stress = local_stress(0.5 * (dF + dF.transpose()), lam, mu)
+        stress = local_stress(0.5 * (G + G.transpose()), lam, mu)
         c = dt * dt + dt * damping[e][0]
-        H = corner_forces_of(c * rest_volume[e], R @ stress, Dm_inv[e])
+        H = corner_forces_of(c * rest_volume[e], stress, frozen[e])
         f0 = vec3(0.0)
         for j in ti.static(range(3)):
             fj = vec3(H[0, j], H[1, j], H[2, j])
@@ -135,17 +139,29 @@ def cohesive_spring(c, j, x: ti.template(), vertex: ti.template(), param: ti.tem
 
 
 @ti.kernel
-def largest_spin(tet_count: ti.i32, v: V3, tet: I4, Dm_inv: M3, alive_volume: F1) -> float:
-    """The largest spin |omega| [rad/s] of a live tet, the axial vector of skew(grad v), grad v = Dv Dm^-1.
-    A step of h linearised at its start moves a spinning element along tangents: a ghost stretch of
-    (|omega| h)^2 / 2."""
+def largest_spin(tet_count: ti.i32, x: V3, v: V3, tet: I4, Dm_inv: M3, alive_volume: F1) -> float:
+    """The largest spin |omega| [rad/s] of a live tet: the axial vector of skew(grad v), with the spatial
+    velocity gradient grad v = F' F^-1 (F' = Dv Dm^-1 alone is [omega] R S: after a quarter turn its skew
+    part is gone). A step of h linearised at its start moves a spinning element along tangents: a ghost
+    stretch of (|omega| h)^2 / 2."""
     top = 0.0
     for e in range(tet_count):
         if alive_volume[e] > 0.0:
-            L = deformation(e, v, tet, Dm_inv)
-            spin = 0.5 * vec3(L[2, 1] - L[1, 2], L[0, 2] - L[2, 0], L[1, 0] - L[0, 1])
-            ti.atomic_max(top, spin.norm())
+            F = deformation(e, x, tet, Dm_inv)
+            if F.determinant() > 1e-6:
+                L = deformation(e, v, tet, Dm_inv) @ F.inverse()
+                spin = 0.5 * vec3(L[2, 1] - L[1, 2], L[0, 2] - L[2, 0], L[1, 0] - L[0, 1])
+                ti.atomic_max(top, spin.norm())
     return top
+
+
+@ti.kernel
+def update_rotations(tet_count: ti.i32, x: V3, tet: I4, Dm_inv: M3, rotation: Q4, iterations: ti.i32):
+    """Each tet's rotation converged at the present positions: after a long step the stored warm start
+    lags by the step's turn, and the fracture pass reads stress with it (sym(R^T F) with R a turn of
+    theta behind takes about theta^2 / 2 off the strain across the turn)."""
+    for e in range(tet_count):
+        rotation[e] = extract_rotation(deformation(e, x, tet, Dm_inv), rotation[e], iterations, 0.0)
 
 
 @ti.kernel
@@ -250,7 +266,16 @@ def implicit_step(tet_count: ti.i32, vertex_count: ti.i32, dt: float, gravity: v
             qe = extract_rotation(F, rotation[e], iterations, kernels.STEP_ACCEPT)
             rotation[e] = qe
             R = quat_to_matrix(qe)
-            frozen[e] = R
+            # The stiffness of the present shape: gradients Ds^-1 = Dm^-1 F^-1, scaled by sqrt(det F) so that
+            # the rest volume W stands for the present one. It is rotation invariant even when strained (a
+            # rigidly spinning strained tet has sym(grad v) = 0); the warped stiffness R K0 R^T is not
+            # (sym([omega] S) != 0: stepped at 1/120 s, a spinning concrete block's stress grew tenfold
+            # every few steps). A squashed or inverted tet (det F < 0.2) falls back to it, Dm^-1 R^T.
+            J = F.determinant()
+            gradients = Dm_inv[e] @ R.transpose()
+            if J > 0.2:
+                gradients = ti.sqrt(J) * (Dm_inv[e] @ F.inverse())
+            frozen[e] = gradients
             lam, mu = lame[e][0], lame[e][1]
             _, sigma = corotated_strain_stress(F, R, lam, mu)
             if screen[e] < 1e300:
@@ -264,17 +289,16 @@ def implicit_step(tet_count: ti.i32, vertex_count: ti.i32, dt: float, gravity: v
                 corner[4 * e + j + 1] = fj
                 f0 -= fj
             corner[4 * e] = f0
-            # Diagonal block of (dt^2 + dt beta) K_e at corner a: W c [mu |g|^2 I + (lam + mu) (R g)(R g)^T].
+            # Diagonal block of (dt^2 + dt beta) K_e at corner a: W c [mu |g|^2 I + (lam + mu) g g^T].
             c = (dt * dt + dt * damping[e][0]) * rest_volume[e]
-            Di = Dm_inv[e]
+            Di = gradients
             g0 = vec3(0.0)
             for a in ti.static((1, 2, 3, 0)):
                 g = -g0
                 if ti.static(a > 0):
                     g = vec3(Di[a - 1, 0], Di[a - 1, 1], Di[a - 1, 2])
                     g0 += g
-                rg = R @ g
-                block[4 * e + a] = c * (mu * g.dot(g) * ti.Matrix.identity(float, 3) + (lam + mu) * rg.outer_product(rg))
+                block[4 * e + a] = c * (mu * g.dot(g) * ti.Matrix.identity(float, 3) + (lam + mu) * g.outer_product(g))
         # Right-hand side dt (f + M g) (the K_c v term below), constraints, the preconditioner's blocks.
         for i in range(vertex_count):
             f = vec3(0.0)
@@ -285,7 +309,10 @@ def implicit_step(tet_count: ti.i32, vertex_count: ti.i32, dt: float, gravity: v
             cg_b[i] = dt * (f + co_force[i] + mass[i] * gravity_scale[i] * gravity)
             co_force[i] = vec3(0.0)
             on_ground[i] = 0
-            if has_ground != 0 and pinned[i] == 0 and mass[i] > 0.0 and x[i][2] <= ground_height + GROUND_SLACK:
+            # On the ground, or reaching it within the step at its present velocity (a speculative contact:
+            # projecting a vertex that landed 1 cm deep, after the solve, compressed its tets by 10%).
+            if has_ground != 0 and pinned[i] == 0 and mass[i] > 0.0 and \
+                    x[i][2] + dt * ti.min(v[i][2], 0.0) <= ground_height + GROUND_SLACK:
                 on_ground[i] = 1
             vblock[i] = D
         # The contact springs: their force at the step's start into b, their stiffness into the blocks.
@@ -321,8 +348,8 @@ def implicit_step(tet_count: ti.i32, vertex_count: ti.i32, dt: float, gravity: v
                     target = (rest[i] + motion[0, support[i]] - x[i]) / dt
                 dv[i] = target - v[i]
             elif on_ground[i] != 0:
-                held = dv[i]
-                held[2] = -v[i][2]
+                held = dv[i]      # the normal velocity that ends the step on the ground (0 when on it)
+                held[2] = ti.min((ground_height - x[i][2]) / dt, 0.0) - v[i][2]
                 dv[i] = held
             if mass[i] <= 0.0:
                 dv[i] = vec3(0.0)
@@ -413,7 +440,7 @@ def implicit_step(tet_count: ti.i32, vertex_count: ti.i32, dt: float, gravity: v
                 xi = x[i] + dt * vi
                 if pinned[i] == 0 and has_ground != 0:
                     if on_ground[i] != 0:
-                        # The normal impulse J = (A dv - cg_b)_z held the vertex: friction up to mu J.
+                        # The normal impulse J = (A dv - b)_z held the vertex: friction up to mu J.
                         vi = contact.slide_on_ground(vi, ground_friction, ti.max(cg_q[i][2] - cg_b[i][2], 0.0) / mass[i])
                         xi = x[i] + dt * vi
                         xi[2] = ti.max(xi[2], ground_height)
@@ -440,7 +467,7 @@ class ImplicitStepper(ExplicitStepper):
         self.work = [A.new(A.vec3, cap, fill=0.0) for _ in range(5)]   # b, r, z, p, q of CG
         self.block = A.new(A.mat3, 4 * E, fill=0.0)     # (4E,) each corner's diagonal block of K_c
         self.vblock = A.new(A.mat3, cap, fill=0.0)      # (C,) the preconditioner: inverse diagonal blocks
-        self.frozen = A.new(A.mat3, E, fill=0.0)        # (E,) the rotations the step's stiffness is warped by
+        self.frozen = A.new(A.mat3, E, fill=0.0)        # (E,) shape gradients of the step's stiffness
         self.on_ground = A.new(A.ti.i32, cap, fill=0)
         self.stats = A.new(None, 4, fill=0.0)
         self._grow_pairs(64)
@@ -450,11 +477,14 @@ class ImplicitStepper(ExplicitStepper):
         # of an iteration (the next steps, warm-started from this one's dv, go on converging).
         self.budget = None
         self._iteration_cost = None
+        self.spin_angle = SPIN_ANGLE    # rad an element may turn in one solve (Simulation sets it per scene)
+        self.splits_total = 0           # solves over all steps
+        self._contact_time = -math.inf  # [s] until when the contact pair lists hold
         self.implicit = True       # False: ExplicitStepper's step (a hybrid run's explicit phase)
 
     def largest_spin(self, state) -> float:
         """The largest spin of a live tet [rad/s] (largest_spin)."""
-        return largest_spin(self.tets.tet_count, state.v, self.topology.tet, self.tets.Dm_inv,
+        return largest_spin(self.tets.tet_count, state.x, state.v, self.topology.tet, self.tets.Dm_inv,
                                  self.topology.tet_rest_volume)
 
     def cohesive_loading(self, state) -> int:
@@ -468,56 +498,79 @@ class ImplicitStepper(ExplicitStepper):
         self.pair_normal, self.pair_weight = A.new(A.vec3, n, fill=0.0), A.new(A.vec3, n, fill=0.0)
         self.pair_depth, self.pair_k, self.pair_mu = (A.new(None, n, fill=0.0) for _ in range(3))
 
+    def splits(self, state) -> int:
+        """Solves per step: enough that no element turns more than `spin_angle` in one (largest_spin)."""
+        spin = self.largest_spin(state)
+        return int(min(MAX_SPLITS, max(1, math.ceil(spin * state.dt / self.spin_angle - 1e-9))))
+
     def step(self, state, substeps: int) -> tuple[int, bool]:
-        """Up to `substeps` implicit steps of state.dt; stops after a step whose stress raised the
-        fracture screen's flag (checked after every step: a step is long)."""
+        """Up to `substeps` implicit steps of state.dt, each split into `splits` solves of state.dt / k
+        (a spinning element, stepped along tangents, would stretch by (omega h)^2 / 2); stops after a
+        step whose stress raised the fracture screen's flag (checked after every step: a step is long)."""
         if not self.implicit:
             return ExplicitStepper.step(self, state, substeps)
+        for s in range(substeps):
+            k = self.splits(state)
+            h = state.dt / k
+            for j in range(k):
+                self._solve(state, state.time + j * h, h)
+            update_rotations(self.tets.tet_count, state.x, self.topology.tet, self.tets.Dm_inv, state.rotation,
+                             EXACT_ITERATIONS)
+            self.splits_total += k
+            self.implicit_steps += 1
+            state.step += 1
+            if self.screen.active and self.screen.raised():
+                return s + 1, True
+        return substeps, False
+
+    def _solve(self, state, t0: float, h: float) -> None:
+        """One backward-Euler solve of h from time t0: paths, contact pairs, cohesive forces, the step,
+        impactors."""
         m, t, im, sc = self.tets, self.topology, self.impactors, self.screen
         gh, gf, gr, has, _, _ = self.ground
         b, r, z, p, q = self.work
         c, co = self.contact, self.cohesive
-        for s in range(substeps):
-            self._prepare_paths(state, 1)
-            self._window(state, 1)
-            pairs = c.count
-            if pairs:
-                if self.pair_face.shape[0] < pairs:
-                    self._grow_pairs(2 * pairs)
-                contact_pairs(pairs, state.dt, c.thickness, c.cv_vertex, c.cv_normal, c.cv_offset, c.cand_face, t.face,
-                              state.x, t.vertex_mass, t.vertex_pinned, t.vertex_contact, t.vertex_omega, self.pair_face,
-                              self.pair_normal, self.pair_weight, self.pair_depth, self.pair_k, self.pair_mu)
-            if co.count:
-                kernels.compute_cohesive_forces(self.serial_sums, co.count, state.x, co.vertex, co.param, co.history,
-                                                self.cohesive_force, sc.flag)
-            cap = self.max_iterations
-            if self.budget is not None and self._iteration_cost:
-                cap = int(min(cap, max(MIN_ITERATIONS, self.budget / self._iteration_cost)))
-            start = time.perf_counter()
-            implicit_step(m.tet_count, t.vertex_count, state.dt, self.gravity, gh, gf, gr, has, state.x, state.v,
-                          t.tet, m.Dm_inv, t.tet_rest_volume, m.lame, m.damping, state.rotation, STEP_ITERATIONS,
-                          t.vertex_mass, t.vertex_gravity, t.vertex_pinned, t.adj_offset, t.adj_corner,
-                          self.corner_force, m.criterion, sc.threshold, sc.flag, t.vertex_support, t.vertex_rest,
-                          self.supports.path, self.dv, b, r, z, p, q, self.block, self.vblock, self.frozen, self.on_ground, self.tolerance,
-                          cap, pairs, c.cv_vertex, t.face, self.pair_face,
-                          self.pair_normal, self.pair_weight, self.pair_depth, self.pair_k, self.pair_mu, co.count,
-                          co.vertex, co.param, co.history, self.cohesive_force, self.stats)
-            if im.count:
-                kernels.collide_vertices_impactors(self.serial_sums, t.vertex_count, state.x, state.v, t.vertex_mass,
-                                                   t.vertex_pinned, im.count, im.table, im.impulse,
-                                                   t.vertex_contact, self.touched, self.ledger)
-                kernels.integrate_impactors(im.count, state.dt, self.gravity, has, gh, gf, gr, im.table, im.impulse,
-                                            im.path, 0)
-            stats = self.stats.to_numpy()
-            if stats[0] > 0:
-                cost = (time.perf_counter() - start) / stats[0]
-                self._iteration_cost = cost if self._iteration_cost is None else 0.7 * self._iteration_cost + 0.3 * cost
-            self.last = {"iterations": int(stats[0]), "residual": float(stats[1]), "solves": int(stats[2]),
-                         "released": int(stats[3])}
-            self.iterations_total += self.last["iterations"]
-            self.solves_total += self.last["solves"]
-            self.implicit_steps += 1
-            state.step += 1
-            if sc.active and sc.raised():
-                return s + 1, True
-        return substeps, False
+        self.impactors.prepare_path(t0, h, 1)
+        self.supports.prepare(t0, h, 1)
+        if c.active and (c.stale or t0 >= self._contact_time):
+            # The pair lists hold while no two points can close the margin (BodyContact.refresh).
+            n = t.vertex_count
+            bound = float(np.linalg.norm(self.model.gravity)) * h + self.impactors.max_speed()
+            self._contact_time = t0 + c.refresh(state.positions(n), state.velocities(n), bound)
+            self._contact_until = -1        # the explicit step's own window starts over
+        pairs = c.count if c.active else 0
+        if pairs:
+            if self.pair_face.shape[0] < pairs:
+                self._grow_pairs(2 * pairs)
+            contact_pairs(pairs, h, c.thickness, c.cv_vertex, c.cv_normal, c.cv_offset, c.cand_face, t.face,
+                          state.x, t.vertex_mass, t.vertex_pinned, t.vertex_contact, t.vertex_omega, self.pair_face,
+                          self.pair_normal, self.pair_weight, self.pair_depth, self.pair_k, self.pair_mu)
+        if co.count:
+            kernels.compute_cohesive_forces(self.serial_sums, co.count, state.x, co.vertex, co.param, co.history,
+                                            self.cohesive_force, sc.flag)
+        cap = self.max_iterations
+        if self.budget is not None and self._iteration_cost:
+            cap = int(min(cap, max(MIN_ITERATIONS, self.budget / self._iteration_cost)))
+        start = time.perf_counter()
+        implicit_step(m.tet_count, t.vertex_count, h, self.gravity, gh, gf, gr, has, state.x, state.v,
+                      t.tet, m.Dm_inv, t.tet_rest_volume, m.lame, m.damping, state.rotation, STEP_ITERATIONS,
+                      t.vertex_mass, t.vertex_gravity, t.vertex_pinned, t.adj_offset, t.adj_corner,
+                      self.corner_force, m.criterion, sc.threshold, sc.flag, t.vertex_support, t.vertex_rest,
+                      self.supports.path, self.dv, b, r, z, p, q, self.block, self.vblock, self.frozen,
+                      self.on_ground, self.tolerance, cap, pairs, c.cv_vertex, t.face, self.pair_face,
+                      self.pair_normal, self.pair_weight, self.pair_depth, self.pair_k, self.pair_mu, co.count,
+                      co.vertex, co.param, co.history, self.cohesive_force, self.stats)
+        if im.count:
+            kernels.collide_vertices_impactors(self.serial_sums, t.vertex_count, state.x, state.v, t.vertex_mass,
+                                               t.vertex_pinned, im.count, im.table, im.impulse,
+                                               t.vertex_contact, self.touched, self.ledger)
+            kernels.integrate_impactors(im.count, h, self.gravity, has, gh, gf, gr, im.table, im.impulse,
+                                        im.path, 0)
+        stats = self.stats.to_numpy()
+        if stats[0] > 0:
+            cost = (time.perf_counter() - start) / stats[0]
+            self._iteration_cost = cost if self._iteration_cost is None else 0.7 * self._iteration_cost + 0.3 * cost
+        self.last = {"iterations": int(stats[0]), "residual": float(stats[1]), "solves": int(stats[2]),
+                     "released": int(stats[3])}
+        self.iterations_total += self.last["iterations"]
+        self.solves_total += self.last["solves"]
