@@ -26,6 +26,8 @@ def substep(stable: float) -> float:
 INTEGRATORS = ("explicit", "implicit", "hybrid")
 IMPLICIT_DT = 1.0 / 120.0   # s: the implicit step; divides FRAME_QUANTUM's frame intervals of 10 to 120 fps
 HYBRID_HOLD = 0.05          # s: the hybrid stays explicit this long after a fracture pass or an impactor's approach
+HYBRID_SPLITS = 8           # solves per implicit step beyond which the hybrid goes explicit (a solve at 1k tets: 3-10 ms;
+                            # the explicit substeps of a 1/120 s step: ~110 ms; the margin is for finer meshes)
 HYBRID_LOOK = 0.01          # s: while explicit, the hybrid looks at the scene this often (each look reads the state)
 GHOST_SHARE = 0.1           # an implicit solve may stretch a spinning element by this x its cracking strain
 GHOST_UNBREAKABLE = 1e-4    # ... or by this strain in a scene with nothing breakable
@@ -84,10 +86,11 @@ class Simulation:
     (auto | serial | parallel). `precision` is f64 or f32 (default: f64 on the CPU, f32 on a GPU).
     `spare_impactors` reserves room for impactors added while running (`add_impactor`).
     `integrator`: "explicit" (symplectic Euler at the stable step: stress waves, the default),
-    "implicit" (backward Euler at `implicit_dt`, fem/implicit.py: unconditionally stable, dissipative),
+    "implicit" (backward Euler at `implicit_dt`, fem/implicit.py: unconditionally stable, dissipative;
+    brittle fracture only),
     "hybrid" (explicit substeps while something is happening: an impactor near a body, a fracture
-    pass in the last HYBRID_HOLD seconds, cohesive damage growing; implicit steps otherwise; `mode`
-    says which runs now).
+    pass in the last HYBRID_HOLD seconds, active cohesive faces, fast spin; implicit steps otherwise;
+    `mode` says which runs now).
 
     >>> import sandbox as sb
     >>> scene = sb.Scene(name="drop", duration=0.1)
@@ -135,6 +138,13 @@ class Simulation:
         self.particles = ParticleSystem(model.particle_budget, model.tet_count)
         self.fracture = Fracturing(model, self.tets, self.topology, self.state, self.particles,
                                    stress_energy=self._readout, contact=self.contact)
+        if integrator == "implicit" and self.fracture.cohesive.body_is_cohesive.any():
+            # Their softening, stepped at 1/120 s even as secant springs, flung pieces at 25 m/s and blew
+            # pillar_quake up within 0.9 s: the hybrid leaves growing damage to the explicit step.
+            name = model.bodies[int(np.flatnonzero(self.fracture.cohesive.body_is_cohesive)[0])].name
+            raise BadInput(f"integrator='implicit' cannot step cohesive crack faces (body {name!r} has "
+                           "FractureModel.COHESIVE, the default): use integrator='hybrid', or give the body "
+                           "sandbox.Fracture(model=sandbox.FractureModel.BRITTLE)")
         if integrator != "explicit":
             from .fem.implicit import ImplicitStepper
             stepper = ImplicitStepper
@@ -236,11 +246,13 @@ class Simulation:
         return self.integrator
 
     def _active(self) -> bool:
-        """Is something happening that the explicit step must resolve (the hybrid's test)? Cohesive damage
-        growing, a fracture pass in the last HYBRID_HOLD seconds, or an impactor within what it can
-        travel in that time (plus its size) of a body's bounding box. (Spinning pieces need no explicit
-        step: the implicit one splits itself so that no element turns more than it can follow.)"""
-        if self.time - self._last_event < HYBRID_HOLD or self.stepper.cohesive_loading(self.state):
+        """Is something happening that the explicit step must resolve (the hybrid's test)? Active cohesive
+        faces, a fracture pass in the last HYBRID_HOLD seconds, or an impactor within what it can
+        travel in that time (plus its size) of a body's bounding box, or pieces spinning so fast that an
+        implicit step would split into more than HYBRID_SPLITS solves (ImplicitStepper.splits)."""
+        if self.time - self._last_event < HYBRID_HOLD or self.fracture.cohesive.count:
+            return True
+        if self.stepper.splits(self.state) > HYBRID_SPLITS:
             return True
         if not self.impactors.count:
             return False

@@ -136,6 +136,10 @@ def test_bad_integrator_arguments_are_refused(cpu):
         sb.Simulation(scene, integrator="backward")
     with pytest.raises(sb.BadInput, match=r"implicit_dt must be in \[1e-06, 0.1\] s"):
         sb.Simulation(scene, integrator="implicit", implicit_dt=0.5)
+    cohesive = box_scene(elements=64, material=sb.materials.CONCRETE)
+    with pytest.raises(sb.BadInput, match="cannot step cohesive crack faces.*hybrid.*BRITTLE"):
+        sb.Simulation(cohesive, integrator="implicit")
+    sb.Simulation(cohesive, integrator="hybrid")
 
 
 def test_block_stack_stands_without_drift(cpu):
@@ -173,30 +177,31 @@ def knock(integrator):
     scene.add_impactor(sb.shapes.Sphere(radius=0.15), material=sb.materials.STEEL, position=(0.0, -1.0, 0.2),
                        velocity=(0.0, 5.0, 0.0), name="ball")
     sim = sb.Simulation(scene, integrator=integrator)
-    modes, times = [], []
+    modes, times, speeds = [], [], []
     for _ in range(30):
         sim.advance(1 / 30)
         modes.append(sim.mode)
         times.append(sim.time)
-    return sim, modes, times
+        speeds.append(float(sim.snapshot()["vertex_vel"][:, 1].mean()))
+    return sim, modes, times, speeds
 
 
 def test_hybrid_steps_implicitly_until_the_impact_and_matches_the_explicit_run(cpu):
     """The hybrid runs backward Euler while the ball is far (more than its size plus its travel in
-    HYBRID_HOLD from the block), explicit substeps through the impact and its fracture-free aftermath,
-    then steps the knocked block's flight and tumble implicitly; frames stay on exact times through the
-    switches. The impact is the explicit step's, so the ball's rebound matches the explicit run within
-    1%; the block's travel within 15% (measured 8%: an implicit ground contact is inelastic, so the
-    block does not hop as it does explicitly, with restitution 0.2, and slides less far)."""
-    explicit, _, _ = knock("explicit")
-    hybrid, modes, times = knock("hybrid")
-    assert modes[0] == "implicit" and "explicit" in modes
+    HYBRID_HOLD from the block), explicit substeps through the impact, and implicit steps again in the
+    knocked block's flight; frames stay on exact times through the switches. The impact is the explicit
+    step's, so the block leaves it as in the explicit run (its mean speed at 0.3 s within 1%, measured
+    0.1%) and the ball rebounds alike (within 1%). What follows differs: the block tumbles and lands,
+    and an implicit landing is inelastic, so where it ends is not compared (1.6 to 2.4 m against 1.7 m
+    explicitly, depending on which steps were implicit)."""
+    explicit, _, _, fast = knock("explicit")
+    hybrid, modes, times, mixed = knock("hybrid")
+    assert modes[0] == "implicit" and "explicit" in modes and modes[-1] == "implicit"
     assert hybrid.stepper.implicit_steps >= 4
     assert max(abs(t - (k + 1) / 30) for k, t in enumerate(times)) < 1e-12
+    assert fast[8] > 3.0 and mixed[8] == pytest.approx(fast[8], rel=0.01)
     ball = [s.impactors.state()["vel"][0] for s in (explicit, hybrid)]
     assert ball[1][1] == pytest.approx(ball[0][1], rel=0.01)
-    travel = [s.snapshot()["vertex_pos"][:, 1].mean() for s in (explicit, hybrid)]
-    assert travel[0] > 1.0 and travel[1] == pytest.approx(travel[0], rel=0.15)
 
 
 def test_hybrid_is_implicit_where_nothing_happens(cpu):
@@ -236,12 +241,13 @@ def test_a_spinning_block_is_split_into_solves_it_can_follow(cpu, split):
     """A concrete block spinning at 10 rad/s (no gravity): a linearised step of 1/120 s moves it along
     tangents, a ghost stretch of (omega h)^2 / 2 = 3.5e-3, 100 MPa, which cracks it (the control, split
     off). Split into solves that turn no element by more than sqrt(2 x 0.1 f_t / E) (here ~19 a step),
-    it spins uncracked, its stress below 0.5 MPa (measured 0.4 MPa; 105 MPa unsplit)."""
+    it spins uncracked, its stress below 0.5 MPa (measured 0.41 MPa; 158 MPa unsplit, broken at the first
+    check)."""
     import math
 
     scene = sb.Scene(name="spin", duration=1.0, gravity=(0, 0, 0))
     scene.add_body(sb.shapes.Box(size=(0.6, 0.3, 0.3), center=(0, 0, 1)), material=sb.materials.CONCRETE,
-                   elements=256, angular_velocity=(0, 0, 10.0))
+                   elements=256, angular_velocity=(0, 0, 10.0), fracture=sb.Fracture(model=sb.FractureModel.BRITTLE))
     sim = sb.Simulation(scene, integrator="implicit")
     if not split:
         sim.stepper.spin_angle = math.inf
@@ -249,6 +255,6 @@ def test_a_spinning_block_is_split_into_solves_it_can_follow(cpu, split):
     stress = np.abs(sim.stress_energy()[0]).max()
     if split:
         assert sim.stepper.splits_total / sim.stepper.implicit_steps > 10
-        assert stress < 0.5e6 and sim.fracture.cohesive.count == 0 and sim.metrics()["fragments"] == 1
+        assert stress < 0.5e6 and sim.metrics()["first_fracture_time"] is None
     else:
-        assert sim.metrics()["broken_faces"] > 0
+        assert sim.metrics()["first_fracture_time"] is not None

@@ -21,15 +21,13 @@ Contact between bodies and fragments enters as the explicit step's penalty force
 step's start (body_contact.py: its spring is tuned to the step, (omega h)^2 = ALPHA, so it stays
 stable; a resting piece sinks g h^2 / ALPHA into the one below it, 7 mm at h = 1/120 s).
 
-Active cohesive faces enter as springs too: their force at the step's start (interface.face_force,
-which also advances their history) and, in the matrix, each corner's secant of that history (and the
-closing penalty's normal stiffness), which is the law itself on unloading and reloading. On the
-softening envelope the secant lags the damage by a step, so the hybrid integrator leaves growing
-damage to the explicit step (`cohesive_loading`).
+Cohesive crack faces are not part of this system (their softening, stepped at 1/120 s as secant
+springs, flung pieces and blew a shaken scene up): `Simulation` refuses them with integrator="implicit",
+and a hybrid run steps explicitly while any is active.
 
 It is unconditionally stable for the linear model and dissipative: an undamped free vibration loses
 energy, and stress waves, which the explicit step resolves, are smeared over a step. The energy
-ledger books no damping, contact or cohesive work for implicit steps: backward Euler's own loss goes
+ledger books no damping or contact work for implicit steps: backward Euler's own loss goes
 to the balance's residual.
 """
 
@@ -40,9 +38,9 @@ import numpy as np
 import taichi as ti
 
 from . import arrays as A
-from . import body_contact, contact, interface, kernels
+from . import body_contact, contact, kernels
 from .explicit import EXACT_ITERATIONS, STEP_ITERATIONS, ExplicitStepper
-from .kernels import F1, I1, I3, I4, I6, L2, M3, P2, Q4, V3, V4
+from .kernels import F1, I1, I3, I4, L2, M3, P2, Q4, V3
 from .tetmath import corner_forces_of, coulomb_friction, corotated_strain_stress, deformation, extract_rotation, local_stress, \
     quat_to_matrix, tet_equivalent_stress
 
@@ -55,7 +53,6 @@ MAX_SPLITS = 64         # solves per step at most
 MIN_ITERATIONS = 20    # a time budget never caps a solve below this
 TOLERANCE = 1e-6       # CG stops at |r| <= TOLERANCE |b| in the preconditioner's norm (relative)
 MAX_ITERATIONS = 1000  # CG iterations per solve at most (the solve then goes on from there next step)
-LOADING = 1e-3         # a cohesive corner within this share of its history opening is loading (hybrid)
 GROUND_SLACK = 1e-9    # m: a vertex this close above the ground at a step's start is on it
 
 
@@ -65,12 +62,11 @@ def stiffness_apply(tet_count, vertex_count, dt, p: ti.template(), out: ti.templ
                     frozen: ti.template(), corner: ti.template(), adj_offset: ti.template(),
                     adj_corner: ti.template(), mass: ti.template(), with_mass, pairs, cv_vertex: ti.template(),
                     face: ti.template(), pair_face: ti.template(), pair_normal: ti.template(),
-                    pair_weight: ti.template(), pair_k: ti.template(), faces, x: ti.template(),
-                    co_vertex: ti.template(), co_param: ti.template(), co_history: ti.template()):
+                    pair_weight: ti.template(), pair_k: ti.template()):
     """out = (with_mass M +) K_c p, K_c = sum_e (dt^2 + dt beta_e) K_e + dt^2 sum_pairs k n n^T (on the gap
-    n . (p_i - sum_j w_j p_j)) + the cohesive springs, in a fixed order: each tet's -K_e p into its corner
-    slots (the linear Hooke stress of sym(grad p) over the tet's present shape, `frozen`), the CSR gather,
-    then the pairs and faces in list order."""
+    n . (p_i - sum_j w_j p_j)), in a fixed order: each tet's -K_e p into its corner slots (the linear Hooke
+    stress of sym(grad p) over the tet's present shape, `frozen`), the CSR gather, then the pairs in list
+    order."""
     for e in range(tet_count):
         G = deformation(e, p, tet, frozen)          # grad p over the present shape (frozen: its gradients)
         lam, mu = lame[e][0], lame[e][1]
@@ -98,44 +94,6 @@ def stiffness_apply(tet_count, vertex_count, dt, p: ti.template(), out: ti.templ
             out[i] += s
             for j in ti.static(range(3)):
                 out[f[j]] -= w[j] * s
-    for c in range(faces):
-        for j in ti.static(range(3)):
-            a, b, S = cohesive_spring(c, j, x, co_vertex, co_param, co_history)
-            s = dt * dt * (S @ (p[a] - p[b]))
-            out[a] += s
-            out[b] -= s
-
-
-@ti.func
-def cohesive_spring(c, j, x: ti.template(), vertex: ti.template(), param: ti.template(), history: ti.template()):
-    """Corner j of active cohesive face c as a linear spring for the step (interface.face_force's law at
-    the step's start): the corners (a, b) and the 3x3 stiffness S, force on a = S (x_b - x_a) area.
-    Open (d_n >= 0): the secant of the history, s (beta^2 (I - n n^T) + n n^T); closing: the secant on
-    the shear only plus the penalty's normal stiffness k w (its fade's gradient left out)."""
-    ids = vertex[c]
-    pr = param[c]
-    area, sigma_c, delta_c, k = pr[0], pr[1], pr[2], pr[3]
-    m0 = 0.5 * (x[ids[0]] + x[ids[3]])
-    m1 = 0.5 * (x[ids[1]] + x[ids[4]])
-    m2 = 0.5 * (x[ids[2]] + x[ids[5]])
-    n = (m1 - m0).cross(m2 - m0)
-    n /= ti.max(n.norm(), 1e-300)
-    a, b = ids[j], ids[j + 3]
-    d = x[b] - x[a]
-    dn = d.dot(n)
-    dmax = history[c][j]
-    secant = k
-    if dmax > sigma_c / k:
-        secant = sigma_c * ti.max((delta_c - dmax) / (delta_c - sigma_c / k), 0.0) / dmax
-    nn = n.outer_product(n)
-    S = secant * interface.BETA2 * (ti.Matrix.identity(float, 3) - nn)
-    reach2 = interface.REACH * interface.REACH * 6.0 * area
-    if dn >= 0.0:
-        S += secant * nn
-    elif d.dot(d) < reach2:
-        s2 = d.dot(d) / reach2
-        S += k * (1.0 - s2) * (1.0 - s2) * nn
-    return a, b, area * S
 
 
 @ti.kernel
@@ -162,32 +120,6 @@ def update_rotations(tet_count: ti.i32, x: V3, tet: I4, Dm_inv: M3, rotation: Q4
     theta behind takes about theta^2 / 2 off the strain across the turn)."""
     for e in range(tet_count):
         rotation[e] = extract_rotation(deformation(e, x, tet, Dm_inv), rotation[e], iterations, 0.0)
-
-
-@ti.kernel
-def cohesive_loading(count: ti.i32, x: V3, vertex: I6, param: V4, history: V4) -> ti.i32:
-    """Corners of active cohesive faces on the softening envelope now (opened to their history and past
-    the peak, not yet at delta_c): the damage is growing there, which the hybrid leaves to the explicit
-    step (unloaded faces are linear springs, which the implicit step holds)."""
-    loading = 0
-    for c in range(count):
-        ids = vertex[c]
-        pr = param[c]
-        m0 = 0.5 * (x[ids[0]] + x[ids[3]])
-        m1 = 0.5 * (x[ids[1]] + x[ids[4]])
-        m2 = 0.5 * (x[ids[2]] + x[ids[5]])
-        n = (m1 - m0).cross(m2 - m0)
-        n /= ti.max(n.norm(), 1e-300)
-        for j in ti.static(range(3)):
-            d = x[ids[j + 3]] - x[ids[j]]
-            dn = d.dot(n)
-            ds = d - dn * n
-            dnp = ti.max(dn, 0.0)
-            delta = ti.sqrt(dnp * dnp + interface.BETA2 * ds.dot(ds))
-            dmax = history[c][j]
-            if delta >= (1.0 - LOADING) * dmax and delta > pr[1] / pr[3] and dmax < pr[2]:
-                loading += 1
-    return loading
 
 
 @ti.func
@@ -253,8 +185,7 @@ def implicit_step(tet_count: ti.i32, vertex_count: ti.i32, dt: float, gravity: v
                   criterion: I1, screen: F1, flag: I1, support: I1, rest: V3, motion: P2, dv: V3, cg_b: V3, cg_r: V3,
                   cg_z: V3, cg_p: V3, cg_q: V3, block: M3, vblock: M3, frozen: M3, on_ground: I1, tolerance: float,
                   max_iterations: ti.i32, pairs: ti.i32, cv_vertex: I1, face: I3, pair_face: I1,
-                  pair_normal: V3, pair_weight: V3, pair_depth: F1, pair_k: F1, pair_mu: F1, faces: ti.i32,
-                  co_vertex: I6, co_param: V4, co_history: V4, co_force: V3, stats: F1):
+                  pair_normal: V3, pair_weight: V3, pair_depth: F1, pair_k: F1, pair_mu: F1, stats: F1):
     """One backward-Euler step (module docstring), serial on the CPU so its sums repeat bitwise.
     stats = (CG iterations, final relative residual, solves, vertices released from the ground)."""
     ti.loop_config(serialize=True)
@@ -306,8 +237,7 @@ def implicit_step(tet_count: ti.i32, vertex_count: ti.i32, dt: float, gravity: v
             for k in range(adj_offset[i], adj_offset[i + 1]):
                 f += corner[adj_corner[k]]
                 D += block[adj_corner[k]]
-            cg_b[i] = dt * (f + co_force[i] + mass[i] * gravity_scale[i] * gravity)
-            co_force[i] = vec3(0.0)
+            cg_b[i] = dt * (f + mass[i] * gravity_scale[i] * gravity)
             on_ground[i] = 0
             # On the ground, or reaching it within the step at its present velocity (a speculative contact:
             # projecting a vertex that landed 1 cm deep, after the solve, compressed its tets by 10%).
@@ -326,11 +256,6 @@ def implicit_step(tet_count: ti.i32, vertex_count: ti.i32, dt: float, gravity: v
                 for j in ti.static(range(3)):
                     cg_b[f[j]] -= w[j] * push
                     vblock[f[j]] += w[j] * w[j] * nn
-        for c in range(faces):
-            for j in ti.static(range(3)):
-                a, bb, S = cohesive_spring(c, j, x, co_vertex, co_param, co_history)
-                vblock[a] += dt * dt * S
-                vblock[bb] += dt * dt * S
         for i in range(vertex_count):
             D = vblock[i]
             vblock[i] = mat3(0.0)
@@ -338,7 +263,7 @@ def implicit_step(tet_count: ti.i32, vertex_count: ti.i32, dt: float, gravity: v
                 vblock[i] = D.inverse()
         stiffness_apply(tet_count, vertex_count, dt, v, cg_q, tet, Dm_inv, rest_volume, lame, damping, frozen, corner,
                         adj_offset, adj_corner, mass, False, pairs, cv_vertex, face, pair_face,
-                        pair_normal, pair_weight, pair_k, faces, x, co_vertex, co_param, co_history)
+                        pair_normal, pair_weight, pair_k)
         for i in range(vertex_count):
             cg_b[i] -= cg_q[i]
             # The constrained values: a pinned vertex's prescribed velocity, zero normal velocity on the ground.
@@ -364,7 +289,7 @@ def implicit_step(tet_count: ti.i32, vertex_count: ti.i32, dt: float, gravity: v
             # Preconditioned CG on the free rows, from the warm start dv.
             stiffness_apply(tet_count, vertex_count, dt, dv, cg_q, tet, Dm_inv, rest_volume, lame, damping, frozen,
                             corner, adj_offset, adj_corner, mass, True, pairs, cv_vertex, face,
-                            pair_face, pair_normal, pair_weight, pair_k, faces, x, co_vertex, co_param, co_history)
+                            pair_face, pair_normal, pair_weight, pair_k)
             rz = 0.0
             bnorm = 0.0
             for i in range(vertex_count):
@@ -379,7 +304,7 @@ def implicit_step(tet_count: ti.i32, vertex_count: ti.i32, dt: float, gravity: v
             while it < max_iterations and rz > goal:
                 stiffness_apply(tet_count, vertex_count, dt, cg_p, cg_q, tet, Dm_inv, rest_volume, lame, damping, frozen,
                                 corner, adj_offset, adj_corner, mass, True, pairs, cv_vertex, face,
-                            pair_face, pair_normal, pair_weight, pair_k, faces, x, co_vertex, co_param, co_history)
+                            pair_face, pair_normal, pair_weight, pair_k)
                 pq = 0.0
                 for i in range(vertex_count):
                     cg_q[i] = filter_row(i, cg_q[i], pinned, on_ground)
@@ -402,7 +327,7 @@ def implicit_step(tet_count: ti.i32, vertex_count: ti.i32, dt: float, gravity: v
             if solves == 1:
                 stiffness_apply(tet_count, vertex_count, dt, dv, cg_q, tet, Dm_inv, rest_volume, lame, damping, frozen,
                                 corner, adj_offset, adj_corner, mass, True, pairs, cv_vertex, face,
-                            pair_face, pair_normal, pair_weight, pair_k, faces, x, co_vertex, co_param, co_history)
+                            pair_face, pair_normal, pair_weight, pair_k)
                 for i in range(vertex_count):
                     if on_ground[i] != 0 and cg_q[i][2] - cg_b[i][2] < 0.0:
                         on_ground[i] = 0
@@ -433,7 +358,7 @@ def implicit_step(tet_count: ti.i32, vertex_count: ti.i32, dt: float, gravity: v
         if has_ground != 0:
             stiffness_apply(tet_count, vertex_count, dt, dv, cg_q, tet, Dm_inv, rest_volume, lame, damping, frozen,
                             corner, adj_offset, adj_corner, mass, True, pairs, cv_vertex, face,
-                            pair_face, pair_normal, pair_weight, pair_k, faces, x, co_vertex, co_param, co_history)
+                            pair_face, pair_normal, pair_weight, pair_k)
         for i in range(vertex_count):
             if mass[i] > 0.0:
                 vi = v[i] + dv[i]
@@ -487,11 +412,6 @@ class ImplicitStepper(ExplicitStepper):
         return largest_spin(self.tets.tet_count, state.x, state.v, self.topology.tet, self.tets.Dm_inv,
                                  self.topology.tet_rest_volume)
 
-    def cohesive_loading(self, state) -> int:
-        """Corners of active cohesive faces whose damage is growing now (cohesive_loading)."""
-        co = self.cohesive
-        return cohesive_loading(co.count, state.x, co.vertex, co.param, co.history) if co.count else 0
-
     def _grow_pairs(self, n: int) -> None:
         """Room for n contact pairs: face (-1: none), normal, weights, depth [m], spring [N/m], friction."""
         self.pair_face = A.new(A.ti.i32, n, fill=-1)
@@ -524,12 +444,12 @@ class ImplicitStepper(ExplicitStepper):
         return substeps, False
 
     def _solve(self, state, t0: float, h: float) -> None:
-        """One backward-Euler solve of h from time t0: paths, contact pairs, cohesive forces, the step,
+        """One backward-Euler solve of h from time t0: paths, contact pairs, the step,
         impactors."""
         m, t, im, sc = self.tets, self.topology, self.impactors, self.screen
         gh, gf, gr, has, _, _ = self.ground
         b, r, z, p, q = self.work
-        c, co = self.contact, self.cohesive
+        c = self.contact
         self.impactors.prepare_path(t0, h, 1)
         self.supports.prepare(t0, h, 1)
         if c.active and (c.stale or t0 >= self._contact_time):
@@ -545,9 +465,6 @@ class ImplicitStepper(ExplicitStepper):
             contact_pairs(pairs, h, c.thickness, c.cv_vertex, c.cv_normal, c.cv_offset, c.cand_face, t.face,
                           state.x, t.vertex_mass, t.vertex_pinned, t.vertex_contact, t.vertex_omega, self.pair_face,
                           self.pair_normal, self.pair_weight, self.pair_depth, self.pair_k, self.pair_mu)
-        if co.count:
-            kernels.compute_cohesive_forces(self.serial_sums, co.count, state.x, co.vertex, co.param, co.history,
-                                            self.cohesive_force, sc.flag)
         cap = self.max_iterations
         if self.budget is not None and self._iteration_cost:
             cap = int(min(cap, max(MIN_ITERATIONS, self.budget / self._iteration_cost)))
@@ -558,8 +475,7 @@ class ImplicitStepper(ExplicitStepper):
                       self.corner_force, m.criterion, sc.threshold, sc.flag, t.vertex_support, t.vertex_rest,
                       self.supports.path, self.dv, b, r, z, p, q, self.block, self.vblock, self.frozen,
                       self.on_ground, self.tolerance, cap, pairs, c.cv_vertex, t.face, self.pair_face,
-                      self.pair_normal, self.pair_weight, self.pair_depth, self.pair_k, self.pair_mu, co.count,
-                      co.vertex, co.param, co.history, self.cohesive_force, self.stats)
+                      self.pair_normal, self.pair_weight, self.pair_depth, self.pair_k, self.pair_mu, self.stats)
         if im.count:
             kernels.collide_vertices_impactors(self.serial_sums, t.vertex_count, state.x, state.v, t.vertex_mass,
                                                t.vertex_pinned, im.count, im.table, im.impulse,
@@ -572,5 +488,10 @@ class ImplicitStepper(ExplicitStepper):
             self._iteration_cost = cost if self._iteration_cost is None else 0.7 * self._iteration_cost + 0.3 * cost
         self.last = {"iterations": int(stats[0]), "residual": float(stats[1]), "solves": int(stats[2]),
                      "released": int(stats[3])}
+        if not math.isfinite(self.last["residual"]):
+            from ..errors import SimulationUnstable
+
+            raise SimulationUnstable(f"the implicit step diverged at t={t0:.6g} s (h={h:.3g} s): its solve "
+                                     "returned a non-finite residual")
         self.iterations_total += self.last["iterations"]
         self.solves_total += self.last["solves"]
