@@ -11,6 +11,7 @@ import time
 from pathlib import Path
 
 DEFAULT_ELEMENTS = (1024, 4096, 16384, 65536)
+IMPLICIT_UP_TO = 16384      # the implicit step is measured at the sizes asked up to this (65k: seconds a step)
 
 
 def _wall_scene(elements: int, fracture="default"):
@@ -231,7 +232,11 @@ def bench_implicit(elements: int, arch: str = "cpu", steps: int = 4) -> dict:
 
     from .simulation import Simulation
 
-    sim = Simulation(_wall_scene(elements), arch=arch, integrator="implicit")
+    from .fracture import Fracture, FractureModel
+
+    # Brittle: the implicit integrator steps no cohesive faces.
+    sim = Simulation(_wall_scene(elements, fracture=Fracture(model=FractureModel.BRITTLE)), arch=arch,
+                     integrator="implicit")
     sim._step(1)        # compile, warm up
     ti.sync()
     start, its = time.perf_counter(), sim.stepper.iterations_total
@@ -467,7 +472,7 @@ def run(elements=DEFAULT_ELEMENTS, arch: str = "cpu", json_path=None, seconds: f
              f"{c['step_active_ms']:.3f} ms with {c['active_faces']} of {c['candidate_faces']} active "
              f"({100 * c['overhead']:+.0f}%)")
     report["implicit"] = []
-    for n in (1024, 16384):
+    for n in (n for n in elements if n <= IMPLICIT_UP_TO):
         r = bench_implicit(n, arch=arch)
         explicit = [x["realtime_factor"] for x in results if x["elements"] == r["elements"]]
         r["explicit_realtime_factor"] = max(explicit) if explicit else None

@@ -89,7 +89,8 @@ class Simulation:
     "implicit" (backward Euler at `implicit_dt`, fem/implicit.py: unconditionally stable, dissipative;
     brittle fracture only),
     "hybrid" (explicit substeps while something is happening: an impactor near a body, a fracture
-    pass in the last HYBRID_HOLD seconds, active cohesive faces, fast spin; implicit steps otherwise;
+    pass in the last HYBRID_HOLD seconds, active cohesive faces, pieces in contact, fast spin; implicit
+    steps otherwise;
     `mode` says which runs now).
 
     >>> import sandbox as sb
@@ -247,10 +248,16 @@ class Simulation:
 
     def _active(self) -> bool:
         """Is something happening that the explicit step must resolve (the hybrid's test)? Active cohesive
-        faces, a fracture pass in the last HYBRID_HOLD seconds, or an impactor within what it can
-        travel in that time (plus its size) of a body's bounding box, or pieces spinning so fast that an
-        implicit step would split into more than HYBRID_SPLITS solves (ImplicitStepper.splits)."""
+        faces, pieces in contact, a fracture pass in the last HYBRID_HOLD seconds, an impactor within
+        what it can travel in that time (plus its size) of a body's bounding box, or pieces spinning so
+        fast that an implicit step would split into more than HYBRID_SPLITS solves."""
         if self.time - self._last_event < HYBRID_HOLD or self.fracture.cohesive.count:
+            return True
+        if self.contact.active and self.contact.stale:
+            self.stepper._window(self.state, 1)      # the pair lists, before the first step
+        if self.contact.active and self.contact.count:
+            # Pieces touching: started implicitly, pillar_quake's caps landed on their columns hard enough
+            # to crack them at 0.025 s (explicitly at 0.24 s), so contact is left to the explicit step.
             return True
         if self.stepper.splits(self.state) > HYBRID_SPLITS:
             return True

@@ -46,6 +46,8 @@ def test_bench_writes_json(tmp_path, capsys):
     (ref,) = data["numpy_reference"]
     assert ref["elements"] == data["results"][0]["elements"] and ref["sandbox_speedup"] > 0
     assert data["particles"]["particles"] == 100_000 and data["particles"]["ms_per_step"] > 0
+    (implicit,) = data["implicit"]
+    assert implicit["elements"] == ref["elements"] and implicit["cg_iterations_per_step"] > 0
     assert "M el-steps/s" in capsys.readouterr().out
 
 

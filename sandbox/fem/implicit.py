@@ -1,34 +1,38 @@
-"""Backward Euler for the corotational model, linearised once per step with warped stiffness.
+"""Backward Euler for the corotational model, linearised once per solve.
 
-Mueller et al. 2002 ("stable real-time deformations"), Baraff & Witkin 1998: with the rotations R_e
-frozen at the step's start, the element stiffness is K_e = R_e K0_e R_e^T (K0_e the linear tet's) and
-one step of h solves
+Mueller et al. 2002 ("stable real-time deformations"), Baraff & Witkin 1998: one solve of h is
 
     (M + K_c) dv = h (f + M g) - K_c v,   K_c = sum_e (h^2 + h beta_e) K_e,
     v' = v + dv,   x' = x + h v',
 
 f the corotated elastic forces at x (SEED.md section 3: summing the elements gives the global
-stiffness equation). K_c p is evaluated matrix-free by the tet loop (the linear stress of the
-rotated displacement gradient, gathered through the corner slots in a fixed order), and the system is
-solved by conjugate gradients with a 3x3 block-Jacobi preconditioner, warm-started from the previous
-step's dv. Constrained rows are filtered (Baraff & Witkin's modified PCG, as FEMFX's MPCG): pinned
-vertices take their prescribed velocity; a vertex on the ground at the step's start has its normal
-velocity held at zero, released when the ground would have to pull it (then the system is solved
-once more). Vertices that reach the ground during the step are projected onto it afterwards with
-restitution and Coulomb friction, as in the explicit step; impactors act after the solve as there.
+stiffness equation) and K_e each tet's linear stiffness over its present shape, frozen for the solve
+(gradients Ds^-1, volume W det F: rotation invariant even when strained; a squashed or inverted tet
+falls back to the warped R K0 R^T). K_c p is evaluated matrix-free by the tet loop, gathered through
+the corner slots in a fixed order, and the system is solved by conjugate gradients with a 3x3
+block-Jacobi preconditioner, warm-started from the previous solve's dv, in one serial kernel launch.
+Constrained rows are filtered (Baraff & Witkin's modified PCG, as FEMFX's MPCG): pinned vertices take
+their prescribed velocity; a vertex on the ground, or reaching it within the solve (speculative), is
+held to end the solve on it, released (and the system solved once more) where the ground would have
+to pull it, and slides with Coulomb friction bounded by that reaction after the solve. Impactors act
+after the solve, as in the explicit step.
 
-Contact between bodies and fragments enters as the explicit step's penalty forces, evaluated at the
-step's start (body_contact.py: its spring is tuned to the step, (omega h)^2 = ALPHA, so it stays
-stable; a resting piece sinks g h^2 / ALPHA into the one below it, 7 mm at h = 1/120 s).
+A step is split into solves so that no element turns more than `spin_angle` in one: a linearised
+solve moves a spinning element along tangents, a ghost stretch of (omega h)^2 / 2. After the step the
+rotations are converged at the new positions (the fracture pass reads stress with them).
+
+Contact between bodies and fragments: the explicit step's pair lists, each pair a spring in the matrix
+(k = m_eff (CONTACT_OMEGA_H / h)^2: stable because implicit), with Coulomb friction on the solved
+velocities; a resting piece sinks g h^2 / CONTACT_OMEGA_H^2 times its mass over its touching vertices'.
 
 Cohesive crack faces are not part of this system (their softening, stepped at 1/120 s as secant
 springs, flung pieces and blew a shaken scene up): `Simulation` refuses them with integrator="implicit",
 and a hybrid run steps explicitly while any is active.
 
 It is unconditionally stable for the linear model and dissipative: an undamped free vibration loses
-energy, and stress waves, which the explicit step resolves, are smeared over a step. The energy
-ledger books no damping or contact work for implicit steps: backward Euler's own loss goes
-to the balance's residual.
+energy, contacts are inelastic, and stress waves, which the explicit step resolves, are smeared over a
+step. The energy ledger books no damping or contact work for implicit steps: backward Euler's own loss
+goes to the balance's residual.
 """
 
 import math
