@@ -107,6 +107,7 @@ class Player:
         sim = Simulation(scene, arch=self.arch, spare_impactors=SHOTS, integrator=self.integrator)
         if self.integrator != "explicit":
             sim.stepper.budget = IMPLICIT_BUDGET / self.fps    # an implicit step fits in a frame
+        sim.particles.sleep = True       # resting debris piles stop creeping (debris/particles.py)
         self.sim, self.scene = sim, scene
         self.elements = elements
         self.drawer = SceneDrawer(sim, color=self.controls.color if self.controls else "material")

@@ -368,12 +368,13 @@ def test_a_free_chip_becomes_debris_without_paying_again_for_its_surface():
     assert part == pytest.approx(full - 0.5 * 140.0 * 0.25 * sphere, rel=1e-9)
 
 
-def _settled_pile(n=2000):
+def _settled_pile(n=2000, sleep=True):
     from sandbox.debris.system import ParticleSystem
     from sandbox.scene import Ground
 
     rng = np.random.default_rng(0)
     ps = ParticleSystem(n, 1)
+    ps.sleep = sleep
     ps.add(rng.random((n, 3)) * [0.3, 0.3, 0.6] + [0, 0, 0.02], np.zeros((n, 3)), np.full(n, 0.01),
            np.full(n, 1e-3), np.ones((n, 3)))
     ground = Ground()
@@ -397,6 +398,11 @@ def test_a_resting_debris_pile_sleeps(cpu):
     assert slept.mean() > 0.35 and np.median(moved[slept]) == 0.0
     assert moved.mean() < 5e-4
     assert ps.sleeping() == int(asleep_after.sum())
+    # Off (the default outside `sandbox play`), nothing sleeps and the pile creeps on.
+    awake, ground = _settled_pile(sleep=False)
+    before = awake.positions()
+    awake.advance(1.0, (0, 0, -9.81), ground, False)
+    assert awake.sleeping() == 0 and np.linalg.norm(awake.positions() - before, axis=1).mean() > 1e-3
 
 
 def test_a_sleeper_whose_support_goes_falls(cpu):

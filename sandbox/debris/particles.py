@@ -54,6 +54,7 @@ def bucket_starts(table_size, cell_count: ti.template(), cell_start: ti.template
 
 @ti.func
 def asleep(i, rest: ti.template(), wake):
+    """wake: 1 on a sleepers' step, 2 when sleeping is off (nobody sleeps), else 0."""
     return rest[i] >= SLEEP_STEPS and wake == 0
 
 
@@ -158,13 +159,17 @@ def apply_corrections(serial: ti.template(), n: ti.i32, pos: V3, vel: V3, radius
 
 @ti.kernel
 def settle_particles(n: ti.i32, dt: float, gravity: vec3, pos: V3, vel: V3, mass: F1, start: V3, rest: I1,
-                     ledger: V3):
+                     ledger: V3, surfaces: ti.i32, hit_face: I1):
     """After the step: count the steps each particle has been slower than SLEEP_SPEED (and not falling);
     a sleeper still that slow goes back to where the step found it, at rest (the kinetic energy that
-    takes, below m SLEEP_SPEED^2 / 2, to ledger[i][1]); a faster one is awake."""
+    takes, below m SLEEP_SPEED^2 / 2, to ledger[i][1]); a faster one is awake, and so is one a body's
+    surface pushed this step (`surfaces` 1: hit_face is this step's), so a body never meets an immovable
+    particle. `surfaces` -1: sleeping is off."""
     for i in range(n):
         v = vel[i]
-        if v.norm() < SLEEP_SPEED and v.dot(gravity) < 0.5 * dt * gravity.dot(gravity):
+        if surfaces < 0 or (surfaces != 0 and hit_face[i] >= 0):
+            rest[i] = 0
+        elif v.norm() < SLEEP_SPEED and v.dot(gravity) < 0.5 * dt * gravity.dot(gravity):
             if rest[i] >= SLEEP_STEPS:
                 ledger[i][1] += 0.5 * mass[i] * v.dot(v)
                 pos[i] = start[i]

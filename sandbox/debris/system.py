@@ -50,6 +50,7 @@ class ParticleSystem:
         self.rest = A.new(i32, cap, fill=0)         # steps in a row slower than SLEEP_SPEED (asleep from SLEEP_STEPS)
         self.start = A.new(vec3, cap)               # positions at the step's start (a sleeper goes back there)
         self.steps = 0                              # particle steps taken (the sleepers' wake-up cadence)
+        self.sleep = False                          # may particles sleep (particles.SLEEP_SPEED)? play: yes
         self.table_size = _table(cap)
         self.cell_count, self.cell_start = A.new(i32, self.table_size), A.new(i32, self.table_size)
         self.cell_fill, self.sorted_index = A.new(i32, self.table_size), A.new(i32, cap)
@@ -118,7 +119,7 @@ class ParticleSystem:
         n = self.count
         cell = 2.0 * float(self.host_radius.max())
         impactors = impactors if impactors is not None else self._no_impactors()
-        wake = int(self.steps % k.WAKE_EVERY == 0)
+        wake = 2 if not self.sleep else int(self.steps % k.WAKE_EVERY == 0)
         self.steps += 1
         k.integrate_particles(n, dt, A.vec3(*gravity), int(drag), self.pos, self.vel, self.radius, self.mass,
                               self.ledger, self.rest, self.start, wake)
@@ -150,7 +151,9 @@ class ParticleSystem:
             # Ground last: nothing ends below it, whatever pushed the particle.
             k.ground_particles(n, ground.height, ground.friction, ground.restitution, self.pos, self.vel,
                                self.radius, self.mass, self.ledger)
-        k.settle_particles(n, dt, A.vec3(*gravity), self.pos, self.vel, self.mass, self.start, self.rest, self.ledger)
+        surfaces = -1 if not self.sleep else int(topology is not None and topology.face_count > 0)
+        k.settle_particles(n, dt, A.vec3(*gravity), self.pos, self.vel, self.mass, self.start, self.rest, self.ledger,
+                           surfaces, self.hit_face)
 
     def _no_impactors(self):
         if getattr(self, "_empty", None) is None:

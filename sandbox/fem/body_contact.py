@@ -48,6 +48,26 @@ TANGENTIAL = 0.5          # tangential spring stiffness / normal spring stiffnes
 
 
 @ti.func
+def shallowest_triangle(c, thickness, cv_vertex: ti.template(), cv_normal: ti.template(), cv_offset: ti.template(),
+                        cand_face: ti.template(), face: ti.template(), x: ti.template()):
+    """The shallowest listed triangle contact vertex c is behind (by less than `thickness`), facing it,
+    its projection inside: (face id or -1, signed distance, normal, barycentric weights)."""
+    xi = x[cv_vertex[c]]
+    best = -1
+    best_d = -thickness
+    best_n = vec3(0.0)
+    best_w = vec3(0.0)
+    for k in range(cv_offset[c], cv_offset[c + 1]):
+        f = face[cand_face[k]]
+        d, n, w = contact.triangle_projection(xi, x[f[0]], x[f[1]], x[f[2]])
+        if d < 0.0 and d > best_d and n.dot(cv_normal[c]) < FACING and w.min() >= -BARY_TOLERANCE:
+            best, best_d, best_n = cand_face[k], d, n
+            w = ti.max(w, 0.0)
+            best_w = w / w.sum()
+    return best, best_d, best_n, best_w
+
+
+@ti.func
 def vertex_contact_force(c, dt, thickness, cv_vertex: ti.template(), cv_normal: ti.template(),
                          cv_offset: ti.template(), cand_face: ti.template(), face: ti.template(), x: ti.template(),
                          v: ti.template(), mass: ti.template(), pinned: ti.template(), vertex_contact: ti.template(),
@@ -63,18 +83,8 @@ def vertex_contact_force(c, dt, thickness, cv_vertex: ti.template(), cv_normal: 
     spring), so static friction holds a piece on a slope instead of letting it creep; past mu f_n the
     contact slides and the stretch stays at the Coulomb limit."""
     i = cv_vertex[c]
-    xi = x[i]
-    best = -1
-    best_d = -thickness
-    best_n = vec3(0.0)
-    best_w = vec3(0.0)
-    for k in range(cv_offset[c], cv_offset[c + 1]):
-        f = face[cand_face[k]]
-        d, n, w = contact.triangle_projection(xi, x[f[0]], x[f[1]], x[f[2]])
-        if d < 0.0 and d > best_d and n.dot(cv_normal[c]) < FACING and w.min() >= -BARY_TOLERANCE:
-            best, best_d, best_n = cand_face[k], d, n
-            w = ti.max(w, 0.0)
-            best_w = w / w.sum()
+    best, best_d, best_n, best_w = shallowest_triangle(c, thickness, cv_vertex, cv_normal, cv_offset, cand_face, face,
+                                                       x)
     state = ti.math.vec2(0.0)
     stretch = vec3(0.0)
     if best >= 0:

@@ -46,7 +46,7 @@ from . import body_contact, contact, kernels
 from .explicit import EXACT_ITERATIONS, STEP_ITERATIONS, ExplicitStepper
 from .kernels import F1, I1, I3, I4, L2, M3, P2, Q4, V3
 from .tetmath import corner_forces_of, coulomb_friction, corotated_strain_stress, deformation, extract_rotation, local_stress, \
-    quat_to_matrix, tet_equivalent_stress
+    quat_to_matrix
 
 vec3 = ti.math.vec3
 mat3 = ti.math.mat3
@@ -76,13 +76,7 @@ def stiffness_apply(tet_count, vertex_count, dt, p: ti.template(), out: ti.templ
         lam, mu = lame[e][0], lame[e][1]
         stress = local_stress(0.5 * (G + G.transpose()), lam, mu)
         c = dt * dt + dt * damping[e][0]
-        H = corner_forces_of(c * rest_volume[e], stress, frozen[e])
-        f0 = vec3(0.0)
-        for j in ti.static(range(3)):
-            fj = vec3(H[0, j], H[1, j], H[2, j])
-            corner[4 * e + j + 1] = fj
-            f0 -= fj
-        corner[4 * e] = f0
+        kernels.store_corner_forces(e, corner_forces_of(c * rest_volume[e], stress, frozen[e]), corner)
     for i in range(vertex_count):
         s = vec3(0.0)
         for k in range(adj_offset[i], adj_offset[i + 1]):
@@ -149,19 +143,8 @@ def contact_pairs(count: ti.i32, dt: float, thickness: float, cv_vertex: I1, cv_
     touching vertices' into the one below. pair_face = -1: no pair."""
     for c in range(count):
         i = cv_vertex[c]
-        xi = x[i]
-        best = -1
-        best_d = -thickness
-        best_n = vec3(0.0)
-        best_w = vec3(0.0)
-        for k in range(cv_offset[c], cv_offset[c + 1]):
-            f = face[cand_face[k]]
-            d, n, w = contact.triangle_projection(xi, x[f[0]], x[f[1]], x[f[2]])
-            if d < 0.0 and d > best_d and n.dot(cv_normal[c]) < body_contact.FACING and \
-                    w.min() >= -body_contact.BARY_TOLERANCE:
-                best, best_d, best_n = cand_face[k], d, n
-                w = ti.max(w, 0.0)
-                best_w = w / w.sum()
+        best, best_d, best_n, best_w = body_contact.shallowest_triangle(c, thickness, cv_vertex, cv_normal, cv_offset,
+                                                                        cand_face, face, x)
         pair_face[c] = -1
         if best >= 0:
             f = face[best]
@@ -213,17 +196,8 @@ def implicit_step(tet_count: ti.i32, vertex_count: ti.i32, dt: float, gravity: v
             frozen[e] = gradients
             lam, mu = lame[e][0], lame[e][1]
             _, sigma = corotated_strain_stress(F, R, lam, mu)
-            if screen[e] < 1e300:
-                if screen[e] <= 0.0 or 2.0 * (sigma * sigma).sum() >= screen[e] * screen[e]:
-                    if tet_equivalent_stress(sigma, criterion[e]) >= screen[e]:
-                        flag[0] = 1
-            H = corner_forces_of(rest_volume[e], R @ sigma, Dm_inv[e])
-            f0 = vec3(0.0)
-            for j in ti.static(range(3)):
-                fj = vec3(H[0, j], H[1, j], H[2, j])
-                corner[4 * e + j + 1] = fj
-                f0 -= fj
-            corner[4 * e] = f0
+            kernels.screen_tet(e, sigma, criterion, screen, flag)
+            kernels.store_corner_forces(e, corner_forces_of(rest_volume[e], R @ sigma, Dm_inv[e]), corner)
             # Diagonal block of (dt^2 + dt beta) K_e at corner a: W c [mu |g|^2 I + (lam + mu) g g^T].
             c = (dt * dt + dt * damping[e][0]) * rest_volume[e]
             Di = gradients

@@ -34,6 +34,28 @@ STEP_ACCEPT = 1e-4
 
 
 @ti.func
+def screen_tet(e, sigma, criterion: ti.template(), screen: ti.template(), flag: ti.template()):
+    """Raise `flag` when tet e's stress sigma may pass its fracture screen. A bound of every criterion
+    first, without a root (each is at most sqrt(2) |sigma|_F: Tresca's (s1 - s3)^2 <= 2 (s1^2 + s3^2)),
+    the exact value only near it."""
+    if screen[e] < 1e300:
+        if screen[e] <= 0.0 or 2.0 * (sigma * sigma).sum() >= screen[e] * screen[e]:
+            if tet_equivalent_stress(sigma, criterion[e]) >= screen[e]:
+                flag[0] = 1
+
+
+@ti.func
+def store_corner_forces(e, H, corner_force: ti.template()):
+    """Tet e's corner forces: the columns of H for corners 1..3, minus their sum for corner 0."""
+    f0 = vec3(0.0)
+    for j in ti.static(range(3)):
+        fj = vec3(H[0, j], H[1, j], H[2, j])
+        corner_force[4 * e + j + 1] = fj
+        f0 -= fj
+    corner_force[4 * e] = f0
+
+
+@ti.func
 def tet_corner_forces(e, dt, x: ti.template(), v: ti.template(), tet: ti.template(), Dm_inv: ti.template(),
                       rest_volume: ti.template(), lame: ti.template(), damping: ti.template(),
                       rotation: ti.template(), iterations, corner_force: ti.template(),
@@ -53,12 +75,7 @@ def tet_corner_forces(e, dt, x: ti.template(), v: ti.template(), tet: ti.templat
     R = quat_to_matrix(q)
     lam, mu = lame[e][0], lame[e][1]
     _, sigma = corotated_strain_stress(F, R, lam, mu)
-    if screen[e] < 1e300:
-        # A bound of every criterion first, without a root (each is at most sqrt(2) |sigma|_F: Tresca's
-        # (s1 - s3)^2 <= 2 (s1^2 + s3^2)), the exact value only near it.
-        if screen[e] <= 0.0 or 2.0 * (sigma * sigma).sum() >= screen[e] * screen[e]:
-            if tet_equivalent_stress(sigma, criterion[e]) >= screen[e]:
-                flag[0] = 1
+    screen_tet(e, sigma, criterion, screen, flag)
     # Stiffness-proportional damping: beta times the stress of the corotated strain rate, relaxed over
     # tau where tau > 0 (exact update of tau sigma_d' + sigma_d = beta C eps' over the substep).
     beta, tau = damping[e][0], damping[e][1]
@@ -73,13 +90,7 @@ def tet_corner_forces(e, dt, x: ti.template(), v: ti.template(), tet: ti.templat
         if ti.static(store):
             damping_work[e] += 0.5 * dt * rest_volume[e] * ((sigma_d + damping_stress[e]) * rate_sym).sum()
             damping_stress[e] = sigma_d
-    H = corner_forces_of(rest_volume[e], R @ sigma, Dm_inv[e])
-    f0 = vec3(0.0)
-    for j in ti.static(range(3)):
-        fj = vec3(H[0, j], H[1, j], H[2, j])
-        corner_force[4 * e + j + 1] = fj
-        f0 -= fj
-    corner_force[4 * e] = f0
+    store_corner_forces(e, corner_forces_of(rest_volume[e], R @ sigma, Dm_inv[e]), corner_force)
 
 
 @ti.func
