@@ -265,7 +265,7 @@ class Player:
         ratio = sum(s for _, s in recent[1:]) / max(now - recent[0][0], 1e-9) if len(recent) > 1 else 0.0
         state = "PAUSED (space)" if c.paused else ("FAILED (r resets)" if self._failed else speed_text(ratio))
         lines = [f"{self.scene.name}   {sim.model.tet_count} tets   [{c.color}]",
-                 f"t = {sim.time:6.3f} s   {state}   {sim.mode}",
+                 f"t = {sim.time:6.3f} s   {state}   {sim.integrator_text}",
                  f"fragments {len(np.unique(sim.fracture.labels))}   debris {sim.particles.count}",
                  f"fps {fps:4.1f}   ball {c.ball_radius:.3g} m at {c.ball_speed:.3g} m/s",
                  "h: help"]

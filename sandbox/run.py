@@ -216,7 +216,7 @@ def _run(scene, *, sim, video, metrics, width, height, fps, seconds, arch, progr
             e.write(snap, k, now)
         image = renderer.render(drawer.frame(snap), now)
         if hud:
-            lines = [f"{scene.name}", f"t = {sim.time:6.3f} s", f"elements {sim.model.tet_count}   {sim.mode}",
+            lines = [f"{scene.name}", f"t = {sim.time:6.3f} s", f"elements {sim.model.tet_count}   {sim.integrator_text}",
                      f"fragments {len(np.unique(sim.fracture.labels))}   debris {sim.particles.count}"]
             draw_hud(image, lines, stress_range=drawer.stress_range if color == "stress" else None)
         return image

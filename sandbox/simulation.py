@@ -240,6 +240,11 @@ class Simulation:
         self._check_stable()
 
     @property
+    def integrator_text(self) -> str:
+        """The HUD's words for the integrator: explicit, implicit, or hybrid with the one stepping now."""
+        return f"hybrid: {self.mode}" if self.integrator == "hybrid" else self.integrator
+
+    @property
     def mode(self) -> str:
         """The integrator stepping now: explicit or implicit (a hybrid run switches between them)."""
         if self.integrator == "hybrid":
