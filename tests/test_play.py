@@ -285,11 +285,26 @@ def test_play_without_a_display_exits_2_and_says_so(monkeypatch, capsys):
     assert NO_DISPLAY in capsys.readouterr().err
 
 
+def _stale(lock: Path) -> bool:
+    """Is this X lock file's server process gone?"""
+    try:
+        os.kill(int(lock.read_text().strip()), 0)
+    except ProcessLookupError:
+        return True
+    except (ValueError, PermissionError, OSError):
+        return False
+    return False
+
+
 def _xvfb():
     """A private Xvfb server: (process, DISPLAY value)."""
     for n in range(91, 120):
-        if Path(f"/tmp/.X{n}-lock").exists():
+        lock = Path(f"/tmp/.X{n}-lock")
+        if lock.exists() and not _stale(lock):
             continue
+        if lock.exists():       # left by a server that was killed: its process is gone
+            lock.unlink(missing_ok=True)
+            Path(f"/tmp/.X11-unix/X{n}").unlink(missing_ok=True)
         proc = subprocess.Popen(["Xvfb", f":{n}", "-screen", "0", "1024x768x24", "-nolisten", "tcp"],
                                 stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
         for _ in range(50):
@@ -327,7 +342,11 @@ def test_play_opens_a_window_under_xvfb_and_takes_input(tmp_path):
                 drove = True
         out, _ = proc.communicate(timeout=300)
     finally:
-        server.kill()
+        server.terminate()          # SIGTERM: Xvfb removes its lock file (a killed one leaves it behind)
+        try:
+            server.wait(timeout=10)
+        except subprocess.TimeoutExpired:
+            server.kill()
     assert proc.returncode == 0, out
     assert "played 120 frames" in out
     if drove:
