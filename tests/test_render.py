@@ -64,6 +64,61 @@ def test_sphere_intersecting_a_box_is_clipped_per_pixel(cpu):
     assert edge[0] > edge[2]
 
 
+def sample_ids(renderer):
+    """The primitive id per sample of the last render (-1: nothing), read from the packed buffer."""
+    words = renderer.samples.to_numpy()
+    return np.where(words >= 0, words & 0x7FFFFFFF, -1)
+
+
+def brute_force_sphere_ids(spheres, view, width, height):
+    """Per sample, the nearest sphere hit by the sample's ray (t > near), tested against every sphere."""
+    py, px = np.mgrid[0:height, 0:width]
+    sx = 2.0 * (px + 0.5) / width - 1.0
+    sy = 1.0 - 2.0 * (py + 0.5) / height
+    d = (np.asarray(view.forward) + (sx * view.tan_half_fov * view.aspect)[..., None] * view.right
+         + (sy * view.tan_half_fov)[..., None] * view.up)
+    best_t, best = np.full((height, width), np.inf), np.full((height, width), -1)
+    grazing = np.zeros((height, width), dtype=bool)
+    for i, (c, r) in enumerate(spheres):
+        oc = np.asarray(view.eye) - c
+        a, b, cc = (d * d).sum(-1), d @ oc, oc @ oc - r * r
+        disc = b * b - a * cc
+        grazing |= np.abs(disc) < 1e-9 * b * b
+        t = (-b - np.sqrt(np.maximum(disc, 0.0))) / a
+        hit = (disc >= 0.0) & (t > view.near) & (t < best_t)
+        best_t, best = np.where(hit, t, best_t), np.where(hit, i, best)
+    return best, grazing
+
+
+def test_sphere_coverage_matches_a_per_pixel_ray_test(cpu):
+    """Spheres are rasterized over each row's span of hits (the roots of the ray-sphere discriminant
+    along the row): the covered samples must be exactly those a ray test against every sphere finds,
+    for spheres centred, off axis, cut by the image's edge, close to the eye, tiny and overlapping.
+    Only samples whose ray grazes a sphere (|disc| < 1e-9 b^2, where rounding decides) may differ."""
+    spheres = [((0.0, 0.0, 1.0), 0.3), ((1.6, 0.5, 1.7), 0.25), ((-2.2, 0.0, 0.2), 0.4),
+               ((0.3, -4.3, 1.05), 0.12), ((-0.8, 3.0, 1.4), 0.01), ((0.15, 0.2, 1.1), 0.3)]
+    renderer = Renderer(W, H)
+    renderer.render(frame(spheres=spheres, ground=None), VIEW)
+    ids = sample_ids(renderer)
+    expected, grazing = brute_force_sphere_ids([(np.array(c), r) for c, r in spheres], VIEW, W * 2, H * 2)
+    assert (expected >= 0).sum() > 0.1 * ids.size and len(np.unique(expected)) == len(spheres) + 1   # all seen
+    wrong = (ids != expected) & ~grazing
+    assert wrong.sum() == 0, f"{wrong.sum()} samples differ, e.g. at {np.argwhere(wrong)[:5].tolist()}"
+
+
+def test_equal_depth_goes_to_the_larger_id_whatever_the_thread_order(cpu):
+    """Depth and id are one packed word per sample: two copies of a box at the same place draw the
+    second copy's triangles everywhere (the larger id), in every render."""
+    corners, normals = box_triangles((0, 0, 1), (1, 0.5, 1))
+    both = (np.concatenate([corners, corners]), np.concatenate([normals, normals]))
+    renderer = Renderer(W, H)
+    for _ in range(3):
+        renderer.render(frame(both, ground=None), VIEW)
+        ids = sample_ids(renderer)
+        drawn = ids[ids >= 0]
+        assert len(drawn) > 0.02 * ids.size and drawn.min() >= len(corners)
+
+
 def luminance(px):
     return float(np.asarray(px, dtype=float) @ [0.2126, 0.7152, 0.0722])
 

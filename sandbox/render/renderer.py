@@ -1,7 +1,7 @@
 """Renderer: a frame description (triangles, spheres, camera) -> an RGB image, in Taichi kernels.
 
-Stages per frame: shadow map from the key light, depth pass, id pass (triangles then spheres),
-shading at 2x2 supersampling, downsampling. Arrays grow as needed and are reused between frames.
+Stages per frame: shadow map from the key light, one visibility pass (triangles then spheres, depth
+and id packed per sample), shading at 2x2 supersampling, downsampling. Arrays grow as needed and are reused between frames.
 """
 from __future__ import annotations
 
@@ -40,8 +40,7 @@ class Renderer:
             raise BadInput(f"supersample must be 1, 2, 3 or 4, got {supersample!r}")
         self.width, self.height, self.ss = width, height, supersample
         hs, ws = height * supersample, width * supersample
-        self.depth = ti.ndarray(ti.i32, (hs, ws))
-        self.ids = ti.ndarray(ti.i32, (hs, ws))
+        self.samples = ti.ndarray(ti.i64, (hs, ws))     # raster.pack: depth key << 32 | primitive id
         self.image = ti.ndarray(ti.math.vec3, hs * ws if supersample > 1 else 1)   # 1 sample: encoded directly
         self.out = np.zeros((height, width, 3), dtype=np.uint8)   # written by the kernel in place (CPU: no copy)
         self.shadow = ti.ndarray(ti.i32, (shadow_resolution, shadow_resolution))
@@ -88,14 +87,13 @@ class Renderer:
 
         raster.clear_shadow(self.shadow)
         raster.rasterize_shadow(F, corners, S, centers, radii, *light, self.shadow)
-        raster.clear_buffers(self.depth, self.ids)
-        for mode in (0, 1):
-            raster.rasterize_triangles(mode, F, corners, *cam, view.near, self.depth, self.ids)
-            raster.rasterize_spheres(mode, S, F, centers, radii, *cam, view.near, self.depth, self.ids)
+        raster.clear_samples(self.samples)
+        raster.rasterize_triangles(F, corners, *cam, view.near, self.samples)
+        raster.rasterize_spheres(S, F, centers, radii, *cam, view.near, self.samples)
         ti.sync()
         t1 = time.perf_counter()
         has_ground = frame.ground_height is not None
-        shading.shade(self.depth, self.ids, F, corners, normals, colors, centers, radii, scolors, *cam,
+        shading.shade(self.samples, F, corners, normals, colors, centers, radii, scolors, *cam,
                       int(has_ground), float(frame.ground_height or 0.0), float(frame.grid), *light, self.shadow,
                       self.image, self.ss == 1, self.srgb, self.out)
         if self.ss > 1:

@@ -4,7 +4,7 @@ Colours are linear RGB; the final downsample applies the sRGB transfer curve.
 """
 import taichi as ti
 
-from .raster import KEY_SCALE, F1, I2, V3, pixel_ray, ray_sphere, to_light
+from .raster import KEY_SCALE, F1, I2, L2, V3, pixel_ray, ray_sphere, to_light, unpack_id
 
 vec3 = ti.math.vec3
 U1 = ti.types.ndarray(dtype=ti.u8, ndim=1)
@@ -66,18 +66,18 @@ def shadow_factor(p, n, light_dir, light_right, light_up, origin, extent, height
 
 
 @ti.kernel
-def shade(depth: I2, ids: I2, face_count: ti.i32, corners: V3, corner_normals: V3, face_color: V3,
+def shade(samples: L2, face_count: ti.i32, corners: V3, corner_normals: V3, face_color: V3,
           center: V3, radius: F1, sphere_color: V3,
           eye: vec3, right: vec3, up: vec3, forward: vec3, th: float, aspect: float,
           has_ground: ti.i32, ground_height: float, grid: float,
           light_dir: vec3, light_right: vec3, light_up: vec3, origin: vec3, extent: float,
           height_lo: float, height_span: float, shadow: I2, image: V3, direct: ti.template(), lut: U1, out: U3):
     """Colour per sample into `image`; with `direct` (one sample per pixel), encoded straight into `out`."""
-    height, width = depth.shape[0], depth.shape[1]
+    height, width = samples.shape[0], samples.shape[1]
     for py, px in ti.ndrange(height, width):
         d = pixel_ray(px, py, right, up, forward, th, aspect, width, height)
         dn = d.normalized()
-        hit = ids[py, px]
+        hit = unpack_id(samples[py, px])
         t_obj = 1e30
         n = vec3(0.0, 0.0, 1.0)
         albedo = vec3(0.0)
