@@ -230,9 +230,8 @@ def bench_implicit(elements: int, arch: str = "cpu", steps: int = 4) -> dict:
     simulated seconds per wall second, beside the explicit step's (same wall, same run)."""
     import taichi as ti
 
-    from .simulation import Simulation
-
     from .fracture import Fracture, FractureModel
+    from .simulation import Simulation
 
     # Brittle: the implicit integrator steps no cohesive faces.
     sim = Simulation(_wall_scene(elements, fracture=Fracture(model=FractureModel.BRITTLE)), arch=arch,

@@ -49,7 +49,7 @@ def warm_up(arch: str) -> None:
                               position=(0.0, 0.0, 0.3), velocity=(0.0, 0.0, -5.0)))
     sim.advance(0.004)
     sim.advance(0.002)
-    # The implicit step (the hybrid's quiet phases), with a contact pair and an active cohesive face.
+    # The implicit step (the hybrid's quiet phases), with a contact pair (the weak material is brittle).
     still = Scene(name="warm_up", duration=0.1)
     still.add_ground()
     still.add_body(shapes.Box(size=(0.2, 0.2, 0.2), center=(0.0, 0.0, 0.1)), material=weak, elements=64)
@@ -74,10 +74,9 @@ class Player:
             raise BadInput(f"fps must be an integer in [1, 240], got {fps!r}")
         self.module = load_scene(scene)
         self.elements = elements or min(getattr(self.module, "DEFAULT_ELEMENTS", PLAY_ELEMENTS), PLAY_ELEMENTS)
-        from .simulation import INTEGRATORS
+        from .simulation import check_integrator
 
-        if integrator not in INTEGRATORS:
-            raise BadInput(f"integrator must be one of {', '.join(INTEGRATORS)}, got {integrator!r}")
+        check_integrator(integrator)            # before the window opens
         self.size, self.arch, self.seed, self.fps = tuple(size), arch, seed, fps
         self.integrator = integrator
         self.params = dict(params or {})          # scene parameters (--param), the same at every rebuild

@@ -32,6 +32,12 @@ HYBRID_LOOK = 0.01          # s: while explicit, the hybrid looks at the scene t
 GHOST_SHARE = 0.1           # an implicit solve may stretch a spinning element by this x its cracking strain
 GHOST_UNBREAKABLE = 1e-4    # ... or by this strain in a scene with nothing breakable
 
+def check_integrator(name) -> None:
+    """BadInput unless `name` is one of INTEGRATORS."""
+    if name not in INTEGRATORS:
+        raise BadInput(f"integrator must be one of {', '.join(INTEGRATORS)}, got {name!r}")
+
+
 FRAGMENT_SIEVE = 0.005   # the share of the mass from which metrics()["large_fragments"] counts a fragment
 STEP_FLOOR = 1e-9   # s: a stable step below this is a mesh problem (a sliver, a micron-sized body), not a run
 
@@ -108,8 +114,7 @@ class Simulation:
                  implicit_dt: float = IMPLICIT_DT):
         if not (is_real(cfl) and 0.0 < cfl <= 1.0):
             raise BadInput(f"cfl must be in (0, 1], got {cfl!r}")
-        if integrator not in INTEGRATORS:
-            raise BadInput(f"integrator must be one of {', '.join(INTEGRATORS)}, got {integrator!r}")
+        check_integrator(integrator)
         if not (is_real(implicit_dt) and 1e-6 <= implicit_dt <= 0.1):
             raise BadInput(f"implicit_dt must be in [1e-06, 0.1] s, got {implicit_dt!r}")
         self.integrator = integrator
@@ -158,14 +163,13 @@ class Simulation:
         self._explicit_dt, self._implicit_dt = substep(float(tet_dt.min())), float(implicit_dt)
         self._last_event = -math.inf       # when the last fracture pass ran [s]
         self._next_look = 0.0              # when an explicit hybrid run looks at the scene next [s]
-        cracking = [b.material.tensile_strength / b.material.E for b in model.bodies
-                    if math.isfinite(b.material.tensile_strength)]
-        ghost = GHOST_SHARE * min(cracking) if cracking else GHOST_UNBREAKABLE
         if integrator != "explicit":
+            cracking = [b.material.tensile_strength / b.material.E for b in model.bodies
+                        if math.isfinite(b.material.tensile_strength)]
+            ghost = GHOST_SHARE * min(cracking) if cracking else GHOST_UNBREAKABLE
             self.stepper.spin_angle = math.sqrt(2.0 * ghost)    # [rad] per solve (ImplicitStepper.splits)
         if integrator == "hybrid":
-            self.stepper.implicit = False
-            self.state.dt = self._explicit_dt
+            self._switch(implicit=False)
         # Detection does ~10x a step's work per tet: parallel pays off on far smaller meshes.
         self.fracture.serial = self.stepper.policy == "serial" and model.tet_count < 4000
         self.steps = 0                     # substeps taken, pseudo-time (settle) included
@@ -264,7 +268,7 @@ class Simulation:
             # Pieces touching: started implicitly, pillar_quake's caps landed on their columns hard enough
             # to crack them at 0.025 s (explicitly at 0.24 s), so contact is left to the explicit step.
             return True
-        if self.stepper.splits(self.state) > HYBRID_SPLITS:
+        if self.stepper.splits(self.state, self._implicit_dt) > HYBRID_SPLITS:
             return True
         if not self.impactors.count:
             return False
@@ -289,9 +293,7 @@ class Simulation:
         self._next_look = self.time + HYBRID_LOOK
         if self.stepper.implicit:
             if active:
-                self.stepper.implicit = False
-                self.state.dt = self._explicit_dt
-                self.contact.stale = True
+                self._switch(implicit=False)
                 return SERIAL_CHUNK
             return 1
         if active:
@@ -300,10 +302,15 @@ class Simulation:
         if to_grid > 1e-9 * h:
             self._next_look = self.time + to_grid
             return max(1, round(to_grid / self._explicit_dt))
-        self.stepper.implicit = True
-        self.state.dt = h
-        self.contact.stale = True
+        self._switch(implicit=True)
         return 1
+
+    def _switch(self, implicit: bool) -> None:
+        """A hybrid run's step changes: the stepper, the substep (the clock rebases on it) and the contact
+        lists' window, which counts substeps."""
+        self.stepper.implicit = implicit
+        self.state.dt = self._implicit_dt if implicit else self._explicit_dt
+        self.contact.stale = True
 
     def add_impactor(self, impactor) -> int:
         """Add a dynamic `Impactor` at the current time (a shot); returns its row in the impactor table.

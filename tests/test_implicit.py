@@ -189,14 +189,16 @@ def knock(integrator):
 def test_hybrid_steps_implicitly_until_the_impact_and_matches_the_explicit_run(cpu):
     """The hybrid runs backward Euler while the ball is far (more than its size plus its travel in
     HYBRID_HOLD from the block), explicit substeps through the impact, and implicit steps again in the
-    knocked block's flight; frames stay on exact times through the switches. The impact is the explicit
+    knocked block's flight (until it tumbles too fast for 8 solves a step); frames stay on exact times
+    through the switches. The impact is the explicit
     step's, so the block leaves it as in the explicit run (its mean speed at 0.3 s within 1%, measured
     0.1%) and the ball rebounds alike (within 1%). What follows differs: the block tumbles and lands,
     and an implicit landing is inelastic, so where it ends is not compared (1.6 to 2.4 m against 1.7 m
     explicitly, depending on which steps were implicit)."""
     explicit, _, _, fast = knock("explicit")
     hybrid, modes, times, mixed = knock("hybrid")
-    assert modes[0] == "implicit" and "explicit" in modes and modes[-1] == "implicit"
+    first = modes.index("explicit")
+    assert modes[0] == "implicit" and "implicit" in modes[first:]      # and implicit again after the impact
     assert hybrid.stepper.implicit_steps >= 4
     assert max(abs(t - (k + 1) / 30) for k, t in enumerate(times)) < 1e-12
     assert fast[8] > 3.0 and mixed[8] == pytest.approx(fast[8], rel=0.01)

@@ -282,7 +282,7 @@ def implicit_step(tet_count: ti.i32, vertex_count: ti.i32, dt: float, gravity: v
             while it < max_iterations and rz > goal:
                 stiffness_apply(tet_count, vertex_count, dt, cg_p, cg_q, tet, Dm_inv, rest_volume, lame, damping, frozen,
                                 corner, adj_offset, adj_corner, mass, True, pairs, cv_vertex, face,
-                            pair_face, pair_normal, pair_weight, pair_k)
+                                pair_face, pair_normal, pair_weight, pair_k)
                 pq = 0.0
                 for i in range(vertex_count):
                     cg_q[i] = filter_row(i, cg_q[i], pinned, on_ground)
@@ -302,15 +302,21 @@ def implicit_step(tet_count: ti.i32, vertex_count: ti.i32, dt: float, gravity: v
             total += it
             residual = ti.sqrt(rz / ti.max(bnorm, 1e-300))
             # The ground's reaction, (A dv - cg_b)_z: a vertex it would have to pull is released.
-            if solves == 1:
+            if solves == 1 and has_ground != 0:
                 stiffness_apply(tet_count, vertex_count, dt, dv, cg_q, tet, Dm_inv, rest_volume, lame, damping, frozen,
                                 corner, adj_offset, adj_corner, mass, True, pairs, cv_vertex, face,
-                            pair_face, pair_normal, pair_weight, pair_k)
+                                pair_face, pair_normal, pair_weight, pair_k)
                 for i in range(vertex_count):
                     if on_ground[i] != 0 and cg_q[i][2] - cg_b[i][2] < 0.0:
                         on_ground[i] = 0
                         released += 1
                         again = 1
+        # The ground's reaction needs q = A dv of the solved dv: the release check left it there after a single
+        # solve; after the second, q is CG's last A p.
+        if has_ground != 0 and solves > 1:
+            stiffness_apply(tet_count, vertex_count, dt, dv, cg_q, tet, Dm_inv, rest_volume, lame, damping, frozen,
+                            corner, adj_offset, adj_corner, mass, True, pairs, cv_vertex, face,
+                            pair_face, pair_normal, pair_weight, pair_k)
         # Coulomb friction at the contact pairs on the solved velocities: the tangential impulse that stops the
         # relative sliding, at most mu times the spring's impulse h k (depth - h v_n) (coulomb_friction).
         for c in range(pairs):
@@ -333,10 +339,6 @@ def implicit_step(tet_count: ti.i32, vertex_count: ti.i32, dt: float, gravity: v
                     if pinned[f[j]] == 0 and mass[f[j]] > 0.0:
                         dv[f[j]] += w[j] * P / mass[f[j]]
         # The update, the ground's reaction impulse as friction, new contacts projected.
-        if has_ground != 0:
-            stiffness_apply(tet_count, vertex_count, dt, dv, cg_q, tet, Dm_inv, rest_volume, lame, damping, frozen,
-                            corner, adj_offset, adj_corner, mass, True, pairs, cv_vertex, face,
-                            pair_face, pair_normal, pair_weight, pair_k)
         for i in range(vertex_count):
             if mass[i] > 0.0:
                 vi = v[i] + dv[i]
@@ -396,10 +398,12 @@ class ImplicitStepper(ExplicitStepper):
         self.pair_normal, self.pair_weight = A.new(A.vec3, n, fill=0.0), A.new(A.vec3, n, fill=0.0)
         self.pair_depth, self.pair_k, self.pair_mu = (A.new(None, n, fill=0.0) for _ in range(3))
 
-    def splits(self, state) -> int:
-        """Solves per step: enough that no element turns more than `spin_angle` in one (largest_spin)."""
+    def splits(self, state, h: float | None = None) -> int:
+        """Solves a step of h (default state.dt) takes: enough that no element turns more than
+        `spin_angle` in one (largest_spin)."""
         spin = self.largest_spin(state)
-        return int(min(MAX_SPLITS, max(1, math.ceil(spin * state.dt / self.spin_angle - 1e-9))))
+        h = state.dt if h is None else h
+        return int(min(MAX_SPLITS, max(1, math.ceil(spin * h / self.spin_angle - 1e-9))))
 
     def step(self, state, substeps: int) -> tuple[int, bool]:
         """Up to `substeps` implicit steps of state.dt, each split into `splits` solves of state.dt / k
