@@ -145,6 +145,9 @@ def build_parser() -> argparse.ArgumentParser:
                          help="comma-separated strength scalings of the brittle model: none, crack_band (default both)")
     compare.add_argument("--fracture", type=_name_list, default=("cohesive", "brittle"),
                          help="comma-separated fracture models: cohesive, brittle (default both)")
+    compare.add_argument("--integrator", type=_name_list, default=("explicit",),
+                         help="comma-separated integrators, an axis: explicit, implicit, hybrid (default explicit; "
+                              "implicit runs the brittle variants only)")
     compare.add_argument("--seeds", type=_seed_list, default=(0,), help="comma-separated seeds (default 0)")
     compare.add_argument("--seconds", type=_positive(float), help="simulated seconds (default: the scene's duration)")
     compare.add_argument("--size", type=_size, default=(320, 180), help="tile WIDTHxHEIGHT (default 320x180)")
@@ -209,6 +212,7 @@ def _main(argv=None) -> int:
             report = compare(args.scene, elements=args.elements, scalings=args.scaling, fractures=args.fracture,
                     seeds=args.seeds, seconds=args.seconds, size=args.size, fps=args.fps, out=args.out, jobs=args.jobs,
                     pieces=args.pieces or (None,), cluster=args.cluster, resume=args.resume, arch=args.arch,
+                    integrators=args.integrator,
                     params={k: [v.strip() for v in value.split(",") if v.strip()] for k, value in _params(args.param).items()})
             return 0 if report["runs_not_ok"] == 0 else 1
         if args.command == "play":

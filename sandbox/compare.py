@@ -27,6 +27,13 @@ SCALINGS = ("none", "crack_band")
 FRACTURES = ("cohesive", "brittle")
 CLUSTER_TIMEOUT = 30.0    # s to wait for a Dask scheduler to answer
 LABEL = {"cohesive/none": "cohesive", "brittle/none": "brittle, fixed", "brittle/crack_band": "brittle, crack band"}
+INTEGRATORS = ("explicit", "implicit", "hybrid")
+
+
+def variant_label(variant: str) -> str:
+    """A variant (fracture/scaling, then /integrator unless explicit) in words."""
+    fracture, scaling, *integrator = variant.split("/")
+    return LABEL[f"{fracture}/{scaling}"] + "".join(f", {i}" for i in integrator)
 
 
 def variants(fractures, scalings) -> list[tuple[str, str]]:
@@ -54,11 +61,13 @@ class RunSpec:
     pieces: int | None = None      # render pieces per breakable body; None: as the scene says
     params: tuple = ()             # (name, value text) scene parameters (--param)
     arch: str = "cpu"
+    integrator: str = "explicit"   # Simulation's integrator
 
     @property
     def key(self) -> str:
         tail = "" if self.pieces is None else f"_p{self.pieces}"
         tail += "".join(f"_{k}{_slug(v)}" for k, v in self.params)
+        tail += "" if self.integrator == "explicit" else f"_{self.integrator}"
         return f"{self.elements}_{self.fracture}_{self.scaling}_s{self.seed}{tail}"
 
     @property
@@ -68,7 +77,11 @@ class RunSpec:
 
     @property
     def variant(self) -> str:
-        return f"{self.fracture}/{self.scaling}"
+        return variant_name(self.fracture, self.scaling, self.integrator)
+
+
+def variant_name(fracture: str, scaling: str, integrator: str = "explicit") -> str:
+    return f"{fracture}/{scaling}" + ("" if integrator == "explicit" else f"/{integrator}")
 
 
 def _slug(text: str) -> str:
@@ -90,7 +103,8 @@ def with_scaling(scene, scaling: str, fracture: str = "brittle"):
 
 def _record(spec: RunSpec, **more) -> dict:
     return {"key": spec.key, "elements_requested": spec.elements, "fracture": spec.fracture,
-            "scaling": spec.scaling, "variant": spec.variant, "seed": spec.seed, "pieces": spec.pieces,
+            "scaling": spec.scaling, "integrator": spec.integrator, "variant": spec.variant, "seed": spec.seed,
+            "pieces": spec.pieces,
             "params": dict(spec.params), "setting": spec.setting, **more}
 
 
@@ -120,7 +134,8 @@ def run_one(spec: RunSpec) -> dict:
             scene = with_pieces(scene, spec.pieces)
         out = Path(spec.out)
         result = run(scene, video=out / f"{spec.key}.mp4", metrics=out / f"{spec.key}.json", size=spec.size,
-                     fps=spec.fps, seconds=spec.seconds, progress=False, hud=False, arch=spec.arch)
+                     fps=spec.fps, seconds=spec.seconds, progress=False, hud=False, arch=spec.arch,
+                     integrator=spec.integrator)
         m = result.metrics
         record.update(status=m["status"], metrics=m)
     except Exception as exc:   # reported, never fatal to the other runs
@@ -136,7 +151,8 @@ def _row(record: dict) -> dict:
     spent = (m.get("energy") or {}).get("dissipated") or {}
     return {
         "run": record["key"], "elements_requested": record["elements_requested"], "elements": m.get("elements"),
-        "fracture": record["fracture"], "scaling": record["scaling"], "variant": record["variant"],
+        "fracture": record["fracture"], "scaling": record["scaling"],
+        "integrator": record.get("integrator", "explicit"), "variant": record["variant"],
         "seed": record["seed"], "pieces": record.get("pieces"), "drawn_pieces": m.get("pieces"),
         "setting": record.get("setting", ""),
         **{f"param_{k}": v for k, v in (record.get("params") or {}).items()},
@@ -157,8 +173,9 @@ def verdict(rows: list[dict], variant: str, setting: str = "") -> dict:
     resolutions: max / min of the seed means (of one variant at one setting of the scene parameters)."""
     ok = [r for r in rows if r["variant"] == variant and r["status"] == "ok" and r.get("setting", "") == setting]
     counts = sorted({r["elements_requested"] for r in ok})[-3:]
-    fracture, scaling = variant.split("/")
-    out = {"variant": variant, "fracture": fracture, "scaling": scaling, "setting": setting, "resolutions": counts}
+    fracture, scaling, *integrator = variant.split("/")
+    out = {"variant": variant, "fracture": fracture, "scaling": scaling, "integrator": (integrator or ["explicit"])[0],
+           "setting": setting, "resolutions": counts}
     for key in ("fragments", "large_fragments", "gs_m", "crack_area", "fracture_energy"):
         means = [np.mean([r[key] for r in ok if r["elements_requested"] == n and r[key] is not None] or [np.nan])
                  for n in counts]
@@ -189,7 +206,7 @@ def tile_videos(records: list[dict], out_path: Path, size: tuple[int, int], fps:
                     if ok:
                         last[i] = cv2.cvtColor(frame, cv2.COLOR_BGR2RGB)   # a finished run holds its last frame
                 tile = last[i].copy()
-                label = f"{record['elements_requested']} tets / {LABEL.get(record['variant'], record['variant'])}"
+                label = f"{record['elements_requested']} tets / {variant_label(record['variant'])}"
                 if record.get("pieces"):
                     label = f"{record['elements_requested']} tets + {record['pieces']} pieces"
                 if record.get("setting"):
@@ -243,7 +260,7 @@ def plot(records: list[dict], rows: list[dict], out: Path, law_m: float = 0.8) -
                 continue
             vals = [[r[key] for r in ok if r["elements_requested"] == n] for n in counts]
             ax.errorbar(counts, [np.mean(v) for v in vals], yerr=[np.std(v) for v in vals], marker="o",
-                        capsize=3, label=LABEL.get(s, s))
+                        capsize=3, label=variant_label(s))
         ax.set_xscale("log", base=2)
         save(fig, ax, name, "elements (requested)", ylabel)
 
@@ -264,7 +281,7 @@ def plot(records: list[dict], rows: list[dict], out: Path, law_m: float = 0.8) -
         masses = np.sort(np.array(m["fragment_masses"]))
         total = float(m["total_mass"])
         passing = np.cumsum(masses) / total
-        ax.step(masses, passing, where="post", label=f"{rec['elements_requested']} / {LABEL.get(rec['variant'])}")
+        ax.step(masses, passing, where="post", label=f"{rec['elements_requested']} / {variant_label(rec['variant'])}")
     largest = max((max(r["metrics"]["fragment_masses"]) for r in records
                    if r.get("metrics") and r["metrics"].get("fragment_masses")), default=None)
     if largest is not None:
@@ -281,7 +298,7 @@ def plot(records: list[dict], rows: list[dict], out: Path, law_m: float = 0.8) -
         line = (rec.get("metrics") or {}).get("timeline") or []
         if line:
             ax.plot([p["t"] for p in line], [p["kinetic"] for p in line],
-                    label=f"{rec['elements_requested']} / {LABEL.get(rec['variant'])}")
+                    label=f"{rec['elements_requested']} / {variant_label(rec['variant'])}")
     save(fig, ax, "kinetic_energy", "time [s]", "kinetic energy [J]", 7)
     return paths
 
@@ -379,7 +396,7 @@ class _executor:
 def compare(scene: str, elements=(64, 256, 1024, 4096, 16384), scalings=SCALINGS, seeds=(0,), seconds=None,
             size=(320, 180), fps: int = 30, out=None, jobs: int | None = None, echo=print,
             fractures=FRACTURES, pieces=(None,), params: dict | None = None, cluster: str | None = None,
-            resume: bool = False, arch: str = "cpu", progress: bool = True) -> dict:
+            resume: bool = False, arch: str = "cpu", progress: bool = True, integrators=("explicit",)) -> dict:
     """Run every (elements x variant x seed x pieces) combination and write the comparison into `out`; the
     variants are the fracture models, the brittle one at every scaling (`variants`); `pieces` are render
     piece counts per breakable body (None: as the scene says, 0: none); `params` maps scene parameter
@@ -388,7 +405,9 @@ def compare(scene: str, elements=(64, 256, 1024, 4096, 16384), scalings=SCALINGS
     `cluster`: the address of a Dask distributed scheduler; every run is then a task there (its
     workers need sandbox installed and one thread each: Taichi's runtime is one per process), and the
     files each run writes come back to `out`. `resume`: keep the runs whose JSON in `out` says "ok"
-    (with their video) instead of running them again. `arch` is passed to every run."""
+    (with their video) instead of running them again. `arch` is passed to every run. `integrators`:
+    Simulation's integrators to run each variant with (another axis; the implicit one does not step
+    cohesive faces, so it runs the brittle variants only, and says so)."""
     from .scenes import load_scene
 
     from .scene import SceneParams
@@ -404,7 +423,17 @@ def compare(scene: str, elements=(64, 256, 1024, 4096, 16384), scalings=SCALINGS
     for f in fractures:
         if f not in FRACTURES:
             raise BadInput(f"fracture must be among {', '.join(FRACTURES)}, got {f!r}")
+    integrators = tuple(dict.fromkeys(integrators))
+    for i in integrators:
+        if i not in INTEGRATORS:
+            raise BadInput(f"integrator must be among {', '.join(INTEGRATORS)}, got {i!r}")
     pairs = variants(fractures, scalings)
+    runs = [(f, s, i) for f, s in pairs for i in integrators if not (f == "cohesive" and i == "implicit")]
+    if not runs:
+        raise BadInput("the implicit integrator cannot step cohesive crack faces: add --fracture brittle, or "
+                       "--integrator hybrid or explicit")
+    if len(runs) < len(pairs) * len(integrators):
+        echo("  the implicit integrator runs the brittle variants only (it does not step cohesive crack faces)")
     from .pieces import COUNTS
 
     pieces = tuple(dict.fromkeys(pieces))
@@ -419,12 +448,12 @@ def compare(scene: str, elements=(64, 256, 1024, 4096, 16384), scalings=SCALINGS
                        folder=True)
     jobs = jobs or os.cpu_count() or 1
     settings = _settings(module, params or {})
-    specs = [RunSpec(scene, int(n), f, s, int(seed), seconds, tuple(size), fps, str(out), p, setting, arch)
-             for n in elements for f, s in pairs for seed in seeds for p in pieces for setting in settings]
+    specs = [RunSpec(scene, int(n), f, s, int(seed), seconds, tuple(size), fps, str(out), p, setting, arch, i)
+             for n in elements for f, s, i in runs for seed in seeds for p in pieces for setting in settings]
     axis = "" if pieces == (None,) else f" x pieces {', '.join(map(str, pieces))}"
     axis += "".join(f" x {k} {', '.join(map(str, v))}" for k, v in (params or {}).items())
     echo(f"compare {name}: {len(specs)} runs ({', '.join(map(str, elements))} elements x "
-         f"{', '.join(LABEL[f'{f}/{s}'] for f, s in pairs)} "
+         f"{', '.join(variant_label(variant_name(*run)) for run in runs)} "
          f"x seeds {', '.join(map(str, seeds))}{axis}) on {jobs} worker(s) -> {out}")
     records = {}
     start = time.perf_counter()
@@ -460,7 +489,7 @@ def compare(scene: str, elements=(64, 256, 1024, 4096, 16384), scalings=SCALINGS
             bar.update(1)
             status = record["status"] if record["status"] != "failed" else f"FAILED ({record['error']})"
             with_p = ("" if spec.pieces is None else f", {spec.pieces} pieces") + (f", {spec.setting}" if spec.params else "")
-            echo(f"  [{len(records)}/{len(specs)}] {spec.elements} tets{with_p}, {LABEL[spec.variant]}, seed {spec.seed}: "
+            echo(f"  [{len(records)}/{len(specs)}] {spec.elements} tets{with_p}, {variant_label(spec.variant)}, seed {spec.seed}: "
                  f"{status} in {record['wall_s']:.0f} s")
     bar.close()
     ordered = [records[s.key] for s in specs]
@@ -474,8 +503,8 @@ def compare(scene: str, elements=(64, 256, 1024, 4096, 16384), scalings=SCALINGS
     tiled_frames = tile_videos(ordered, tiled, tuple(size), fps, frames) if frames else 0
     ok_runs = sum(r["status"] == "ok" for r in ordered)
     plots = plot(ordered, rows, out, law_m) if ok_runs else []    # nothing to plot when every run failed
-    verdicts = [verdict(rows, f"{f}/{s}", " ".join(f"{k}={v}" for k, v in setting))
-                for f, s in pairs for setting in settings]
+    verdicts = [verdict(rows, variant_name(*run), " ".join(f"{k}={v}" for k, v in setting))
+                for run in runs for setting in settings]
     report = {"scene": name, "seconds": seconds, "fps": fps, "size": list(size), "jobs": jobs,
               "runs_ok": ok_runs, "runs_not_ok": len(ordered) - ok_runs,
               "wall_s": time.perf_counter() - start, "tiled_video": str(tiled) if tiled_frames else None,
@@ -495,14 +524,14 @@ def compare(scene: str, elements=(64, 256, 1024, 4096, 16384), scalings=SCALINGS
         return format(v, spec) if isinstance(v, (int, float)) else "-"
 
     for r in rows:
-        echo(f"{r['elements_requested']:>9} {fmt(r['drawn_pieces'], 'd'):>6} {LABEL[r['variant']]:>20} {r['seed']:>4} "
+        echo(f"{r['elements_requested']:>9} {fmt(r['drawn_pieces'], 'd'):>6} {variant_label(r['variant']):>20} {r['seed']:>4} "
              f"{r['status']:>8} {fmt(r['fragments'], 'd'):>6} {fmt(r['largest_fragment_fraction'], '.3f'):>8} "
              f"{fmt(r['gs_m'], '.2f'):>6} {fmt(r['crack_area'], '.3f'):>9} {fmt(r['first_fracture_time'], '.4f'):>8} "
              f"{fmt(r['fracture_energy'], '.1f'):>8} {fmt(r['crushing_energy'], '.1f'):>8} {r['wall_s']:>7.0f}")
     for v in verdicts:
         res = ", ".join(map(str, v["resolutions"])) or "none"
         at = f" at {v['setting']}" if v["setting"] else ""
-        echo(f"verdict, {LABEL[v['variant']]}{at}: over {res} elements the fragment count varies "
+        echo(f"verdict, {variant_label(v['variant'])}{at}: over {res} elements the fragment count varies "
              f"{fmt(v['fragments_ratio'], '.2f')}x (max/min; those of at least {100 * FRAGMENT_SIEVE:g}% of the mass "
              f"{fmt(v['large_fragments_ratio'], '.2f')}x), the crack area {fmt(v['crack_area_ratio'], '.2f')}x, "
              f"the fracture energy {fmt(v['fracture_energy_ratio'], '.2f')}x and the fitted m "
