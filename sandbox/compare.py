@@ -453,7 +453,7 @@ def compare(scene: str, elements=(64, 256, 1024, 4096, 16384), scalings=SCALINGS
     axis = "" if pieces == (None,) else f" x pieces {', '.join(map(str, pieces))}"
     axis += "".join(f" x {k} {', '.join(map(str, v))}" for k, v in (params or {}).items())
     echo(f"compare {name}: {len(specs)} runs ({', '.join(map(str, elements))} elements x "
-         f"{', '.join(variant_label(variant_name(*run)) for run in runs)} "
+         f"{'; '.join(variant_label(variant_name(*run)) for run in runs)} "
          f"x seeds {', '.join(map(str, seeds))}{axis}) on {jobs} worker(s) -> {out}")
     records = {}
     start = time.perf_counter()

@@ -168,6 +168,100 @@ def test_block_stack_stands_without_drift(cpu):
     assert -2e-3 < (late - start)[top, 2].mean() < -1e-4      # it rests on the springs, not in the air
 
 
+def shaken_pair(peak_g: float, friction: float = 0.7):
+    """A concrete block resting on another whose foot is pinned and shaken along x (x = A sin(w t), ramped
+    over the first 0.2 s, peak acceleration A w^2 = peak_g g, 2 Hz), stepped implicitly at 1/120 s for
+    0.6 s. Returns the top block's x, the lower block's top x (the mean of its top vertices) and the
+    largest principal stress [Pa], per step."""
+    w = 2 * np.pi * 2.0
+    amplitude = peak_g * G / w ** 2
+
+    def motion(t):
+        return (min(1.0, t / 0.2) * amplitude * np.sin(w * t), 0.0, 0.0)
+    concrete = dataclasses.replace(sb.materials.CONCRETE, friction=friction)
+    scene = sb.Scene(name="shaken", duration=0.6)
+    scene.add_body(sb.shapes.Box(size=(0.5, 0.5, 0.5), center=(0, 0, 0.25)), material=concrete, elements=256,
+                   fracture=None, pinned=lambda p: p[:, 2] < 1e-6, support_motion=motion, name="base")
+    # Flat (0.4 x 0.4 x 0.15 m): it would tip only beyond 2.7 g (half its width over half its height).
+    scene.add_body(sb.shapes.Box(size=(0.4, 0.4, 0.15), center=(0, 0, 0.575)), material=concrete, elements=128,
+                   fracture=None, name="top")
+    sim = sb.Simulation(scene, integrator="implicit")
+    base, top = (slice(b.vertex_start, b.vertex_stop) for b in sim.model.bodies)
+    rest = sim.snapshot()["vertex_pos"]
+    upper = np.flatnonzero(rest[base, 2] > 0.5 - 1e-6)
+    out = []
+    for _ in range(72):
+        sim.advance(1 / 120)
+        s = sim.snapshot()
+        x = s["vertex_pos"][:, 0] - rest[:, 0]
+        out.append((x[top].mean(), x[base][upper].mean(), np.linalg.eigvalsh(s["tet_stress"])[:, -1].max()))
+    return np.array(out)
+
+
+def test_friction_between_pieces_is_in_the_solve(cpu):
+    """Friction at the contact pairs is part of the implicit system: a sticking pair's tangential spring;
+    where it would pull harder than mu times the pair's solved normal impulse, the kinetic impulse in b,
+    solved again. Shaken at 0.3 g under mu = 0.7 the top block sticks: it follows the lower block's top
+    within 2 mm (peak travel 19 mm), and the stress stays that of the shaking, below 0.1 MPa (the top
+    block's inertia over the contact, 58 kg x 0.3 g / 0.16 m^2, is 1 kPa; friction impulses added to
+    single vertices after the solve made 42 MPa in a shaken column). At 1.5 g it slips: its largest lag
+    behind the lower block, 82.9 mm (the explicit integrator: 82.6 mm), is a rigid block's on a Coulomb
+    support, 82.9 mm (integrated at 1e-5 s), within 5%."""
+    stick = shaken_pair(0.3)
+    assert np.abs(stick[:, 1]).max() > 0.015                 # the shaking moved the lower block's top
+    assert np.abs(stick[:, 0] - stick[:, 1]).max() < 2e-3
+    assert stick[:, 2].max() < 1e5
+    slip = shaken_pair(1.5)
+    assert np.abs(slip[:, 0] - slip[:, 1]).max() == pytest.approx(rigid_block_lag(1.5, 0.7), rel=0.05)
+    assert slip[:, 2].max() < 1e6
+
+
+def rigid_block_lag(peak_g: float, mu: float) -> float:
+    """The largest lag of a rigid block on a support moving as in shaken_pair, under Coulomb friction."""
+    dt = 1e-5
+    t = np.arange(0.0, 0.6, dt)
+    w = 2 * np.pi * 2.0
+    x = np.minimum(1.0, t / 0.2) * peak_g * G / w ** 2 * np.sin(w * t)
+    vb = np.gradient(x, dt)
+    ab = np.gradient(vb, dt)
+    u = xp = lag = 0.0
+    for k in range(len(t)):
+        rel = u - vb[k]
+        if abs(rel) < 1e-6 and abs(ab[k]) <= mu * G:
+            u = vb[k]
+        else:
+            u -= np.sign(rel if abs(rel) > 1e-9 else -ab[k]) * mu * G * dt
+        xp += u * dt
+        lag = max(lag, abs(xp - x[k]))
+    return lag
+
+
+@pytest.mark.parametrize("mu", [0.0, 0.3])
+def test_a_block_slides_on_a_slab_with_kinetic_friction(cpu, mu):
+    """A concrete block sent at 2 m/s along a pinned slab, stepped implicitly at 1/120 s, decelerates at
+    mu g within 5% (from 1/30 s on, after its landing: it starts just touching) and at 0 for mu = 0
+    within 0.02 m/s^2. Pairs are ranked at the step's end: a slab vertex the block's front face had just
+    reached, ranked by the present depth, paired with that face and stopped the block; a pair that
+    separated stayed in the system as a spring pulling it back."""
+    concrete = dataclasses.replace(sb.materials.CONCRETE, friction=mu)
+    scene = sb.Scene(name="slide", duration=0.2)
+    scene.add_body(sb.shapes.Box(size=(2.0, 1.0, 0.3), center=(0, 0, 0.15)), material=concrete, elements=512,
+                   fracture=None, pinned=lambda p: p[:, 2] < 1e-6, name="slab")
+    scene.add_body(sb.shapes.Box(size=(0.4, 0.4, 0.15), center=(-0.5, 0, 0.375)), material=concrete,
+                   elements=128, fracture=None, name="block", velocity=(2.0, 0, 0))
+    sim = sb.Simulation(scene, integrator="implicit")
+    block = slice(sim.model.bodies[1].vertex_start, sim.model.bodies[1].vertex_stop)
+    speeds = []
+    for _ in range(20):
+        sim.advance(1 / 120)
+        speeds.append(sim.snapshot()["vertex_vel"][block, 0].mean())
+    decel = (speeds[3] - speeds[19]) / (16 / 120)
+    if mu == 0.0:
+        assert abs(decel) < 0.02 and min(speeds) > 1.99
+    else:
+        assert decel == pytest.approx(mu * G, rel=0.05)
+
+
 def knock(integrator):
     """A steel ball (0.15 m, 5 m/s) sent at a concrete block resting on the ground, 0.75 m away."""
     scene = sb.Scene(name="knock", duration=1.0)

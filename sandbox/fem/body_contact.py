@@ -49,21 +49,31 @@ TANGENTIAL = 0.5          # tangential spring stiffness / normal spring stiffnes
 
 @ti.func
 def shallowest_triangle(c, thickness, cv_vertex: ti.template(), cv_normal: ti.template(), cv_offset: ti.template(),
-                        cand_face: ti.template(), face: ti.template(), x: ti.template()):
+                        cand_face: ti.template(), face: ti.template(), x: ti.template(), v: ti.template(),
+                        lookahead):
     """The shallowest listed triangle contact vertex c is behind (by less than `thickness`), facing it,
-    its projection inside: (face id or -1, signed distance, normal, barycentric weights)."""
-    xi = x[cv_vertex[c]]
+    its projection inside: (face id or -1, signed distance, normal, barycentric weights). With a
+    `lookahead` [s] (an implicit step's length; 0: none), shallowest after moving that long at the
+    present velocities: a vertex a sliding piece's front face has just reached lies in that face's plane
+    and just behind its bottom, and the front face, shallower now, would sweep over it within the step."""
+    i = cv_vertex[c]
+    xi = x[i]
     best = -1
     best_d = -thickness
+    best_key = -1e30
     best_n = vec3(0.0)
     best_w = vec3(0.0)
     for k in range(cv_offset[c], cv_offset[c + 1]):
         f = face[cand_face[k]]
         d, n, w = contact.triangle_projection(xi, x[f[0]], x[f[1]], x[f[2]])
-        if d < 0.0 and d > best_d and n.dot(cv_normal[c]) < FACING and w.min() >= -BARY_TOLERANCE:
-            best, best_d, best_n = cand_face[k], d, n
+        if d < 0.0 and d > -thickness and n.dot(cv_normal[c]) < FACING and w.min() >= -BARY_TOLERANCE:
             w = ti.max(w, 0.0)
-            best_w = w / w.sum()
+            w = w / w.sum()
+            key = d
+            if lookahead > 0.0:
+                key += lookahead * n.dot(v[i] - w[0] * v[f[0]] - w[1] * v[f[1]] - w[2] * v[f[2]])
+            if key > best_key:
+                best, best_d, best_n, best_w, best_key = cand_face[k], d, n, w, key
     return best, best_d, best_n, best_w
 
 
@@ -84,7 +94,7 @@ def vertex_contact_force(c, dt, thickness, cv_vertex: ti.template(), cv_normal: 
     contact slides and the stretch stays at the Coulomb limit."""
     i = cv_vertex[c]
     best, best_d, best_n, best_w = shallowest_triangle(c, thickness, cv_vertex, cv_normal, cv_offset, cand_face, face,
-                                                       x)
+                                                       x, v, 0.0)
     state = ti.math.vec2(0.0)
     stretch = vec3(0.0)
     if best >= 0:

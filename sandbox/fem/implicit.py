@@ -22,8 +22,11 @@ solve moves a spinning element along tangents, a ghost stretch of (omega h)^2 / 
 rotations are converged at the new positions (the fracture pass reads stress with them).
 
 Contact between bodies and fragments: the explicit step's pair lists, each pair a spring in the matrix
-(k = m_eff (CONTACT_OMEGA_H / h)^2: stable because implicit), with Coulomb friction on the solved
-velocities; a resting piece sinks g h^2 / CONTACT_OMEGA_H^2 times its mass over its touching vertices'.
+(k = m_eff (CONTACT_OMEGA_H / h)^2: stable because implicit) on the gap, and as stiff a tangential
+spring on the step's sliding while the pair sticks; a pair whose tangential impulse would exceed mu
+times its normal one slips instead, its kinetic friction impulse in the right-hand side, and the system
+is solved once more (friction in the system, so the bodies take it elastically). A resting piece sinks
+g h^2 / CONTACT_OMEGA_H^2 times its mass over its touching vertices'.
 
 Cohesive crack faces are not part of this system (their softening, stepped at 1/120 s as secant
 springs, flung pieces and blew a shaken scene up): `Simulation` refuses them with integrator="implicit",
@@ -45,7 +48,7 @@ from . import arrays as A
 from . import body_contact, contact, kernels
 from .explicit import EXACT_ITERATIONS, STEP_ITERATIONS, ExplicitStepper
 from .kernels import F1, I1, I3, I4, L2, M3, P2, Q4, V3
-from .tetmath import corner_forces_of, coulomb_friction, corotated_strain_stress, deformation, extract_rotation, local_stress, \
+from .tetmath import corner_forces_of, corotated_strain_stress, deformation, extract_rotation, local_stress, \
     quat_to_matrix
 
 vec3 = ti.math.vec3
@@ -60,15 +63,23 @@ MAX_ITERATIONS = 1000  # CG iterations per solve at most (the solve then goes on
 GROUND_SLACK = 1e-9    # m: a vertex this close above the ground at a step's start is on it
 
 
+# Friction passes per solve: each lets the sticking pairs whose Coulomb bound the last solve exceeded slip,
+# and solves again (the load a slipping pair sheds goes to its neighbours, which may slip in turn).
+FRICTION_PASSES = 4
+# A contact pair that separates by more than this x the contact thickness within a step leaves the system.
+RELEASE = 0.002
+FRICTION_TOLERANCE = 0.05   # a slipping pair's impulse is renewed (and solved again) when it changes more
+
 @ti.func
 def stiffness_apply(tet_count, vertex_count, dt, p: ti.template(), out: ti.template(), tet: ti.template(),
                     Dm_inv: ti.template(), rest_volume: ti.template(), lame: ti.template(), damping: ti.template(),
                     frozen: ti.template(), corner: ti.template(), adj_offset: ti.template(),
                     adj_corner: ti.template(), mass: ti.template(), with_mass, pairs, cv_vertex: ti.template(),
                     face: ti.template(), pair_face: ti.template(), pair_normal: ti.template(),
-                    pair_weight: ti.template(), pair_k: ti.template()):
-    """out = (with_mass M +) K_c p, K_c = sum_e (dt^2 + dt beta_e) K_e + dt^2 sum_pairs k n n^T (on the gap
-    n . (p_i - sum_j w_j p_j)), in a fixed order: each tet's -K_e p into its corner slots (the linear Hooke
+                    pair_weight: ti.template(), pair_k: ti.template(), pair_kt: ti.template()):
+    """out = (with_mass M +) K_c p, K_c = sum_e (dt^2 + dt beta_e) K_e + dt^2 sum_pairs (k n n^T + kt (I - n n^T))
+    (on the relative motion d = p_i - sum_j w_j p_j: the normal spring on the gap n . d, a sticking pair's
+    tangential one, kt, on the rest), in a fixed order: each tet's -K_e p into its corner slots (the linear Hooke
     stress of sym(grad p) over the tet's present shape, `frozen`), the CSR gather, then the pairs in list
     order."""
     for e in range(tet_count):
@@ -87,8 +98,9 @@ def stiffness_apply(tet_count, vertex_count, dt, p: ti.template(), out: ti.templ
     for c in range(pairs):
         if pair_face[c] >= 0:
             i, f, n, w = cv_vertex[c], face[pair_face[c]], pair_normal[c], pair_weight[c]
-            gap = n.dot(p[i] - w[0] * p[f[0]] - w[1] * p[f[1]] - w[2] * p[f[2]])
-            s = dt * dt * pair_k[c] * gap * n
+            d = p[i] - w[0] * p[f[0]] - w[1] * p[f[1]] - w[2] * p[f[2]]
+            gap = n.dot(d)
+            s = dt * dt * (pair_k[c] * gap * n + pair_kt[c] * (d - gap * n))
             out[i] += s
             for j in ti.static(range(3)):
                 out[f[j]] -= w[j] * s
@@ -133,10 +145,11 @@ def filter_row(i, r, pinned: ti.template(), on_ground: ti.template()):
 
 @ti.kernel
 def contact_pairs(count: ti.i32, dt: float, thickness: float, cv_vertex: I1, cv_normal: V3, cv_offset: I1,
-                  cand_face: I1, face: I3, x: V3, mass: F1, pinned: I1, vertex_contact: L2, vertex_omega: F1,
+                  cand_face: I1, face: I3, x: V3, v: V3, mass: F1, pinned: I1, vertex_contact: L2, vertex_omega: F1,
                   pair_face: I1, pair_normal: V3, pair_weight: V3, pair_depth: F1, pair_k: F1, pair_mu: F1):
     """Each listed contact vertex's pair for this step: the shallowest listed triangle it is behind, by
-    the explicit narrow phase's rules (body_contact.vertex_contact_force), with the penetration, the
+    the explicit narrow phase's rules (body_contact.vertex_contact_force) but ranked at the step's end
+    (shallowest_triangle's lookahead), with the penetration, the
     normal, the barycentric weights, the friction coefficient and a spring k = m_eff (CONTACT_OMEGA_H /
     h)^2 (at most the softer side's own element frequency), which enters the step's matrix: stable at
     any stiffness, so a resting piece sinks only g h^2 / CONTACT_OMEGA_H^2 times its mass over the
@@ -144,7 +157,7 @@ def contact_pairs(count: ti.i32, dt: float, thickness: float, cv_vertex: I1, cv_
     for c in range(count):
         i = cv_vertex[c]
         best, best_d, best_n, best_w = body_contact.shallowest_triangle(c, thickness, cv_vertex, cv_normal, cv_offset,
-                                                                        cand_face, face, x)
+                                                                        cand_face, face, x, v, dt)
         pair_face[c] = -1
         if best >= 0:
             f = face[best]
@@ -172,7 +185,8 @@ def implicit_step(tet_count: ti.i32, vertex_count: ti.i32, dt: float, gravity: v
                   criterion: I1, screen: F1, flag: I1, support: I1, rest: V3, motion: P2, dv: V3, cg_b: V3, cg_r: V3,
                   cg_z: V3, cg_p: V3, cg_q: V3, block: M3, vblock: M3, frozen: M3, on_ground: I1, tolerance: float,
                   max_iterations: ti.i32, pairs: ti.i32, cv_vertex: I1, face: I3, pair_face: I1,
-                  pair_normal: V3, pair_weight: V3, pair_depth: F1, pair_k: F1, pair_mu: F1, stats: F1):
+                  pair_normal: V3, pair_weight: V3, pair_depth: F1, pair_k: F1, pair_mu: F1, pair_kt: F1,
+                  pair_p: V3, release_gap: float, stats: F1):
     """One backward-Euler step (module docstring), serial on the CPU so its sums repeat bitwise.
     stats = (CG iterations, final relative residual, solves, vertices released from the ground)."""
     ti.loop_config(serialize=True)
@@ -228,7 +242,11 @@ def implicit_step(tet_count: ti.i32, vertex_count: ti.i32, dt: float, gravity: v
             if pair_face[c] >= 0:
                 i, f, n, w = cv_vertex[c], face[pair_face[c]], pair_normal[c], pair_weight[c]
                 push = dt * pair_k[c] * pair_depth[c] * n
-                nn = dt * dt * pair_k[c] * n.outer_product(n)
+                # Every pair sticks at first: a tangential spring as stiff as the normal one on the step's
+                # sliding; the friction pass below lets the pairs whose Coulomb bound it exceeds slip.
+                pair_kt[c] = pair_k[c]
+                pair_p[c] = vec3(0.0)
+                nn = dt * dt * pair_k[c] * ti.Matrix.identity(float, 3)
                 cg_b[i] += push
                 vblock[i] += nn
                 for j in ti.static(range(3)):
@@ -241,7 +259,7 @@ def implicit_step(tet_count: ti.i32, vertex_count: ti.i32, dt: float, gravity: v
                 vblock[i] = D.inverse()
         stiffness_apply(tet_count, vertex_count, dt, v, cg_q, tet, Dm_inv, rest_volume, lame, damping, frozen, corner,
                         adj_offset, adj_corner, mass, False, pairs, cv_vertex, face, pair_face,
-                        pair_normal, pair_weight, pair_k)
+                        pair_normal, pair_weight, pair_k, pair_kt)
         for i in range(vertex_count):
             cg_b[i] -= cg_q[i]
             # The constrained values: a pinned vertex's prescribed velocity, zero normal velocity on the ground.
@@ -261,13 +279,14 @@ def implicit_step(tet_count: ti.i32, vertex_count: ti.i32, dt: float, gravity: v
         solves = 0
         released = 0
         again = 1
-        while again != 0 and solves < 2:
+        friction = 0
+        while again != 0 and solves < 2 + FRICTION_PASSES:
             again = 0
             solves += 1
             # Preconditioned CG on the free rows, from the warm start dv.
             stiffness_apply(tet_count, vertex_count, dt, dv, cg_q, tet, Dm_inv, rest_volume, lame, damping, frozen,
                             corner, adj_offset, adj_corner, mass, True, pairs, cv_vertex, face,
-                            pair_face, pair_normal, pair_weight, pair_k)
+                            pair_face, pair_normal, pair_weight, pair_k, pair_kt)
             rz = 0.0
             bnorm = 0.0
             for i in range(vertex_count):
@@ -282,7 +301,7 @@ def implicit_step(tet_count: ti.i32, vertex_count: ti.i32, dt: float, gravity: v
             while it < max_iterations and rz > goal:
                 stiffness_apply(tet_count, vertex_count, dt, cg_p, cg_q, tet, Dm_inv, rest_volume, lame, damping, frozen,
                                 corner, adj_offset, adj_corner, mass, True, pairs, cv_vertex, face,
-                                pair_face, pair_normal, pair_weight, pair_k)
+                                pair_face, pair_normal, pair_weight, pair_k, pair_kt)
                 pq = 0.0
                 for i in range(vertex_count):
                     cg_q[i] = filter_row(i, cg_q[i], pinned, on_ground)
@@ -305,39 +324,83 @@ def implicit_step(tet_count: ti.i32, vertex_count: ti.i32, dt: float, gravity: v
             if solves == 1 and has_ground != 0:
                 stiffness_apply(tet_count, vertex_count, dt, dv, cg_q, tet, Dm_inv, rest_volume, lame, damping, frozen,
                                 corner, adj_offset, adj_corner, mass, True, pairs, cv_vertex, face,
-                                pair_face, pair_normal, pair_weight, pair_k)
+                                pair_face, pair_normal, pair_weight, pair_k, pair_kt)
                 for i in range(vertex_count):
                     if on_ground[i] != 0 and cg_q[i][2] - cg_b[i][2] < 0.0:
                         on_ground[i] = 0
                         released += 1
                         again = 1
+            # Coulomb friction at the contact pairs: a sticking pair's tangential spring took the impulse
+            # dt^2 kt |v_t| (v_t the solved relative sliding); where that exceeds mu times the normal impulse
+            # dt k depth, the pair slips instead: no tangential spring, the kinetic friction
+            # impulse against v_t into b, and the system is solved once more. (Friction applied to single
+            # vertices after the solve kicked a shaken column's top vertices 0.2 mm off their neighbours in
+            # one 1/120 s step: 42 MPa under its cap.)
+            if again == 0 and friction < FRICTION_PASSES and pairs > 0:
+                friction += 1
+                for c in range(pairs):
+                    if pair_face[c] >= 0:
+                        i, f, n, w = cv_vertex[c], face[pair_face[c]], pair_normal[c], pair_weight[c]
+                        rel = v[i] + dv[i]
+                        inv = 0.0
+                        if pinned[i] == 0:
+                            inv = 1.0 / mass[i]
+                        for j in ti.static(range(3)):
+                            rel -= w[j] * (v[f[j]] + dv[f[j]])
+                            if pinned[f[j]] == 0 and mass[f[j]] > 0.0:
+                                inv += w[j] * w[j] / mass[f[j]]
+                        vn = rel.dot(n)
+                        vt = rel - vn * n
+                        if dt * vn - pair_depth[c] > release_gap:
+                            # The pair separates within the step by more than release_gap, so its spring
+                            # pulls: it leaves the system, its share of b with it (a bilateral spring held a
+                            # block sliding off a vertex by its rear face and stopped it; releasing every
+                            # pair that pulls at all let resting pieces chatter down into each other).
+                            rv = v[i] - w[0] * v[f[0]] - w[1] * v[f[1]] - w[2] * v[f[2]]
+                            rn = rv.dot(n)
+                            undo = dt * dt * (pair_k[c] * rn * n + pair_kt[c] * (rv - rn * n)) \
+                                - dt * pair_k[c] * pair_depth[c] * n + pair_p[c]
+                            cg_b[i] += undo
+                            for j in ti.static(range(3)):
+                                cg_b[f[j]] -= w[j] * undo
+                            pair_face[c] = -1
+                            again = 1
+                            continue
+                        # The normal impulse this solve delivered, dt k (depth - dt v_n).
+                        jn = dt * pair_k[c] * ti.max(pair_depth[c] - dt * vn, 0.0)
+                        jt = dt * dt * pair_kt[c] * vt.norm()
+                        if pair_kt[c] > 0.0 and jt > pair_mu[c] * jn:
+                            # Its tangential spring leaves the matrix and b (the -K_c v term's share).
+                            rv = v[i] - w[0] * v[f[0]] - w[1] * v[f[1]] - w[2] * v[f[2]]
+                            undo = dt * dt * pair_kt[c] * (rv - rv.dot(n) * n)
+                            cg_b[i] += undo
+                            for j in ti.static(range(3)):
+                                cg_b[f[j]] -= w[j] * undo
+                            pair_kt[c] = 0.0
+                            again = 1
+                        if pair_kt[c] == 0.0:
+                            # Slipping: the kinetic impulse mu jn against the sliding, at most what stops the
+                            # sliding the pair would have without it (|v_t| + |P| inv, lumped, with P the one
+                            # in b now, or the spring's jt when it just let go): friction never reverses it.
+                            # Each pass renews it from that solve's jn (a sticking pass's pull on a sliding
+                            # piece's base tipped it into the spring and tripled jn).
+                            P = vec3(0.0)
+                            if vt.norm() > 0.0:
+                                held = ti.max(pair_p[c].norm(), jt)
+                                P = ti.min(pair_mu[c] * jn, vt.norm() / ti.max(inv, 1e-300) + held) * vt.normalized()
+                            change = P - pair_p[c]
+                            if change.norm() > FRICTION_TOLERANCE * (P.norm() + pair_p[c].norm()) + 1e-300:
+                                again = 1
+                                cg_b[i] -= change
+                                for j in ti.static(range(3)):
+                                    cg_b[f[j]] += w[j] * change
+                                pair_p[c] = P
         # The ground's reaction needs q = A dv of the solved dv: the release check left it there after a single
         # solve; after the second, q is CG's last A p.
         if has_ground != 0 and solves > 1:
             stiffness_apply(tet_count, vertex_count, dt, dv, cg_q, tet, Dm_inv, rest_volume, lame, damping, frozen,
                             corner, adj_offset, adj_corner, mass, True, pairs, cv_vertex, face,
-                            pair_face, pair_normal, pair_weight, pair_k)
-        # Coulomb friction at the contact pairs on the solved velocities: the tangential impulse that stops the
-        # relative sliding, at most mu times the spring's impulse h k (depth - h v_n) (coulomb_friction).
-        for c in range(pairs):
-            if pair_face[c] >= 0:
-                i, f, n, w = cv_vertex[c], face[pair_face[c]], pair_normal[c], pair_weight[c]
-                rel = v[i] + dv[i]
-                inv = 0.0
-                if pinned[i] == 0:
-                    inv = 1.0 / mass[i]
-                for j in ti.static(range(3)):
-                    rel -= w[j] * (v[f[j]] + dv[f[j]])
-                    if pinned[f[j]] == 0 and mass[f[j]] > 0.0:
-                        inv += w[j] * w[j] / mass[f[j]]
-                vn = rel.dot(n)
-                jn = dt * pair_k[c] * ti.max(pair_depth[c] + dt * vn, 0.0)
-                P = coulomb_friction(rel - vn * n, inv, pair_mu[c], jn)
-                if pinned[i] == 0:
-                    dv[i] -= P / mass[i]
-                for j in ti.static(range(3)):
-                    if pinned[f[j]] == 0 and mass[f[j]] > 0.0:
-                        dv[f[j]] += w[j] * P / mass[f[j]]
+                            pair_face, pair_normal, pair_weight, pair_k, pair_kt)
         # The update, the ground's reaction impulse as friction, new contacts projected.
         for i in range(vertex_count):
             if mass[i] > 0.0:
@@ -396,7 +459,8 @@ class ImplicitStepper(ExplicitStepper):
         """Room for n contact pairs: face (-1: none), normal, weights, depth [m], spring [N/m], friction."""
         self.pair_face = A.new(A.ti.i32, n, fill=-1)
         self.pair_normal, self.pair_weight = A.new(A.vec3, n, fill=0.0), A.new(A.vec3, n, fill=0.0)
-        self.pair_depth, self.pair_k, self.pair_mu = (A.new(None, n, fill=0.0) for _ in range(3))
+        self.pair_depth, self.pair_k, self.pair_mu, self.pair_kt = (A.new(None, n, fill=0.0) for _ in range(4))
+        self.pair_p = A.new(A.vec3, n, fill=0.0)      # a slipping pair's kinetic friction impulse in b [N s]
 
     def splits(self, state, h: float | None = None) -> int:
         """Solves a step of h (default state.dt) takes: enough that no element turns more than
@@ -445,7 +509,7 @@ class ImplicitStepper(ExplicitStepper):
             if self.pair_face.shape[0] < pairs:
                 self._grow_pairs(2 * pairs)
             contact_pairs(pairs, h, c.thickness, c.cv_vertex, c.cv_normal, c.cv_offset, c.cand_face, t.face,
-                          state.x, t.vertex_mass, t.vertex_pinned, t.vertex_contact, t.vertex_omega, self.pair_face,
+                          state.x, state.v, t.vertex_mass, t.vertex_pinned, t.vertex_contact, t.vertex_omega, self.pair_face,
                           self.pair_normal, self.pair_weight, self.pair_depth, self.pair_k, self.pair_mu)
         cap = self.max_iterations
         if self.budget is not None and self._iteration_cost:
@@ -457,7 +521,8 @@ class ImplicitStepper(ExplicitStepper):
                       self.corner_force, m.criterion, sc.threshold, sc.flag, t.vertex_support, t.vertex_rest,
                       self.supports.path, self.dv, b, r, z, p, q, self.block, self.vblock, self.frozen,
                       self.on_ground, self.tolerance, cap, pairs, c.cv_vertex, t.face, self.pair_face,
-                      self.pair_normal, self.pair_weight, self.pair_depth, self.pair_k, self.pair_mu, self.stats)
+                      self.pair_normal, self.pair_weight, self.pair_depth, self.pair_k, self.pair_mu, self.pair_kt,
+                      self.pair_p, RELEASE * c.thickness, self.stats)
         if im.count:
             kernels.collide_vertices_impactors(self.serial_sums, t.vertex_count, state.x, state.v, t.vertex_mass,
                                                t.vertex_pinned, im.count, im.table, im.impulse,
