@@ -262,6 +262,29 @@ def test_a_block_slides_on_a_slab_with_kinetic_friction(cpu, mu):
         assert decel == pytest.approx(mu * G, rel=0.05)
 
 
+def test_an_overlap_its_approach_does_not_explain_is_let_go_slowly(cpu):
+    """A block started 2 mm deep in a pinned slab (as crack faces split overlapping, or a vertex slid onto
+    a deeper triangle, present it): the implicit step pushes such a depth out at body_contact.RECOVERY
+    (0.1 m/s) at most, as the explicit step absorbs it, instead of at once (2 mm within one 1/120 s step
+    is 0.24 m/s; on a crumbling column's faces that flung pieces at 16 m/s)."""
+    from sandbox.fem.body_contact import RECOVERY
+
+    scene = sb.Scene(name="overlap", duration=0.2, gravity=(0.0, 0.0, 0.0))
+    scene.add_body(sb.shapes.Box(size=(1.0, 1.0, 0.3), center=(0, 0, 0.15)), material=sb.materials.CONCRETE,
+                   elements=256, fracture=None, pinned=lambda p: p[:, 2] < 1e-6, name="slab")
+    scene.add_body(sb.shapes.Box(size=(0.4, 0.4, 0.15), center=(0, 0, 0.3 + 0.075 - 0.002)),
+                   material=sb.materials.CONCRETE, elements=128, fracture=None, name="block")
+    sim = sb.Simulation(scene, integrator="implicit")
+    block = slice(sim.model.bodies[1].vertex_start, sim.model.bodies[1].vertex_stop)
+    start = sim.snapshot()["vertex_pos"][block, 2].mean()
+    speeds = []
+    for _ in range(12):
+        sim.advance(1 / 120)
+        speeds.append(sim.snapshot()["vertex_vel"][block, 2].mean())
+    assert 0.3 * RECOVERY < max(speeds) < 1.5 * RECOVERY        # it is pushed out, slowly
+    assert sim.snapshot()["vertex_pos"][block, 2].mean() > start + 0.0015
+
+
 def knock(integrator):
     """A steel ball (0.15 m, 5 m/s) sent at a concrete block resting on the ground, 0.75 m away."""
     scene = sb.Scene(name="knock", duration=1.0)

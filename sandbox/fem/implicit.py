@@ -172,7 +172,11 @@ def contact_pairs(count: ti.i32, dt: float, thickness: float, cv_vertex: I1, cv_
                 pair_face[c] = best
                 pair_normal[c] = best_n
                 pair_weight[c] = best_w
-                pair_depth[c] = -best_d
+                # A depth its approach does not explain (crack faces split overlapping, a vertex slid
+                # onto a deeper triangle) is pushed out at RECOVERY m/s at most, as the explicit step
+                # absorbs it: in full, a step's spring flung a crumbling column's pieces at 16 m/s.
+                approach = -best_n.dot(v[i] - best_w[0] * v[f[0]] - best_w[1] * v[f[1]] - best_w[2] * v[f[2]])
+                pair_depth[c] = ti.min(-best_d, dt * (ti.max(approach, 0.0) + body_contact.RECOVERY))
                 pair_k[c] = omega * omega / inv
                 pair_mu[c] = ti.sqrt(vertex_contact[i][1] * vertex_contact[f[0]][1])
 
