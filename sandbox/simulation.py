@@ -265,8 +265,10 @@ class Simulation:
         if self.contact.active and self.contact.stale:
             self.stepper._window(self.state, 1)      # the pair lists, before the first step
         if self.contact.active and self.contact.count:
-            # Pieces touching: started implicitly, pillar_quake's caps landed on their columns hard enough
-            # to crack them at 0.025 s (explicitly at 0.24 s), so contact is left to the explicit step.
+            # Pieces touching are left to the explicit step. (Stepped implicitly, with contact friction in
+            # the system, pillar_quake's brittle columns crack and lean much as explicitly; but a hybrid
+            # run switching to explicit under load broke them into 65 fragments, against 23 explicitly
+            # and 11 implicitly.)
             return True
         if self.stepper.splits(self.state, self._implicit_dt) > HYBRID_SPLITS:
             return True
