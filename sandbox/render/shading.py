@@ -52,16 +52,21 @@ def shadow_factor(p, n, light_dir, light_right, light_up, origin, extent, height
     texel = extent / res
     slope = ti.sqrt(ti.max(1.0 - n.dot(light_dir) ** 2, 0.0)) / ti.max(ti.abs(n.dot(light_dir)), 0.2)
     bias = (1.5 + 2.0 * slope) * texel / height_span
-    lit = 0.0
-    for dy, dx in ti.static(ti.ndrange((-1, 2), (-1, 2))):
-        x = ti.cast(ti.floor(q[0]), ti.i32) + dx
-        y = ti.cast(ti.floor(q[1]), ti.i32) + dy
-        blocked = 0.0
-        if 0 <= x < res and 0 <= y < res:
-            stored = shadow[y, x]      # 0: nothing between this texel and the light
-            if stored > 0 and stored > ti.cast((h + bias) * KEY_SCALE, ti.i32):
-                blocked = 1.0
-        lit += 1.0 - blocked
+    # The 3x3 texels' corner and the depth key they are compared with, once; most samples' block lies
+    # inside the map, which skips the bounds tests.
+    x0 = ti.cast(ti.floor(q[0]), ti.i32) - 1
+    y0 = ti.cast(ti.floor(q[1]), ti.i32) - 1
+    key = ti.max(ti.cast((h + bias) * KEY_SCALE, ti.i32), 0)     # a stored 0: nothing towards the light
+    blocked = 0
+    if 0 <= x0 and x0 + 2 < res and 0 <= y0 and y0 + 2 < res:
+        for dy, dx in ti.static(ti.ndrange(3, 3)):
+            blocked += ti.cast(shadow[y0 + dy, x0 + dx] > key, ti.i32)
+    else:
+        for dy, dx in ti.static(ti.ndrange(3, 3)):
+            x, y = x0 + dx, y0 + dy
+            if 0 <= x < res and 0 <= y < res:
+                blocked += ti.cast(shadow[y, x] > key, ti.i32)
+    lit = 9.0 - blocked
     return lit / 9.0
 
 
