@@ -25,7 +25,9 @@ Contact between bodies and fragments: the explicit step's pair lists, each pair 
 (k = m_eff (CONTACT_OMEGA_H / h)^2: stable because implicit) on the gap, and as stiff a tangential
 spring on the step's sliding while the pair sticks; a pair whose tangential impulse would exceed mu
 times its normal one slips instead, its kinetic friction impulse in the right-hand side, and the system
-is solved once more (friction in the system, so the bodies take it elastically). A resting piece sinks
+is solved again, up to FRICTION_PASSES times (friction in the system, so the bodies take it
+elastically). A pair that separates within the step leaves the system; pairs are ranked at the step's
+end; a depth the approach does not explain is pushed out at RECOVERY at most. A resting piece sinks
 g h^2 / CONTACT_OMEGA_H^2 times its mass over its touching vertices'.
 
 Cohesive crack faces are not part of this system (their softening, stepped at 1/120 s as secant
@@ -335,11 +337,11 @@ def implicit_step(tet_count: ti.i32, vertex_count: ti.i32, dt: float, gravity: v
                         released += 1
                         again = 1
             # Coulomb friction at the contact pairs: a sticking pair's tangential spring took the impulse
-            # dt^2 kt |v_t| (v_t the solved relative sliding); where that exceeds mu times the normal impulse
-            # dt k depth, the pair slips instead: no tangential spring, the kinetic friction
-            # impulse against v_t into b, and the system is solved once more. (Friction applied to single
-            # vertices after the solve kicked a shaken column's top vertices 0.2 mm off their neighbours in
-            # one 1/120 s step: 42 MPa under its cap.)
+            # dt^2 kt |v_t| (v_t the solved relative sliding); where that exceeds mu times the solved normal
+            # impulse dt k (depth - dt v_n), the pair slips instead: no tangential spring, the kinetic
+            # friction impulse against v_t into b, and the system is solved again (at most FRICTION_PASSES
+            # times). (Friction applied to single vertices after the solve kicked a shaken column's top
+            # vertices 0.2 mm off their neighbours in one 1/120 s step: 42 MPa under its cap.)
             if again == 0 and friction < FRICTION_PASSES and pairs > 0:
                 friction += 1
                 for c in range(pairs):
