@@ -5,17 +5,25 @@ import sandbox as sb
 
 
 @pytest.fixture(scope="session", autouse=True)
-def _piece_cache(tmp_path_factory):
-    """Render pieces are cached under a temporary folder, never in the user's home."""
+def _private_caches(tmp_path_factory):
+    """Render pieces, and Taichi's compiled kernels, are cached under temporary folders of this session,
+    never in the user's home. (Sharing ~/.cache/taichi with other processes, of other versions of this
+    code, left a compiled kernel whose arguments did not match its call: "argument not found" in 3 of
+    about 15 CI runs, each time in another kernel, never in a run with a fresh cache. Taichi reads
+    TI_OFFLINE_CACHE_FILE_PATH at ti.init; the test workers it starts inherit it.)"""
     import os
 
-    old = os.environ.get("SANDBOX_CACHE")
-    os.environ["SANDBOX_CACHE"] = str(tmp_path_factory.mktemp("cache"))
+    names = {"SANDBOX_CACHE": "cache", "TI_OFFLINE_CACHE_FILE_PATH": "ticache"}
+    old = {name: os.environ.get(name) for name in names}
+    for name, folder in names.items():
+        if name == "SANDBOX_CACHE" or old[name] is None:
+            os.environ[name] = str(tmp_path_factory.mktemp(folder))
     yield
-    if old is None:
-        os.environ.pop("SANDBOX_CACHE", None)
-    else:
-        os.environ["SANDBOX_CACHE"] = old
+    for name, value in old.items():
+        if value is None:
+            os.environ.pop(name, None)
+        else:
+            os.environ[name] = value
 
 
 @pytest.fixture(scope="session")
