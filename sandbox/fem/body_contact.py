@@ -48,6 +48,13 @@ TANGENTIAL = 0.5          # tangential spring stiffness / normal spring stiffnes
 
 
 @ti.func
+def pair_relative(p: ti.template(), i, f, w):
+    """p at vertex i less p at its pair's point on triangle f (barycentric weights w): the pair's relative
+    position, velocity or step."""
+    return p[i] - w[0] * p[f[0]] - w[1] * p[f[1]] - w[2] * p[f[2]]
+
+
+@ti.func
 def shallowest_triangle(c, thickness, cv_vertex: ti.template(), cv_normal: ti.template(), cv_offset: ti.template(),
                         cand_face: ti.template(), face: ti.template(), x: ti.template(), v: ti.template(),
                         lookahead):
@@ -71,7 +78,7 @@ def shallowest_triangle(c, thickness, cv_vertex: ti.template(), cv_normal: ti.te
             w = w / w.sum()
             key = d
             if lookahead > 0.0:
-                key += lookahead * n.dot(v[i] - w[0] * v[f[0]] - w[1] * v[f[1]] - w[2] * v[f[2]])
+                key += lookahead * n.dot(pair_relative(v, i, f, w))
             if key > best_key:
                 best, best_d, best_n, best_w, best_key = cand_face[k], d, n, w, key
     return best, best_d, best_n, best_w

@@ -73,6 +73,26 @@ RELEASE = 0.002
 FRICTION_TOLERANCE = 0.05   # a slipping pair's impulse is renewed (and solved again) when it changes more
 
 @ti.func
+def scatter_pair(out: ti.template(), i, f, w, J):
+    """J onto vertex i and -J onto its pair's point on triangle f, spread by the weights w."""
+    out[i] += J
+    for j in ti.static(range(3)):
+        out[f[j]] -= w[j] * J
+
+
+@ti.func
+def pair_inverse_mass(i, f, w, mass: ti.template(), pinned: ti.template()):
+    """1 / m_i + sum_j w_j^2 / m_j over the pair's free sides (lumped): the inverse of its effective mass."""
+    inv = 0.0
+    if pinned[i] == 0 and mass[i] > 0.0:
+        inv = 1.0 / mass[i]
+    for j in ti.static(range(3)):
+        if pinned[f[j]] == 0 and mass[f[j]] > 0.0:
+            inv += w[j] ** 2 / mass[f[j]]
+    return inv
+
+
+@ti.func
 def stiffness_apply(tet_count, vertex_count, dt, p: ti.template(), out: ti.template(), tet: ti.template(),
                     Dm_inv: ti.template(), rest_volume: ti.template(), lame: ti.template(), damping: ti.template(),
                     frozen: ti.template(), corner: ti.template(), adj_offset: ti.template(),
@@ -100,12 +120,9 @@ def stiffness_apply(tet_count, vertex_count, dt, p: ti.template(), out: ti.templ
     for c in range(pairs):
         if pair_face[c] >= 0:
             i, f, n, w = cv_vertex[c], face[pair_face[c]], pair_normal[c], pair_weight[c]
-            d = p[i] - w[0] * p[f[0]] - w[1] * p[f[1]] - w[2] * p[f[2]]
+            d = body_contact.pair_relative(p, i, f, w)
             gap = n.dot(d)
-            s = dt * dt * (pair_k[c] * gap * n + pair_kt[c] * (d - gap * n))
-            out[i] += s
-            for j in ti.static(range(3)):
-                out[f[j]] -= w[j] * s
+            scatter_pair(out, i, f, w, dt * dt * (pair_k[c] * gap * n + pair_kt[c] * (d - gap * n)))
 
 
 @ti.kernel
@@ -163,12 +180,7 @@ def contact_pairs(count: ti.i32, dt: float, thickness: float, cv_vertex: I1, cv_
         pair_face[c] = -1
         if best >= 0:
             f = face[best]
-            inv = 0.0
-            if pinned[i] == 0 and mass[i] > 0.0:
-                inv = 1.0 / mass[i]
-            for j in ti.static(range(3)):
-                if pinned[f[j]] == 0 and mass[f[j]] > 0.0:
-                    inv += best_w[j] ** 2 / mass[f[j]]
+            inv = pair_inverse_mass(i, f, best_w, mass, pinned)
             if inv > 0.0:
                 omega = ti.min(CONTACT_OMEGA_H / dt, vertex_omega[i], vertex_omega[f[0]])
                 pair_face[c] = best
@@ -177,7 +189,7 @@ def contact_pairs(count: ti.i32, dt: float, thickness: float, cv_vertex: I1, cv_
                 # A depth its approach does not explain (crack faces split overlapping, a vertex slid
                 # onto a deeper triangle) is pushed out at RECOVERY m/s at most, as the explicit step
                 # absorbs it: in full, a step's spring flung a crumbling column's pieces at 16 m/s.
-                approach = -best_n.dot(v[i] - best_w[0] * v[f[0]] - best_w[1] * v[f[1]] - best_w[2] * v[f[2]])
+                approach = -best_n.dot(body_contact.pair_relative(v, i, f, best_w))
                 pair_depth[c] = ti.min(-best_d, dt * (ti.max(approach, 0.0) + body_contact.RECOVERY))
                 pair_k[c] = omega * omega / inv
                 pair_mu[c] = ti.sqrt(vertex_contact[i][1] * vertex_contact[f[0]][1])
@@ -253,10 +265,9 @@ def implicit_step(tet_count: ti.i32, vertex_count: ti.i32, dt: float, gravity: v
                 pair_kt[c] = pair_k[c]
                 pair_p[c] = vec3(0.0)
                 nn = dt * dt * pair_k[c] * ti.Matrix.identity(float, 3)
-                cg_b[i] += push
+                scatter_pair(cg_b, i, f, w, push)
                 vblock[i] += nn
                 for j in ti.static(range(3)):
-                    cg_b[f[j]] -= w[j] * push
                     vblock[f[j]] += w[j] * w[j] * nn
         for i in range(vertex_count):
             D = vblock[i]
@@ -347,14 +358,8 @@ def implicit_step(tet_count: ti.i32, vertex_count: ti.i32, dt: float, gravity: v
                 for c in range(pairs):
                     if pair_face[c] >= 0:
                         i, f, n, w = cv_vertex[c], face[pair_face[c]], pair_normal[c], pair_weight[c]
-                        rel = v[i] + dv[i]
-                        inv = 0.0
-                        if pinned[i] == 0:
-                            inv = 1.0 / mass[i]
-                        for j in ti.static(range(3)):
-                            rel -= w[j] * (v[f[j]] + dv[f[j]])
-                            if pinned[f[j]] == 0 and mass[f[j]] > 0.0:
-                                inv += w[j] * w[j] / mass[f[j]]
+                        rv = body_contact.pair_relative(v, i, f, w)      # at the step's start (the -K_c v term)
+                        rel = rv + body_contact.pair_relative(dv, i, f, w)    # solved
                         vn = rel.dot(n)
                         vt = rel - vn * n
                         if dt * vn - pair_depth[c] > release_gap:
@@ -362,13 +367,9 @@ def implicit_step(tet_count: ti.i32, vertex_count: ti.i32, dt: float, gravity: v
                             # pulls: it leaves the system, its share of b with it (a bilateral spring held a
                             # block sliding off a vertex by its rear face and stopped it; releasing every
                             # pair that pulls at all let resting pieces chatter down into each other).
-                            rv = v[i] - w[0] * v[f[0]] - w[1] * v[f[1]] - w[2] * v[f[2]]
                             rn = rv.dot(n)
-                            undo = dt * dt * (pair_k[c] * rn * n + pair_kt[c] * (rv - rn * n)) \
-                                - dt * pair_k[c] * pair_depth[c] * n + pair_p[c]
-                            cg_b[i] += undo
-                            for j in ti.static(range(3)):
-                                cg_b[f[j]] -= w[j] * undo
+                            scatter_pair(cg_b, i, f, w, dt * dt * (pair_k[c] * rn * n + pair_kt[c] * (rv - rn * n))
+                                         - dt * pair_k[c] * pair_depth[c] * n + pair_p[c])
                             pair_face[c] = -1
                             again = 1
                             continue
@@ -377,11 +378,7 @@ def implicit_step(tet_count: ti.i32, vertex_count: ti.i32, dt: float, gravity: v
                         jt = dt * dt * pair_kt[c] * vt.norm()
                         if pair_kt[c] > 0.0 and jt > pair_mu[c] * jn:
                             # Its tangential spring leaves the matrix and b (the -K_c v term's share).
-                            rv = v[i] - w[0] * v[f[0]] - w[1] * v[f[1]] - w[2] * v[f[2]]
-                            undo = dt * dt * pair_kt[c] * (rv - rv.dot(n) * n)
-                            cg_b[i] += undo
-                            for j in ti.static(range(3)):
-                                cg_b[f[j]] -= w[j] * undo
+                            scatter_pair(cg_b, i, f, w, dt * dt * pair_kt[c] * (rv - rv.dot(n) * n))
                             pair_kt[c] = 0.0
                             again = 1
                         if pair_kt[c] == 0.0:
@@ -392,14 +389,13 @@ def implicit_step(tet_count: ti.i32, vertex_count: ti.i32, dt: float, gravity: v
                             # piece's base tipped it into the spring and tripled jn).
                             P = vec3(0.0)
                             if vt.norm() > 0.0:
+                                inv = pair_inverse_mass(i, f, w, mass, pinned)
                                 held = ti.max(pair_p[c].norm(), jt)
                                 P = ti.min(pair_mu[c] * jn, vt.norm() / ti.max(inv, 1e-300) + held) * vt.normalized()
                             change = P - pair_p[c]
                             if change.norm() > FRICTION_TOLERANCE * (P.norm() + pair_p[c].norm()) + 1e-300:
                                 again = 1
-                                cg_b[i] -= change
-                                for j in ti.static(range(3)):
-                                    cg_b[f[j]] += w[j] * change
+                                scatter_pair(cg_b, i, f, w, -change)
                                 pair_p[c] = P
         # The ground's reaction needs q = A dv of the solved dv: the release check left it there after a single
         # solve; after the second, q is CG's last A p.
