@@ -126,8 +126,8 @@ class PieceSet:
 # ------------------------------------------------------------------------------------------- surface
 def body_surface(shape, mesh) -> tuple[np.ndarray, np.ndarray, tuple | None]:
     """The body's closed surface as (vertices, faces, box): `box` is (lo, hi) for a Box (split exactly),
-    else None. Primitives are tessellated finely; a MeshFile gives its own surface; a TetFile or TetMesh
-    its boundary."""
+    else None. Primitives are tessellated finely; a MeshFile gives its own surface (if it is a closed
+    2-manifold); a TetFile or TetMesh, or a MeshFile decided by winding numbers, the mesh's boundary."""
     import trimesh
 
     from .mesh.tetmesh import boundary_faces
@@ -148,7 +148,9 @@ def body_surface(shape, mesh) -> tuple[np.ndarray, np.ndarray, tuple | None]:
         from .mesh.io import SurfaceSolid
 
         solid = SurfaceSolid.load(shape.path, scale=shape.scale, center=shape.center)
-        return np.asarray(solid.mesh.vertices), np.asarray(solid.mesh.faces), None
+        if solid.winding is None:
+            return np.asarray(solid.mesh.vertices), np.asarray(solid.mesh.faces), None
+        # An open or overlapping surface is no solid to cut: the mesh's closed boundary is.
     return mesh.vertices.copy(), boundary_faces(mesh.tets).astype(np.int64), None
 
 

@@ -2,6 +2,7 @@
 naming its field, and every bad command line exits 2 with one line naming the flag or the value;
 nothing tracebacks, hangs or is silently accepted."""
 import math
+import re
 
 import numpy as np
 import pytest
@@ -216,50 +217,77 @@ def test_a_long_run_says_what_it_will_cost(cpu):
     assert f"{substeps:,} substeps x {sim.model.tet_count:,} tets" in note and "about" in note
 
 
-def test_a_surface_of_shells_side_by_side_is_refused_naming_them(tmp_path):
+def test_a_surface_of_shells_side_by_side_meshes_as_pieces_of_one_body(tmp_path):
     """Two closed spheres side by side used to mesh as the larger one alone (half the mass gone, no
-    word); now the file is refused with the shells' shares. A hollow ball (a shell inside another) is
-    one body and still meshes."""
+    word); now each shell is a piece of the body, said in one line, and both keep their volume. A hollow
+    ball (a shell inside another) is one piece with its cavity."""
+    import warnings
+
     import trimesh
 
     from sandbox.mesh.generate import tetrahedralize
+    from sandbox.mesh.tetmesh import face_components
 
     a = trimesh.creation.icosphere(subdivisions=2, radius=0.2)
     b = a.copy()
     b.apply_translation([0.6, 0.0, 0.0])
     trimesh.util.concatenate([a, b]).export(tmp_path / "two.obj")
-    with pytest.raises(sb.MeshError, match=r"2 separate closed shells \(volumes 50%, 50% of the total\) side by side"):
-        tetrahedralize(sb.shapes.MeshFile(tmp_path / "two.obj"), 256)
+    with warnings.catch_warnings(record=True) as caught:
+        warnings.simplefilter("always")
+        two = tetrahedralize(sb.shapes.MeshFile(tmp_path / "two.obj"), 256)
+    said = [str(w.message) for w in caught]
+    assert sum("2 separate parts, meshed as 2 pieces of one body" in line for line in said) == 1
+    assert int(face_components(two.tets).max()) + 1 == 2
+    left = two.vertices[two.tets].mean(axis=1)[:, 0] < 0.3
+    # Each piece holds its sphere's share (the restored volume is split between them to the lattice's
+    # asymmetry: 5%), and together the two tessellated spheres' volume, to rounding.
+    assert two.volumes()[left].sum() == pytest.approx(a.volume, rel=0.05)
+    assert two.volumes()[~left].sum() == pytest.approx(a.volume, rel=0.05)
+    assert two.volumes().sum() == pytest.approx(2 * a.volume, rel=1e-7)
     inner = trimesh.creation.icosphere(subdivisions=2, radius=0.1)
     inner.invert()
-    trimesh.util.concatenate([trimesh.creation.icosphere(subdivisions=2, radius=0.3), inner]).export(tmp_path / "hollow.obj")
+    outer = trimesh.creation.icosphere(subdivisions=2, radius=0.3)
+    trimesh.util.concatenate([outer, inner]).export(tmp_path / "hollow.obj")
     hollow = tetrahedralize(sb.shapes.MeshFile(tmp_path / "hollow.obj"), 256)
-    assert hollow.tet_count > 100
+    assert int(face_components(hollow.tets).max()) + 1 == 1
+    assert hollow.volumes().sum() == pytest.approx(outer.volume + inner.volume, rel=1e-7)   # inner < 0
 
 
-def test_a_coarse_mesh_that_loses_volume_says_so_and_the_metrics_carry_it(cpu):
-    """A 64-tet lattice sphere holds 73% of the ball's volume, so 27% of its mass is missing: a warning
-    says so and `volume_error` carries it; a box meshes exactly and warns of nothing."""
+def test_a_mesh_that_loses_volume_says_so_and_the_metrics_carry_it(cpu, tmp_path):
+    """`volume_error` is the meshed volume over the shape's, minus 1. A 64-tet lattice sphere used to hold
+    73% of the ball; its boundary now moves out to hold all of it, and a box meshes exactly: neither warns.
+    A 2 cm plate asked for 64 elements cannot be filled by whole cells (the boundary may move out by half
+    a spacing at most): it keeps a small share, and a warning says how much."""
     import warnings
 
-    for shape, expect_warning in ((sb.shapes.Sphere(radius=0.3), True), (sb.shapes.Box(size=(1, 1, 1)), False)):
+    import trimesh
+
+    trimesh.creation.box((1.0, 1.0, 0.02)).export(tmp_path / "plate.obj")
+    plate = sb.shapes.MeshFile(tmp_path / "plate.obj")
+    cases = ((sb.shapes.Sphere(radius=0.3), 4 / 3 * np.pi * 0.027, False), (sb.shapes.Box(size=(1, 1, 1)), 1.0, False),
+             (plate, 0.02, True))
+    for shape, true, expect_warning in cases:
         scene = sb.Scene(name="t", duration=0.1)
         scene.add_body(shape, material=sb.materials.RUBBER, elements=64, name="b")
         with warnings.catch_warnings(record=True) as caught:
             warnings.simplefilter("always")
             sim = sb.Simulation(scene)
         error = sim.metrics()["volume_error"]["b"]
-        assert error == pytest.approx(sim.model.tet_rest_volume.sum() / shape.volume - 1, abs=1e-12)
+        assert error == pytest.approx(sim.model.tet_rest_volume.sum() / true - 1, abs=1e-9)
         said = [str(w.message) for w in caught if "of the shape's volume" in str(w.message)]
         if expect_warning:
             assert error < -0.2 and len(said) == 1 and f"{100 * (1 + error):.1f}%" in said[0]
         else:
-            assert abs(error) < 1e-12 and not said
+            assert abs(error) < 1e-9 and not said
 
 
-def test_surface_defects_are_named_as_they_are():
-    """An open surface names its open edges; a closed one that is not a 2-manifold (two cubes touching
-    along an edge) says so instead of "not closed (0 edges ...)"."""
+def test_surface_defects_are_named_and_repaired_in_one_line(tmp_path):
+    """A surface that is not a closed 2-manifold is meshed by winding numbers, with one line naming the
+    defect: two cubes touching along an edge (an edge on four faces), a cube with a triangle missing
+    (3 open edges), a cube with every other face wound backwards. What cannot be a solid is refused
+    with the reason: a single flat square, a file of degenerate triangles."""
+    import warnings
+
     import trimesh
 
     from sandbox.mesh.io import SurfaceSolid
@@ -269,10 +297,23 @@ def test_surface_defects_are_named_as_they_are():
     b.apply_translation([1.0, 1.0, 0.0])
     touching = trimesh.util.concatenate([a, b])
     touching.merge_vertices()
-    with pytest.raises(sb.MeshError, match=r"closed but not a 2-manifold \(edges shared by more than two faces: 1;"):
-        SurfaceSolid(touching.vertices, touching.faces)
-    with pytest.raises(sb.MeshError, match=r"not closed \(3 edges belong to one face only\)"):
-        SurfaceSolid(a.vertices, a.faces[:-1])
+    flipped = a.faces.copy()
+    flipped[::2] = flipped[::2, ::-1]
+    cases = ((touching, r"not a closed 2-manifold \(1 edge shared by three or more faces\)", 2.0),
+             (trimesh.Trimesh(a.vertices, a.faces[:-1]), r"not a closed 2-manifold \(3 edges on one face only \(holes\)\)", 1.0),
+             (trimesh.Trimesh(a.vertices, flipped, process=False), r"6 faces wound against the neighbours", 1.0))
+    for surface, message, volume in cases:
+        with warnings.catch_warnings():
+            warnings.simplefilter("error")          # building the solid warns of nothing: it lists repairs
+            solid = SurfaceSolid(surface.vertices, surface.faces)
+        assert len(solid.repairs) == 1 and re.search(message, solid.repairs[0]), solid.repairs
+        # The union of the cubes / the cube: exact for closed ones, sampled (32^3 jittered grid) otherwise.
+        assert solid.volume == pytest.approx(volume, rel=0.01 if solid.winding is not None else 1e-12)
+    square = trimesh.Trimesh([[0, 0, 0], [1, 0, 0], [1, 1, 0], [0, 1, 0]], [[0, 1, 2], [0, 2, 3]])
+    with pytest.raises(sb.MeshError, match=r"flat \(all its vertices lie in one plane\)"):
+        SurfaceSolid(square.vertices, square.faces)
+    with pytest.raises(sb.MeshError, match=r"every triangle is degenerate"):
+        SurfaceSolid(np.array([[0, 0, 0], [1, 0, 0], [2, 0, 0.0]]), np.array([[0, 1, 2]]))
 
 
 def test_a_part_too_thin_for_the_count_asked_warns():

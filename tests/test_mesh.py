@@ -32,22 +32,51 @@ def test_element_count_65536(name):
     assert abs(mesh.tet_count - 65536) <= 0.15 * 65536
 
 
+@pytest.mark.parametrize("elements", [64, 256, 1024, 4096])
 @pytest.mark.parametrize("name", ["sphere", "cylinder", "tilted_cylinder"])
-def test_curved_boundary_vertices_lie_on_the_surface(name):
+def test_curved_bodies_keep_their_volume_with_the_boundary_just_outside_the_surface(name, elements):
     shape = SHAPES[name]
-    mesh = tetrahedralize(shape, 4096)
-    b = mesh.boundary_vertices()
-    # The projection is exact to rounding; 1e-9 m on a metre-sized body.
-    assert np.all(np.abs(shape.signed_distance(mesh.vertices[b])) < 1e-9)
+    mesh = tetrahedralize(shape, elements)
+    # Facets between surface points would keep 65-96% of the volume; the boundary's outward move is
+    # solved for the volume exactly (a cubic), so only rounding is left.
+    assert mesh.volumes().sum() == pytest.approx(shape.volume, rel=1e-9)
+    h = (6.0 * shape.volume / elements) ** (1.0 / 3.0)
+    d = shape.signed_distance(mesh.vertices[mesh.boundary_vertices()])
+    # Vertices move out from the surface by at most 0.4 spacings (measured up to 0.35 on the 64-tet
+    # sphere, 0.25 at cylinder rims, whose bevelled facets have the largest gap; the cap is 0.5). A
+    # vertex whose snap was backed off (it would have flattened a tet) may stay inside: 7% of the
+    # 64-tet sphere's, up to 0.23 spacings in; none at finer counts.
+    assert d.max() < 0.4 * h
+    assert d.min() > -0.3 * h
+    assert np.mean(d > -1e-9) > (0.9 if elements == 64 else 0.999)
 
 
-def test_sphere_volume_converges():
-    errors = [1 - tetrahedralize(SHAPES["sphere"], n).volumes().sum() / SHAPES["sphere"].volume
-              for n in (1024, 4096, 16384)]
-    # Inscribed facets: volume from below, error ~ h^2 (factor ~2.5 per 4x elements); measured 4.4%, 1.7%, 0.7%.
-    assert all(e > 0 for e in errors)
-    assert errors[0] > errors[1] > errors[2]
-    assert errors[2] < 0.015
+def test_sphere_shape_converges_at_second_order():
+    sphere = SHAPES["sphere"]
+    gaps = []
+    for n in (1024, 4096, 16384):
+        mesh = tetrahedralize(sphere, n)
+        centroids = mesh.vertices[mesh.boundary_faces()].mean(axis=1)
+        gaps.append(np.abs(sphere.signed_distance(centroids)).mean())
+    # A facet's gap to a smooth surface goes as h^2, and h as n^(-1/3): 4x the tets divide it by 4^(2/3)
+    # = 2.52 (measured 2.07 / 0.83 / 0.35 mm, ratios 2.50 and 2.38); a first-order error would give 1.59.
+    assert 2.1 < gaps[0] / gaps[1] < 3.0
+    assert 2.1 < gaps[1] / gaps[2] < 3.0
+
+
+@pytest.mark.parametrize("elements", [64, 256, 1024, 4096])
+def test_closed_surface_files_keep_their_volume(tmp_path, elements):
+    import trimesh
+    from pathlib import Path
+
+    cube = tmp_path / "cube.obj"
+    trimesh.creation.box((1.0, 0.6, 0.4)).export(cube)
+    vase = Path(__file__).resolve().parents[1] / "scenes" / "assets" / "vase.obj"
+    for path in (cube, vase):
+        true = trimesh.load(path, force="mesh").volume
+        mesh = tetrahedralize(sb.shapes.MeshFile(path), elements)
+        # Solved exactly, as for the primitives (the lattice alone kept 57-99%).
+        assert mesh.volumes().sum() == pytest.approx(abs(true), rel=1e-9), path.name
 
 
 def test_box_mesh_is_exact():
@@ -126,10 +155,12 @@ def test_obj_surface_loads_through_meshfile(tmp_path):
     mesh = tetrahedralize(shape, 2000)
     assert abs(mesh.tet_count - 2000) <= 0.15 * 2000
     assert mesh.quality().min() > 0.05
-    # Inside the icosphere of radius 0.25 m (slightly smaller than the ball): volume within 10%.
-    assert mesh.volumes().sum() == pytest.approx(4 / 3 * np.pi * 0.25**3, rel=0.10)
+    # The icosphere's own volume (its facets sit inside the 0.25 m ball), to the OBJ's printed digits.
+    icosphere = trimesh.creation.icosphere(subdivisions=3, radius=0.25).volume
+    assert mesh.volumes().sum() == pytest.approx(icosphere, rel=1e-7)
+    # Placed by scale and center: the boundary within a few mm of the 0.25 m sphere (spacing 47 mm).
     r = np.linalg.norm(mesh.vertices[mesh.boundary_vertices()] - [0, 0, 1], axis=1)
-    assert r.max() <= 0.25 + 1e-9 and r.min() > 0.24
+    assert r.max() < 0.26 and r.min() > 0.24
 
 
 def test_the_inside_test_on_its_grid_agrees_with_every_triangle_and_carving_skips_far_distances():
@@ -201,15 +232,67 @@ def test_a_plate_s_count_search_settles_instead_of_running_off(tmp_path):
     assert mesh.volumes().sum() == pytest.approx(0.05, rel=0.05)
 
 
-def test_open_surface_is_rejected(tmp_path):
+def _ball(subdivisions=4, radius=0.5, center=(0.0, 0.0, 0.0)):
     import trimesh
 
-    surface = trimesh.creation.box()
-    surface.update_faces(np.arange(len(surface.faces) - 1))
-    path = tmp_path / "open.stl"
-    surface.export(path)
-    with pytest.raises(MeshError, match="not closed"):
-        tetrahedralize(sb.shapes.MeshFile(path), 500)
+    ball = trimesh.creation.icosphere(subdivisions=subdivisions, radius=radius)
+    ball.apply_translation(center)
+    return ball
+
+
+def test_winding_numbers_match_the_exact_sum_and_the_inside_of_a_closed_surface():
+    from sandbox.mesh.io import WindingNumber, solid_angles
+
+    ball = _ball(subdivisions=4, radius=1.0)
+    open_ball = ball.triangles[ball.triangles_center[:, 2] > -0.9]       # a hole of 5% of the area
+    p = np.random.default_rng(0).uniform(-1.5, 1.5, size=(4000, 3))
+    for triangles in (ball.triangles, open_ball):
+        w = WindingNumber(triangles).number(p)
+        exact = np.array([solid_angles(triangles, np.repeat(q[None], len(triangles), 0)).sum()
+                          for q in p[:300]]) / (4 * np.pi)
+        # Far nodes count as dipoles from 2.5 of their radii: the first-order error there is a few
+        # per cent of one node's share (measured at most 2.1% of w).
+        assert np.abs(w[:300] - exact).max() < 0.03
+    w = WindingNumber(ball.triangles).number(p)
+    r = np.linalg.norm(p, axis=1)
+    # Closed and outward: 1 inside, 0 outside (away from the facets, which sit within 1.2% of r = 1).
+    assert np.abs(w[r < 0.95] - 1).max() < 0.03 and np.abs(w[r > 1.05]).max() < 0.03
+
+
+def test_an_open_surface_meshes_as_the_solid_it_bounds(tmp_path):
+    """A ball missing its cap below z = -0.45 (a bunny's open base): the winding number spans the hole,
+    and the mesh holds the ball less the cap (analytic 0.5198 m^3) within 1% (the 32^3 sampled
+    volume's error, measured 0.2%), with one line naming the holes."""
+    import warnings
+
+    import trimesh
+
+    ball = _ball(subdivisions=5)
+    keep = ball.triangles_center[:, 2] > -0.45
+    trimesh.Trimesh(ball.vertices, ball.faces[keep]).export(tmp_path / "open.obj")
+    with warnings.catch_warnings(record=True) as caught:
+        warnings.simplefilter("always")
+        mesh = tetrahedralize(sb.shapes.MeshFile(tmp_path / "open.obj"), 2048)
+    said = [str(w.message) for w in caught if "winding numbers" in str(w.message)]
+    assert len(said) == 1 and "edges on one face only (holes)" in said[0]
+    cap = np.pi * 0.05**2 * (3 * 0.5 - 0.05) / 3
+    assert mesh.volumes().sum() == pytest.approx(4 / 3 * np.pi * 0.5**3 - cap, rel=0.01)
+    assert abs(mesh.tet_count - 2048) <= 0.15 * 2048
+    assert mesh.vertices[:, 2].min() > -0.5        # the spanned hole is the base, not the ball's bottom
+
+
+def test_overlapping_shells_mesh_as_their_union(tmp_path):
+    """Two closed balls of r = 0.5, 0.5 m apart, in one file: ray parity makes their lens a hole; the
+    winding number (2 there) keeps it. Union volume 2 V - lens = 0.8836 m^3, within 1% (sampled)."""
+    import trimesh
+
+    a, b = _ball(), _ball(center=(0.5, 0.0, 0.0))
+    trimesh.util.concatenate([a, b]).export(tmp_path / "overlap.obj")
+    mesh = tetrahedralize(sb.shapes.MeshFile(tmp_path / "overlap.obj"), 1024)
+    lens = np.pi * (4 * 0.5 + 0.5) * (2 * 0.5 - 0.5) ** 2 / 12
+    assert mesh.volumes().sum() == pytest.approx(2 * a.volume - lens * a.volume / (4 / 3 * np.pi * 0.125), rel=0.01)
+    lens_centre = mesh.vertices[mesh.tets].mean(axis=1)
+    assert (np.linalg.norm(lens_centre - [0.25, 0.0, 0.0], axis=1) < 0.15).any()     # the lens is meshed
 
 
 def test_concave_surface_mesh(tmp_path):
@@ -265,11 +348,12 @@ def test_a_tet_file_placed_by_center_rests_on_the_ground(tmp_path, cpu):
     as_is = sb.Scene(name="t", duration=0.05)
     as_is.add_ground()
     as_is.add_body(sb.shapes.TetFile(path), material=sb.materials.RUBBER, elements=None, name="ball")
-    with pytest.raises(sb.BadInput, match=r"body 'ball' starts 0.1 m below the ground"):
+    with pytest.raises(sb.BadInput, match=r"body 'ball' starts 0.10\d* m below the ground"):
         sb.Simulation(as_is)
     scene = sb.Scene(name="t", duration=0.05)
     scene.add_ground()
-    scene.add_body(sb.shapes.TetFile(path, center=(0.0, 0.0, 0.1)), material=sb.materials.RUBBER,
+    half = 0.5 * np.ptp(ball.vertices[:, 2])       # the ball's boundary sits just outside r = 0.1 m
+    scene.add_body(sb.shapes.TetFile(path, center=(0.0, 0.0, half)), material=sb.materials.RUBBER,
                    elements=None, name="ball")
     sim = sb.Simulation(scene)
     x0 = sim.snapshot(stress=False)["vertex_pos"]

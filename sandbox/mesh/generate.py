@@ -4,7 +4,9 @@ Boxes use a structured grid of cubes cut into 5 or 6 tets (exact faces and edges
 surface files use a Freudenthal (Kuhn) lattice: six tets per cube, the tets whose centroid lies inside
 are kept, and the boundary vertices are projected onto the true surface, backing off wherever a
 projection would flatten or invert a tet. The lattice spacing is tuned until the count is within a few
-per cent of the target.
+per cent of the target. Facets between surface points cut inside a convex surface (a 64-tet sphere keeps
+73% of the ball), so the boundary then moves out along its normals, by the gap between each vertex's
+facets and the surface, scaled to give back the shape's volume (hence its mass at a given density).
 """
 from __future__ import annotations
 
@@ -14,7 +16,8 @@ import math
 import numpy as np
 
 from ..shapes import Box, Cylinder, MeshFile, Sphere, TetFile
-from .tetmesh import MeshError, TetMesh, boundary_faces, keep_largest_piece, tet_quality, tet_signed_volumes
+from .tetmesh import (MeshError, TetMesh, boundary_faces, face_components, keep_largest_piece, tet_quality,
+                      tet_signed_volumes)
 from ..errors import BadInput, is_integer, is_real
 
 # Kuhn (Freudenthal) split of the unit cube: one tet per axis order, each a path 000 -> 111.
@@ -63,6 +66,10 @@ def tetrahedralize(shape, elements: int | None) -> TetMesh:
         from .io import SurfaceSolid
 
         solid = SurfaceSolid.load(shape.path, scale=shape.scale, center=shape.center)
+        import warnings
+
+        for line in solid.repairs:
+            warnings.warn(line, stacklevel=3)
         return lattice_mesh(solid, int(elements), volume=solid.volume)
     raise TypeError(f"unknown shape {shape!r}")
 
@@ -116,6 +123,7 @@ def _grid_tets(axes, per_cell: int) -> tuple[np.ndarray, np.ndarray]:
 
 # ------------------------------------------------------------------------------------------- lattice
 SNAP_BAND = 0.75     # lattice vertices closer than this many spacings to the surface snap onto it
+PIECE_SHARE = 0.05   # a surface of separate shells keeps each lattice piece of at least this share of the largest
 
 
 def lattice_mesh(solid, elements: int, *, volume: float) -> TetMesh:
@@ -142,11 +150,11 @@ def lattice_mesh(solid, elements: int, *, volume: float) -> TetMesh:
         return abs(len(best[1]) - elements) <= 0.05 * elements
 
     if not close():
-        # Lattices jump in count (most on coarse ones): scan spacings and offsets around the best so
-        # far for the nearest.
+        # Lattices jump in count (most on coarse ones): scan spacings and lattice offsets around the best
+        # so far for the nearest (13 x 8 pairs at most; 13 x 27 took 17 s on a part no lattice fits).
         spread = 0.3 if elements < 2000 else 0.08
         scales = sorted(np.linspace(1 - spread, 1 + spread, 13), key=lambda c: abs(c - 1))
-        offsets = list(itertools.product((0.0, 0.5, 0.25), repeat=3))
+        offsets = list(itertools.product((0.0, 0.5), repeat=3))
         centre = best_h
         for scale, offset in itertools.product(scales, offsets):
             consider(_carve(solid, centre * scale, np.array(offset)), centre * scale)
@@ -161,7 +169,14 @@ def lattice_mesh(solid, elements: int, *, volume: float) -> TetMesh:
 
         warnings.warn(f"meshed {len(tets)} tets for the {elements} asked (more than 15% off): the shape has parts "
                       f"thinner than the lattice spacing {h:.3g} m, which whole cells cannot fill", stacklevel=3)
-    return TetMesh(_snap_to_surface(solid, vertices, tets, near), tets)
+    snapped = _snap_to_surface(solid, vertices, tets, near)
+    pieces = int(face_components(tets).max()) + 1
+    if pieces > 1:
+        import warnings
+
+        warnings.warn(f"{getattr(solid, 'source', 'the surface')}: {getattr(solid, 'parts', pieces)} separate parts, "
+                      f"meshed as {pieces} pieces of one body", stacklevel=3)
+    return TetMesh(restore_volume(solid, snapped, tets, volume, h), tets, allow_pieces=pieces > 1)
 
 
 def _carve(solid, h: float, offset) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
@@ -184,7 +199,10 @@ def _carve(solid, h: float, offset) -> tuple[np.ndarray, np.ndarray, np.ndarray]
     if not keep.any():
         return vertices[:0], tets[:0], near[:0]
     index = np.arange(len(vertices))
-    kept, tets = keep_largest_piece(np.column_stack([vertices, index]), tets[keep])
+    # One part gives one piece (a lattice island at a thin neck is dropped); a surface of separate parts
+    # keeps each piece of at least PIECE_SHARE of the largest.
+    share = PIECE_SHARE if getattr(solid, "parts", 1) > 1 else 1.0
+    kept, tets = keep_largest_piece(np.column_stack([vertices, index]), tets[keep], share=share)
     return kept[:, :3], tets, near[kept[:, 3].astype(np.int64)]
 
 
@@ -209,3 +227,76 @@ def _snap_to_surface(solid, vertices: np.ndarray, tets: np.ndarray, near: np.nda
         moved = np.unique(moved[moved >= 0])
         weight[moved] = 0.0 if attempt >= 10 else weight[moved] * 0.5
     return out
+
+
+RESTORE_MAX_MOVE = 0.5     # a boundary vertex moves out by at most this many lattice spacings
+RESTORE_MAX_SCALE = 2.0    # ... and by at most this many times its facets' gap to the surface
+RESTORE_QUALITY = 0.1      # a move may not take a tet below this quality (or below its own, if lower)
+
+
+def restore_volume(solid, vertices: np.ndarray, tets: np.ndarray, volume: float, h: float) -> np.ndarray:
+    """Boundary vertices moved along their normals so that the mesh's volume is `volume`.
+
+    Each boundary facet's gap is its centroid's distance to the surface (positive where the facet cuts
+    inside, as chords of a convex surface do; negative where it bridges a concave one). A vertex's
+    direction u is its area-weighted facet normal times the area-weighted mean gap of its facets, so
+    facets lying on a flat face do not move and chords move out by about their sag. The mesh volume is a
+    cubic in the common scale a of the moves (each tet's volume is a determinant of positions linear in
+    a), solved exactly; moves that would take a tet below RESTORE_QUALITY are halved and a solved again.
+    A part thinner than the spacing cannot be made up this way: its volume stays short (and warned of).
+    """
+    faces = boundary_faces(tets)
+    p = vertices[faces]
+    centroid = p.mean(axis=1)
+    normal = 0.5 * np.cross(p[:, 1] - p[:, 0], p[:, 2] - p[:, 0])      # area-weighted, outward
+    area = np.linalg.norm(normal, axis=1)
+    inside = solid.signed_distance(centroid, cap=h) < 0.0
+    gap = np.linalg.norm(solid.project(centroid) - centroid, axis=1) * np.where(inside, 1.0, -1.0)
+    n = len(vertices)
+    summed_normal = np.zeros((n, 3))
+    weighted_gap, weight = np.zeros(n), np.zeros(n)
+    for k in range(3):
+        np.add.at(summed_normal, faces[:, k], normal)
+        np.add.at(weighted_gap, faces[:, k], area * gap)
+        np.add.at(weight, faces[:, k], area)
+    b = np.unique(faces)
+    length = np.linalg.norm(summed_normal[b], axis=1)
+    ok = (length > 0) & (weight[b] > 0)
+    b, length = b[ok], length[ok]
+    move = np.zeros((len(b), 3))
+    move[:] = (weighted_gap[b] / weight[b] / length)[:, None] * summed_normal[b]
+    size = np.linalg.norm(move, axis=1)
+    limit = RESTORE_MAX_MOVE * h / RESTORE_MAX_SCALE
+    move *= np.minimum(1.0, limit / np.maximum(size, 1e-300))[:, None]
+    slot = np.full(n, -1)
+    slot[b] = np.arange(len(b))
+    touching = np.flatnonzero((slot[tets] >= 0).any(axis=1))
+    floor = np.minimum(tet_quality(vertices, tets[touching]), RESTORE_QUALITY)
+    wanted = volume - float(tet_signed_volumes(vertices, tets).sum())
+    for attempt in range(12):
+        u = np.zeros_like(vertices)
+        u[b] = move
+        out = vertices + _volume_scale(vertices, tets[touching], u, wanted) * u
+        bad = touching[tet_quality(out, tets[touching]) < floor]
+        if len(bad) == 0:
+            return out
+        moved = slot[tets[bad]].ravel()
+        move[np.unique(moved[moved >= 0])] *= 0.5 if attempt < 8 else 0.0
+    return vertices
+
+
+def _volume_scale(vertices: np.ndarray, tets: np.ndarray, u: np.ndarray, wanted: float) -> float:
+    """The scale a in [0, RESTORE_MAX_SCALE] for which moving by a u changes the volume of `tets` by
+    `wanted` (the nearest a if none does). The change is a cubic in a, fitted exactly through 4 samples."""
+    base = tet_signed_volumes(vertices, tets).sum()
+    samples = np.array([0.0, 1.0, 2.0, 3.0])
+    change = [tet_signed_volumes(vertices + s * u, tets).sum() - base for s in samples]
+    cubic = np.polyfit(samples, change, 3)
+    cubic[-1] -= wanted
+    roots = np.roots(cubic)
+    roots = np.sort(roots[np.abs(roots.imag) < 1e-9].real)
+    roots = roots[(roots >= 0.0) & (roots <= RESTORE_MAX_SCALE)]
+    if len(roots):
+        return float(roots[0])
+    grid = np.linspace(0.0, RESTORE_MAX_SCALE, 41)
+    return float(grid[np.argmin(np.abs(np.polyval(cubic, grid)))])

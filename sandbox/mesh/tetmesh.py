@@ -152,10 +152,13 @@ def boundary_faces(tets: np.ndarray) -> np.ndarray:
     return boundary_with_owner(tets)[0]
 
 
-def keep_largest_piece(vertices: np.ndarray, tets: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    """The largest face-connected piece, with unused vertices dropped and indices compacted."""
+def keep_largest_piece(vertices: np.ndarray, tets: np.ndarray, share: float = 1.0) -> tuple[np.ndarray, np.ndarray]:
+    """The largest face-connected piece (and any of at least `share` of its tets), with unused vertices
+    dropped and indices compacted."""
     labels = face_components(tets)
-    tets = tets[labels == np.argmax(np.bincount(labels))]
+    sizes = np.bincount(labels)
+    keep = labels == np.argmax(sizes) if share >= 1.0 else sizes[labels] >= share * sizes.max()
+    tets = tets[keep]
     used = np.unique(tets)
     remap = np.full(len(vertices), -1, dtype=np.int64)
     remap[used] = np.arange(len(used))
