@@ -253,14 +253,17 @@ def test_a_surface_of_shells_side_by_side_meshes_as_pieces_of_one_body(tmp_path)
     assert hollow.volumes().sum() == pytest.approx(outer.volume + inner.volume, rel=1e-7)   # inner < 0
 
 
-def test_a_mesh_that_loses_volume_says_so_and_the_metrics_carry_it(cpu, tmp_path):
+def test_a_mesh_that_loses_volume_says_so_and_the_metrics_carry_it(cpu, tmp_path, monkeypatch):
     """`volume_error` is the meshed volume over the shape's, minus 1. A 64-tet lattice sphere used to hold
     73% of the ball; its boundary now moves out to hold all of it, and a box meshes exactly: neither warns.
     A 2 cm plate asked for 64 elements cannot be filled by whole cells (the boundary may move out by half
-    a spacing at most): it keeps a small share, and a warning says how much."""
+    a spacing at most); with the thin-part refinement turned off it keeps a small share, and a warning
+    says how much."""
     import warnings
 
     import trimesh
+
+    monkeypatch.setattr("sandbox.mesh.generate.THIN_MAX_FACTOR", 0)
 
     trimesh.creation.box((1.0, 1.0, 0.02)).export(tmp_path / "plate.obj")
     plate = sb.shapes.MeshFile(tmp_path / "plate.obj")
@@ -316,9 +319,10 @@ def test_surface_defects_are_named_and_repaired_in_one_line(tmp_path):
         SurfaceSolid(np.array([[0, 0, 0], [1, 0, 0], [2, 0, 0.0]]), np.array([[0, 1, 2]]))
 
 
-def test_a_part_too_thin_for_the_count_asked_warns():
-    """A 5 cm plate asked for 512 lattice tets cannot have them (whole cells do not fit its thickness):
-    a warning says how many it got and why."""
+def test_a_part_too_thin_for_the_count_asked_gets_the_tets_it_needs_and_says_why():
+    """A 5 cm plate asked for 512 lattice tets cannot have them: at that count's spacing (7.5 cm) whole
+    cells do not fit its thickness and it would hold half its volume. The mesher refines until the plate
+    holds its volume and a warning says how many tets it took and why (measured 16836 at 2.5 cm)."""
     import warnings
 
     import trimesh
@@ -330,6 +334,8 @@ def test_a_part_too_thin_for_the_count_asked_warns():
     with warnings.catch_warnings(record=True) as caught:
         warnings.simplefilter("always")
         mesh = lattice_mesh(SurfaceSolid(plate.vertices, plate.faces), 512, volume=0.05)
-    said = [str(w.message) for w in caught if "more than 15% off" in str(w.message)]
-    assert abs(mesh.tet_count - 512) > 0.15 * 512          # measured: 368
+    said = [str(w.message) for w in caught if "thinner than the spacing" in str(w.message)]
+    assert mesh.tet_count > 4 * 512
+    assert mesh.volumes().sum() == pytest.approx(0.05, rel=0.03)
     assert len(said) == 1 and f"meshed {mesh.tet_count} tets for the 512 asked" in said[0]
+    assert "holding 100%" in said[0]

@@ -123,6 +123,9 @@ def _grid_tets(axes, per_cell: int) -> tuple[np.ndarray, np.ndarray]:
 
 # ------------------------------------------------------------------------------------------- lattice
 SNAP_BAND = 0.75     # lattice vertices closer than this many spacings to the surface snap onto it
+THIN_VOLUME = 0.03   # a mesh further than this from the shape's volume is refined (a thin part) ...
+THIN_MAX_FACTOR = 64  # ... or has passed this many times the tets asked
+THIN_MAX_TETS = 200_000   # ... or this many
 PIECE_SHARE = 0.05   # a surface of separate shells keeps each lattice piece of at least this share of the largest
 
 
@@ -162,21 +165,46 @@ def lattice_mesh(solid, elements: int, *, volume: float) -> TetMesh:
                 break
     h = best_h
     vertices, tets, near = best
-    if len(tets) < 1:
-        raise MeshError(f"the shape is too small or thin for {elements} elements")
-    if abs(len(tets) - elements) > 0.15 * elements:
-        import warnings
+    import warnings
 
+    def finish(vertices, tets, near, h):
+        """Snapped and volume-restored positions, and the share of the volume they hold."""
+        if not len(tets):
+            return vertices, 0.0
+        placed = restore_volume(solid, _snap_to_surface(solid, vertices, tets, near), tets, volume, h)
+        return placed, _share(placed, tets, volume)
+
+    placed, kept = finish(vertices, tets, near, h)
+    if abs(kept - 1.0) > THIN_VOLUME:
+        # Whole cells do not fit a part thinner than the spacing (a 2 cm plate at 6 cm keeps 1%) and
+        # moving the boundary out cannot make that up: refine until the mesh holds the volume, or has
+        # passed THIN_MAX_FACTOR x the count asked, and say so. A lattice's count jumps as layers fit: the
+        # last step may pass that far (the 2 cm plate asked 512: 144k tets, at 0.8 cm).
+        asked_h, asked_count, asked_share = h, len(tets), kept
+        while abs(kept - 1.0) > THIN_VOLUME and len(tets) <= min(THIN_MAX_FACTOR * elements, THIN_MAX_TETS):
+            h *= 0.8
+            vertices, tets, near = _carve(solid, h, 0.0)
+            placed, kept = finish(vertices, tets, near, h)
+        if len(tets):
+            warnings.warn(f"meshed {len(tets)} tets for the {elements} asked: the shape has parts thinner than the "
+                          f"spacing {asked_h:.3g} m of {elements} tets ({asked_count} tets holding "
+                          f"{100 * asked_share:.0f}% of the volume), so it is meshed at {h:.3g} m, holding "
+                          f"{100 * kept:.0f}%", stacklevel=3)
+    elif abs(len(tets) - elements) > 0.15 * elements:
         warnings.warn(f"meshed {len(tets)} tets for the {elements} asked (more than 15% off): the shape has parts "
                       f"thinner than the lattice spacing {h:.3g} m, which whole cells cannot fill", stacklevel=3)
-    snapped = _snap_to_surface(solid, vertices, tets, near)
+    if len(tets) < 1:
+        raise MeshError(f"the shape is too small or thin for {elements} elements (no lattice cell fits it even at "
+                        f"{THIN_MAX_FACTOR} x that count)")
     pieces = int(face_components(tets).max()) + 1
     if pieces > 1:
-        import warnings
-
         warnings.warn(f"{getattr(solid, 'source', 'the surface')}: {getattr(solid, 'parts', pieces)} separate parts, "
                       f"meshed as {pieces} pieces of one body", stacklevel=3)
-    return TetMesh(restore_volume(solid, snapped, tets, volume, h), tets, allow_pieces=pieces > 1)
+    return TetMesh(placed, tets, allow_pieces=pieces > 1)
+
+
+def _share(vertices: np.ndarray, tets: np.ndarray, volume: float) -> float:
+    return float(tet_signed_volumes(vertices, tets).sum()) / volume if len(tets) else 0.0
 
 
 def _carve(solid, h: float, offset) -> tuple[np.ndarray, np.ndarray, np.ndarray]:

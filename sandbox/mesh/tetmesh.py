@@ -25,7 +25,8 @@ def tet_quality(vertices: np.ndarray, tets: np.ndarray) -> np.ndarray:
     vol = tet_signed_volumes(vertices, tets)
     edges = [(0, 1), (0, 2), (0, 3), (1, 2), (1, 3), (2, 3)]
     l2 = sum(np.sum((p[:, i] - p[:, j]) ** 2, axis=1) for i, j in edges)
-    return 12.0 * np.cbrt(3.0 * vol) ** 2 / l2 * np.sign(vol)
+    # A tet collapsed to a point (every edge 0, as a trial snap can make it) has quality 0.
+    return 12.0 * np.cbrt(3.0 * vol) ** 2 / np.where(l2 > 0, l2, np.inf) * np.sign(vol)
 
 
 def face_components(tets: np.ndarray, joined: np.ndarray | None = None) -> np.ndarray:
