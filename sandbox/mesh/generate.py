@@ -123,7 +123,8 @@ def _grid_tets(axes, per_cell: int) -> tuple[np.ndarray, np.ndarray]:
 
 # ------------------------------------------------------------------------------------------- lattice
 SNAP_BAND = 0.75     # lattice vertices closer than this many spacings to the surface snap onto it
-THIN_VOLUME = 0.03   # a mesh further than this from the shape's volume is refined (a thin part) ...
+THIN_SHARE = 0.6     # a mesh holding less of the shape's volume than this is a thin part: refined ...
+THIN_VOLUME = 0.03   # ... until it holds the volume within this ...
 THIN_MAX_FACTOR = 64  # ... or has passed this many times the tets asked
 THIN_MAX_TETS = 200_000   # ... or this many
 PIECE_SHARE = 0.05   # a surface of separate shells keeps each lattice piece of at least this share of the largest
@@ -175,11 +176,13 @@ def lattice_mesh(solid, elements: int, *, volume: float) -> TetMesh:
         return placed, _share(placed, tets, volume)
 
     placed, kept = finish(vertices, tets, near, h)
-    if abs(kept - 1.0) > THIN_VOLUME:
+    if kept < THIN_SHARE:
         # Whole cells do not fit a part thinner than the spacing (a 2 cm plate at 6 cm keeps 1%) and
-        # moving the boundary out cannot make that up: refine until the mesh holds the volume, or has
-        # passed THIN_MAX_FACTOR x the count asked, and say so. A lattice's count jumps as layers fit: the
-        # last step may pass that far (the 2 cm plate asked 512: 144k tets, at 0.8 cm).
+        # moving the boundary out cannot make that up: refine until the mesh holds the volume within
+        # THIN_VOLUME, or has passed THIN_MAX_FACTOR x the count asked, and say so. A lattice's count
+        # jumps as layers fit: the last step may pass that far (the 2 cm plate asked 512: 144k tets, at
+        # 0.8 cm). A mesh holding more than THIN_SHARE keeps the count asked: its volume error is warned
+        # of with the body's name (CAD parts' features finer than the spacing: fandisk at 512, 83%).
         asked_h, asked_count, asked_share = h, len(tets), kept
         while abs(kept - 1.0) > THIN_VOLUME and len(tets) <= min(THIN_MAX_FACTOR * elements, THIN_MAX_TETS):
             h *= 0.8
