@@ -251,6 +251,11 @@ def test_a_surface_of_shells_side_by_side_meshes_as_pieces_of_one_body(tmp_path)
     hollow = tetrahedralize(sb.shapes.MeshFile(tmp_path / "hollow.obj"), 256)
     assert int(face_components(hollow.tets).max()) + 1 == 1
     assert hollow.volumes().sum() == pytest.approx(outer.volume + inner.volume, rel=1e-7)   # inner < 0
+    # The cavity's shell wound outward like the solid's (a common slip): still a cavity, by nesting.
+    inner.invert()
+    trimesh.util.concatenate([outer, inner]).export(tmp_path / "hollow_out.obj")
+    hollow = tetrahedralize(sb.shapes.MeshFile(tmp_path / "hollow_out.obj"), 256)
+    assert hollow.volumes().sum() == pytest.approx(outer.volume - inner.volume, rel=1e-7)
 
 
 def test_a_mesh_that_loses_volume_says_so_and_the_metrics_carry_it(cpu, tmp_path, monkeypatch):

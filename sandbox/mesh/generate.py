@@ -127,7 +127,7 @@ THIN_SHARE = 0.6     # a mesh holding less of the shape's volume than this is a 
 THIN_VOLUME = 0.03   # ... until it holds the volume within this ...
 THIN_MAX_FACTOR = 64  # ... or has passed this many times the tets asked
 THIN_MAX_TETS = 200_000   # ... or this many
-PIECE_SHARE = 0.05   # a surface of separate shells keeps each lattice piece of at least this share of the largest
+PIECE_SHARE = 0.05   # a surface of separate parts keeps each lattice piece of at least this share of the largest
 
 
 def lattice_mesh(solid, elements: int, *, volume: float) -> TetMesh:

@@ -85,6 +85,20 @@ def _overlapping_shells(shells) -> int:
     return len(cutting)
 
 
+def nesting_depths(shells) -> np.ndarray:
+    """For each shell, how many closed shells hold it wholly (every vertex inside by ray parity): odd
+    for a cavity's shell, even for a solid's."""
+    depth = np.zeros(len(shells), dtype=np.int64)
+    if len(shells) < 2:
+        return depth
+    boxes = np.array([s.bounds for s in shells])
+    for i, j in itertools.permutations(range(len(shells)), 2):
+        if not shells[j].is_watertight or (boxes[i][0] < boxes[j][0]).any() or (boxes[i][1] > boxes[j][1]).any():
+            continue
+        depth[i] += bool(parity_inside(shells[j].triangles, np.asarray(shells[i].vertices)).all())
+    return depth
+
+
 def _count(n: int, noun: str) -> str:
     return f"{n} {noun}" + ("" if n == 1 else "s")
 
@@ -123,12 +137,12 @@ def wound_outward(mesh):
                 turn[f] = turn[p] ^ flip
     faces[turn] = faces[turn][:, ::-1]
     fixed = trimesh.Trimesh(mesh.vertices, faces, process=False)
-    out = []
-    for shell in fixed.split(only_watertight=False, repair=False):
+    out = fixed.split(only_watertight=False, repair=False)
+    for shell, depth in zip(out, nesting_depths(out)):
         t = shell.triangles - shell.vertices.mean(axis=0)
-        if np.einsum("ij,ij->i", t[:, 0], np.cross(t[:, 1], t[:, 2])).sum() < 0:
+        # Outward, or inward for a cavity (a shell inside an odd number of closed shells).
+        if (np.einsum("ij,ij->i", t[:, 0], np.cross(t[:, 1], t[:, 2])).sum() < 0) == (depth % 2 == 0):
             shell.invert()
-        out.append(shell)
     result = trimesh.util.concatenate(out) if len(out) > 1 else out[0]
     turned = int(np.minimum(turn.sum(), n - turn.sum())) if n else 0
     return result, turned
@@ -211,7 +225,8 @@ def solid_angles(triangles: np.ndarray, p: np.ndarray) -> np.ndarray:
 
 
 def _halve_long(t: np.ndarray, longest: float) -> np.ndarray:
-    """Triangles (T, 3, 3) with every edge longer than `longest` cut in two at its midpoint."""
+    """Triangles (T, 3, 3), each whose longest edge is longer than `longest` cut in two at that edge's
+    midpoint (one pass: repeat for triangles still too long)."""
     edge = np.linalg.norm(t - np.roll(t, -1, axis=1), axis=2)     # edge k runs from corner k to k + 1
     k = np.argmax(edge, axis=1)
     cut = edge[np.arange(len(t)), k] > longest
@@ -382,9 +397,12 @@ class SurfaceSolid:
             if overlapping:
                 self._use_winding(shells, f"{overlapping} of its {len(shells)} closed shells cut into another")
             else:
+                # Each shell's volume counts out from the solid if it is a cavity (odd nesting depth),
+                # whatever way it is wound; parity ignores the winding.
                 if self.mesh.volume < 0:
-                    self.mesh.invert()
-                self.volume = float(self.mesh.volume)
+                    self.mesh.invert()       # wound inward throughout: outward for render pieces' cuts
+                depth = nesting_depths(shells)
+                self.volume = float(sum(abs(sh.volume) * (-1.0) ** d for sh, d in zip(shells, depth)))
         if not self.volume > 0:
             raise MeshError(f"{source}: the surface encloses no volume")
         self.triangles = self.mesh.triangles
