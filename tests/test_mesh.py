@@ -232,6 +232,46 @@ def test_a_plate_s_count_search_settles_instead_of_running_off(tmp_path):
     assert mesh.volumes().sum() == pytest.approx(0.05, rel=0.05)
 
 
+def test_smoothing_lifts_the_slivers_snapping_leaves():
+    """A torus' lattice snapped to its surface at 4096 tets' spacing has a worst tet of quality 0.195;
+    smoothing (interior vertices to their neighbours' mean, boundary vertices along the surface) lifts
+    it to 0.298 (asked: 0.28, the target being 0.3) without ever lowering the worst, keeps the boundary
+    on the surface (to rounding) and does not worsen the 1% quantile."""
+    import trimesh
+
+    from sandbox.mesh import generate
+    from sandbox.mesh.io import SurfaceSolid
+    from sandbox.mesh.tetmesh import boundary_faces, tet_quality
+
+    t = trimesh.creation.torus(major_radius=0.4, minor_radius=0.15, major_sections=64, minor_sections=32)
+    solid = SurfaceSolid(t.vertices, t.faces)
+    h = (6 * solid.volume / 4096) ** (1 / 3)
+    vertices, tets, near = generate._carve(solid, h, 0.0)
+    snapped = generate._snap_to_surface(solid, vertices, tets, near)
+    smoothed = generate.improve_quality(solid, snapped, tets)
+    before, after = tet_quality(snapped, tets), tet_quality(smoothed, tets)
+    assert before.min() < 0.2 and after.min() > 0.28
+    assert np.quantile(after, 0.01) >= np.quantile(before, 0.01)
+    b = np.unique(boundary_faces(tets))
+    assert np.abs(np.linalg.norm(solid.project(smoothed[b]) - smoothed[b], axis=1)).max() < 1e-9
+
+
+@pytest.mark.parametrize("elements", [256, 1024, 4096, 16384])
+def test_curved_bodies_mesh_at_quality_0_2_or_better(tmp_path, elements):
+    """The issue's goal for smooth parts: minimum mean-ratio quality 0.2 (measured 0.25 to 0.6 for the
+    primitives, the vase and a torus; before smoothing the torus had 0.04 at 256 and the vase 0.18)."""
+    import trimesh
+    from pathlib import Path
+
+    torus = tmp_path / "torus.obj"
+    trimesh.creation.torus(major_radius=0.4, minor_radius=0.15, major_sections=64, minor_sections=32).export(torus)
+    vase = Path(__file__).resolve().parents[1] / "scenes" / "assets" / "vase.obj"
+    shapes = [SHAPES["sphere"], SHAPES["cylinder"], SHAPES["tilted_cylinder"], sb.shapes.MeshFile(vase),
+              sb.shapes.MeshFile(torus)]
+    for shape in shapes:
+        assert tetrahedralize(shape, elements).quality().min() >= 0.2, shape
+
+
 def _ball(subdivisions=4, radius=0.5, center=(0.0, 0.0, 0.0)):
     import trimesh
 
