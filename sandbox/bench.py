@@ -518,3 +518,166 @@ def run(elements=DEFAULT_ELEMENTS, arch: str = "cpu", json_path=None, seconds: f
         path.write_text(json.dumps(report, indent=2))
         echo(f"wrote {path}")
     return report
+
+
+# ------------------------------------------------------------------------------------------- meshing
+MESHING_COUNTS = (512, 2048, 8192)
+
+
+def meshing_surfaces() -> dict:
+    """The meshing benchmark's surfaces, generated (no files fetched), each about 1 m across: closed
+    primitives, CAD-like parts made by booleans (manifold3d), a thin bracket, a lumpy blob with an open
+    base, overlapping shells and the vase of `statue_shatter`. name -> trimesh.Trimesh."""
+    import numpy as np
+    import trimesh
+
+    def difference(a, *cutters):
+        return trimesh.boolean.difference([a, *cutters], engine="manifold")
+
+    def union(*parts):
+        return trimesh.boolean.union(list(parts), engine="manifold")
+
+    def moved(mesh, offset):
+        mesh = mesh.copy()
+        mesh.apply_translation(offset)
+        return mesh
+
+    box = trimesh.creation.box
+    notch = difference(box((1.0, 1.0, 1.0)), moved(box((0.5, 0.5, 0.5)), (0.25, 0.25, 0.25)))
+    holes = [moved(trimesh.creation.cylinder(radius=0.08, height=0.3, sections=64), (x, y, 0.0))
+             for x in (-0.3, 0.3) for y in (-0.15, 0.15)]
+    plate = difference(box((1.0, 0.6, 0.1)), *holes)
+    bracket = union(box((1.0, 0.4, 0.04)), moved(box((0.04, 0.4, 0.6)), (-0.48, 0.0, 0.32)))
+    ring = difference(trimesh.creation.cylinder(radius=0.5, height=0.3, sections=128),
+                      trimesh.creation.cylinder(radius=0.3, height=0.4, sections=128))
+    blob = trimesh.creation.icosphere(subdivisions=5, radius=0.5)
+    d = blob.vertices / np.linalg.norm(blob.vertices, axis=1, keepdims=True)
+    blob.vertices *= (1.0 + 0.12 * np.sin(3 * d[:, 0]) * np.cos(2 * d[:, 1]) + 0.08 * np.sin(4 * d[:, 2]))[:, None]
+    open_blob = trimesh.Trimesh(blob.vertices, blob.faces[blob.triangles_center[:, 2] > -0.4 * 0.5])
+    ball = trimesh.creation.icosphere(subdivisions=4, radius=0.35)
+    overlap = trimesh.util.concatenate([moved(ball, (-0.2, 0.0, 0.0)), moved(ball, (0.2, 0.0, 0.0))])
+    from .scenes import load_scene
+
+    vase = trimesh.creation.revolve(load_scene("statue_shatter").vase_profile(), sections=48)
+    return {"sphere": trimesh.creation.icosphere(subdivisions=5, radius=0.5),
+            "torus": trimesh.creation.torus(major_radius=0.35, minor_radius=0.15, major_sections=128,
+                                            minor_sections=48),
+            "capsule": trimesh.creation.capsule(height=0.6, radius=0.2, count=[64, 64]),
+            "cone": trimesh.creation.cone(radius=0.4, height=0.8, sections=128),
+            "notched cube": notch, "plate with holes": plate, "ring": ring, "thin bracket": bracket,
+            "lumpy blob": blob, "blob, open base": open_blob, "overlapping balls": overlap,
+            "vase": vase}
+
+
+def bench_meshing(surfaces: dict | None = None, counts=MESHING_COUNTS, echo=print, ftetwild: bool = True) -> list[dict]:
+    """Mesh each surface at each count: tets against the count asked, min and mean quality, volume error
+    (against the surface's own volume, or the winding-number estimate for an open or overlapping one),
+    concrete's stable step, and the time (reading included). fTetWild's meshes of the same surfaces
+    (pytetwild, at the edge length of the count asked) are measured beside them where it is installed."""
+    import tempfile
+    import warnings
+
+    import numpy as np
+
+    from . import shapes
+    from .mesh import io
+    from .mesh.generate import tetrahedralize
+
+    pytetwild = None
+    if ftetwild:
+        try:
+            import pytetwild
+        except Exception as exc:          # pytetwild imports pyvista, which sandbox does not depend on
+            echo(f"fTetWild (pytetwild) not available here ({type(exc).__name__}: {exc}); sandbox's mesher only")
+    surfaces = meshing_surfaces() if surfaces is None else surfaces
+    out = []
+    echo(f"{'surface':>18} {'faces':>6} {'asked':>6} {'tets':>6} {'min q':>6} {'mean q':>6} {'volume':>8} "
+         f"{'dt [s]':>9} {'time [s]':>8}")
+    with tempfile.TemporaryDirectory() as folder:
+        for name, surface in surfaces.items():
+            path = Path(folder) / (name.replace(" ", "_").replace(",", "") + ".obj")
+            surface.export(path)
+            for n in counts:
+                io._LOADED.clear()           # each count reads the file anew: the time includes reading
+                start = time.perf_counter()
+                with warnings.catch_warnings():
+                    warnings.simplefilter("ignore")
+                    mesh = tetrahedralize(shapes.MeshFile(path), n)
+                    seconds = time.perf_counter() - start
+                    true = io.SurfaceSolid.load(path).volume
+                    dt = _concrete_dt(mesh)
+                q = mesh.quality()
+                r = {"surface": name, "faces": int(len(surface.faces)), "asked": n, "tets": mesh.tet_count,
+                     "min_quality": float(q.min()), "mean_quality": float(q.mean()),
+                     "volume_error": float(mesh.volumes().sum() / true - 1.0), "stable_dt": float(dt),
+                     "seconds": seconds, "winding": io.SurfaceSolid.load(path).winding is not None}
+                if pytetwild is not None:
+                    r["ftetwild"] = _ftetwild(pytetwild, surface, n, true)
+                out.append(r)
+                echo(f"{name:>18} {r['faces']:>6} {n:>6} {r['tets']:>6} {r['min_quality']:>6.3f} "
+                     f"{r['mean_quality']:>6.3f} {100 * r['volume_error']:>+7.2f}% {dt:>9.2e} {seconds:>8.2f}")
+                if "ftetwild" in r:
+                    f = r["ftetwild"]
+                    echo(f"{'  fTetWild':>18} {'':>6} {'':>6} {f['tets']:>6} {f['min_quality']:>6.3f} "
+                         f"{f['mean_quality']:>6.3f} {100 * f['volume_error']:>+7.2f}% {f['stable_dt']:>9.2e} "
+                         f"{f['seconds']:>8.2f}")
+    return out
+
+
+def _ftetwild(pytetwild, surface, elements: int, true: float) -> dict:
+    """fTetWild's mesh of `surface` at the edge length of a regular tet of volume / elements."""
+    import numpy as np
+
+    from .mesh.tetmesh import TetMesh
+
+    import os
+    import tempfile
+
+    edge = (6.0 * np.sqrt(2.0) * true / elements) ** (1.0 / 3.0)
+    here = os.getcwd()
+    with tempfile.TemporaryDirectory() as folder:
+        os.chdir(folder)             # fTetWild writes __tracked_surface.stl into the working folder
+        try:
+            start = time.perf_counter()
+            v, t = pytetwild.tetrahedralize(np.asarray(surface.vertices, dtype=np.float64),
+                                            np.asarray(surface.faces, dtype=np.int32), edge_length_abs=edge,
+                                            num_threads=1)
+            seconds = time.perf_counter() - start
+        finally:
+            os.chdir(here)
+    mesh = TetMesh(np.asarray(v), np.asarray(t), allow_pieces=True)
+    q = mesh.quality()
+    return {"tets": mesh.tet_count, "min_quality": float(q.min()), "mean_quality": float(q.mean()),
+            "volume_error": float(mesh.volumes().sum() / true - 1.0), "stable_dt": _concrete_dt(mesh),
+            "seconds": seconds}
+
+
+def _concrete_dt(mesh) -> float:
+    """Concrete's stable explicit step [s] on `mesh` (0.5 of the CFL limit, as the scenes run)."""
+    from . import materials
+    from .fem.model import Model
+    from .scene import Scene
+
+    scene = Scene(name="bench", duration=0.1)
+    scene.add_body(mesh, material=materials.CONCRETE, elements=None, name="b")
+    return float(Model.build(scene).stable_dt(0.5))
+
+
+def run_meshing(json_path=None, surfaces: dict | None = None, counts=None, echo=print, ftetwild: bool = True) -> dict:
+    """`sandbox bench --meshing`: bench_meshing (at MESHING_COUNTS unless `counts`), printed and written
+    as JSON."""
+    from .run import check_output
+
+    check_output(json_path, "--json")
+    counts = MESHING_COUNTS if counts is None else counts
+    results = bench_meshing(surfaces, counts, echo=echo, ftetwild=ftetwild)
+    report = {"benchmark": "meshing", "counts": list(counts), "results": results,
+              "ftetwild": any("ftetwild" in r for r in results),
+              "machine": {"platform": platform.platform(), "processor": platform.processor(),
+                          "python": platform.python_version()}}
+    if json_path is not None:
+        path = Path(json_path)
+        path.parent.mkdir(parents=True, exist_ok=True)
+        path.write_text(json.dumps(report, indent=2))
+        echo(f"wrote {path}")
+    return report

@@ -136,6 +136,10 @@ def build_parser() -> argparse.ArgumentParser:
     bench.add_argument("--no-fracture", action="store_true", help="skip the fracture benchmark")
     bench.add_argument("--no-contact", action="store_true", help="skip the body-contact benchmark")
     bench.add_argument("--no-play", action="store_true", help="skip the play-window benchmark")
+    bench.add_argument("--meshing", action="store_true",
+                       help="the meshing benchmark instead: 12 generated surfaces at 512, 2048 and 8192 tets "
+                            "(and fTetWild's meshes of them, if pytetwild is installed)")
+    bench.add_argument("--no-ftetwild", action="store_true", help="with --meshing: skip fTetWild (slow: 20-90 s a mesh)")
 
     compare = sub.add_parser("compare", help="the same scene at several resolutions and strength scalings")
     compare.add_argument("scene", nargs="?", default=DEFAULT_SCENE, help=f"name under scenes/ or a path (default {DEFAULT_SCENE})")
@@ -200,6 +204,9 @@ def _main(argv=None) -> int:
         if args.command == "bench":
             from . import bench
 
+            if args.meshing:
+                bench.run_meshing(json_path=args.json, ftetwild=not args.no_ftetwild)
+                return 0
             bench.run(elements=args.elements or bench.DEFAULT_ELEMENTS, arch=args.arch, json_path=args.json,
                       seconds=args.seconds, render=not args.no_render, fracture=not args.no_fracture,
                       contact=not args.no_contact, play=not args.no_play)

@@ -147,3 +147,26 @@ def test_output_paths_are_checked_before_any_work(tmp_path, capsys, monkeypatch)
         assert main(argv) == 2, argv
         err = capsys.readouterr().err.strip()
         assert len(err.splitlines()) == 1 and words in err, err
+
+
+def test_bench_meshing_writes_a_table_and_json(tmp_path, capsys, monkeypatch):
+    """`bench --meshing` on two of its surfaces at 256 tets (the full run: 12 surfaces x 3 counts): the
+    JSON carries count, quality, volume error, stable step and time per mesh; a closed sphere keeps its
+    volume to rounding and the thin bracket gets more tets than asked."""
+    import json
+
+    from sandbox import bench
+
+    every = bench.meshing_surfaces()
+    assert len(every) == 12
+    monkeypatch.setattr(bench, "meshing_surfaces", lambda: {k: every[k] for k in ("sphere", "thin bracket")})
+    monkeypatch.setattr(bench, "MESHING_COUNTS", (256,))
+    out = tmp_path / "meshing.json"
+    assert main(["bench", "--meshing", "--no-ftetwild", "--json", str(out)]) == 0
+    report = json.loads(out.read_text())
+    rows = {r["surface"]: r for r in report["results"]}
+    assert set(rows) == {"sphere", "thin bracket"} and report["counts"] == [256]
+    assert abs(rows["sphere"]["volume_error"]) < 1e-9 and rows["sphere"]["min_quality"] > 0.2
+    assert rows["thin bracket"]["tets"] > 1.15 * 256 and abs(rows["thin bracket"]["volume_error"]) < 0.03
+    assert all(r["stable_dt"] > 0 and r["seconds"] > 0 for r in rows.values())
+    assert "thin bracket" in capsys.readouterr().out
