@@ -163,10 +163,12 @@ def _perpendicular(a: np.ndarray) -> np.ndarray:
 
 @dataclass(frozen=True)
 class MeshFile:
-    """A closed triangle surface read by trimesh (OBJ, STL, PLY, GLB, OFF), filled with tets.
+    """A triangle surface read by trimesh (OBJ, STL, PLY, GLB, OFF), filled with tets.
 
     `scale` multiplies the file's coordinates (to metres); `center`, when given, moves the centre of
-    the surface's bounding box there.
+    the surface's bounding box there. A closed 2-manifold is used as it is; an open, non-manifold or
+    self-overlapping surface is decided by generalized winding numbers (with one warning saying so), and
+    shells apart from each other become separate pieces of the body.
     """
 
     path: object
