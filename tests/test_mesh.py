@@ -462,3 +462,25 @@ def test_a_mesh_far_slower_than_a_regular_one_warns_naming_its_worst_element(cpu
     (message,) = simulate(spoilt)
     assert re.match(r"body 'slab': the stable step is .* s, \d+x shorter than a regular mesh of the same count would "
                     r"give .* the worst element is tet \d+ at .* \(altitude 0.00212 m", message), message
+
+
+def test_sharp_edges_lose_their_flat_caps_and_smooth_parts_reach_0_2(tmp_path, monkeypatch):
+    """The meshing benchmark's cone (a sharp rim) and capsule at 8192 tets. Flat tets with all four
+    vertices on the rim cannot be opened by moving a vertex: cut off (their volume given back by the
+    boundary's move), the cone's worst quality goes from 0.12 to 0.18, where the issue asks 0.15 for parts
+    with sharp features. The capsule's worst was 0.13 with only the neighbour-mean moves; the random
+    moves of a vertex pinned by one flat tet bring it to 0.21 (asked: 0.2)."""
+    from sandbox import bench
+    from sandbox.mesh import generate, io
+
+    surfaces = bench.meshing_surfaces()
+    for name in ("cone", "capsule"):
+        surfaces[name].export(tmp_path / f"{name}.obj")
+    cone, capsule = (sb.shapes.MeshFile(tmp_path / f"{name}.obj") for name in ("cone", "capsule"))
+    volume = io.SurfaceSolid.load(cone.path).volume
+    mesh = tetrahedralize(cone, 8192)
+    assert mesh.quality().min() >= 0.15
+    assert mesh.volumes().sum() == pytest.approx(volume, rel=1e-9)
+    assert tetrahedralize(capsule, 8192).quality().min() >= 0.2
+    monkeypatch.setattr(generate, "CAP_QUALITY", 0.0)
+    assert tetrahedralize(cone, 8192).quality().min() < 0.15

@@ -123,7 +123,7 @@ def _grid_tets(axes, per_cell: int) -> tuple[np.ndarray, np.ndarray]:
 
 # ------------------------------------------------------------------------------------------- lattice
 SNAP_BAND = 0.75     # lattice vertices closer than this many spacings to the surface snap onto it
-THIN_SHARE = 0.6     # a mesh holding less of the shape's volume than this is a thin part: refined ...
+THIN_SHARE = 0.85    # a mesh holding less of the shape's volume than this is a thin part: refined ...
 THIN_VOLUME = 0.03   # ... until it holds the volume within this ...
 THIN_MAX_FACTOR = 64  # ... or has passed this many times the tets asked
 THIN_MAX_TETS = 200_000   # ... or this many
@@ -169,26 +169,28 @@ def lattice_mesh(solid, elements: int, *, volume: float) -> TetMesh:
     import warnings
 
     def finish(vertices, tets, near, h):
-        """Snapped and volume-restored positions, and the share of the volume they hold."""
+        """Snapped, smoothed, capped of slivers and volume-restored: positions, tets and the share of the
+        volume they hold."""
         if not len(tets):
-            return vertices, 0.0
+            return vertices, tets, 0.0
         smoothed = improve_quality(solid, _snap_to_surface(solid, vertices, tets, near), tets)
+        smoothed, tets = drop_sliver_caps(smoothed, tets)
         placed = restore_volume(solid, smoothed, tets, volume, h)
-        return placed, _share(placed, tets, volume)
+        return placed, tets, _share(placed, tets, volume)
 
-    placed, kept = finish(vertices, tets, near, h)
+    placed, tets, kept = finish(vertices, tets, near, h)
     if kept < THIN_SHARE:
         # Whole cells do not fit a part thinner than the spacing (a 2 cm plate at 6 cm keeps 1%) and
         # moving the boundary out cannot make that up: refine until the mesh holds the volume within
         # THIN_VOLUME, or has passed THIN_MAX_FACTOR x the count asked, and say so. A lattice's count
         # jumps as layers fit: the last step may pass that far (the 2 cm plate asked 512: 144k tets, at
         # 0.8 cm). A mesh holding more than THIN_SHARE keeps the count asked: its volume error is warned
-        # of with the body's name (CAD parts' features finer than the spacing: fandisk at 512, 83%).
+        # of with the body's name (a CAD part whose features are finer than the spacing).
         asked_h, asked_count, asked_share = h, len(tets), kept
         while abs(kept - 1.0) > THIN_VOLUME and len(tets) <= min(THIN_MAX_FACTOR * elements, THIN_MAX_TETS):
             h *= 0.8
             vertices, tets, near = _carve(solid, h, 0.0)
-            placed, kept = finish(vertices, tets, near, h)
+            placed, tets, kept = finish(vertices, tets, near, h)
         if len(tets):
             warnings.warn(f"meshed {len(tets)} tets for the {elements} asked: the shape has parts thinner than the "
                           f"spacing {asked_h:.3g} m of {elements} tets ({asked_count} tets holding "
@@ -320,10 +322,19 @@ def improve_quality(solid, vertices: np.ndarray, tets: np.ndarray) -> np.ndarray
         np.minimum.at(before, sv, q[st])
         start = v[chosen].copy()
         pending = np.ones(len(chosen), dtype=bool)
-        for step in (1.0, 0.5, 0.25):
-            trial = start[pending] + step * (target[pending] - start[pending])
-            along = on_boundary[chosen[pending]] & (step < 1.0)
-            if along.any():          # part of a move along the surface, taken back onto it
+        # The neighbours' mean, half and a quarter of it; then, where none raised the worst, random
+        # moves of a fifth of the mean edge to the neighbours (a vertex pinned by one flat tet, whose
+        # mean lies on that tet's side).
+        spread = np.zeros((n,))
+        np.add.at(spread, a, np.linalg.norm(v[a] - v[b], axis=1))
+        spread = (spread[chosen] / degree[chosen])[:, None]
+        tries = [target - start, 0.5 * (target - start), 0.25 * (target - start)]
+        tries += [0.2 * spread * _unit(rng.normal(size=start.shape)) for _ in range(6)]
+        pending = np.ones(len(chosen), dtype=bool)
+        for k, move in enumerate(tries):
+            trial = start[pending] + move[pending]
+            along = on_boundary[chosen[pending]] & (k > 0)
+            if along.any():          # a move along the surface, other than to its own projection, taken back onto it
                 trial[along] = solid.project(trial[along])
             v[chosen[pending]] = trial
             after = np.full(len(chosen), np.inf)
@@ -334,6 +345,35 @@ def improve_quality(solid, vertices: np.ndarray, tets: np.ndarray) -> np.ndarray
             if not pending.any():
                 break
     return v
+
+
+CAP_QUALITY = 0.15   # a tet below this quality with two or more faces on the boundary is cut off
+
+
+def drop_sliver_caps(vertices: np.ndarray, tets: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Without the flat tets lying on the boundary (quality below CAP_QUALITY, two or three faces on it):
+    along a sharp edge or a corner all four of their vertices are on the surface, so no move of a vertex
+    can open them (a cone's rim, a plate's edges). Cutting one off exposes its inner faces; the volume it
+    held (a sliver's, nearly none) is given back by the boundary's move. Unused vertices are dropped."""
+    from .tetmesh import boundary_with_owner
+
+    for _ in range(3):
+        _, owner = boundary_with_owner(tets)
+        faces_out = np.bincount(owner, minlength=len(tets))
+        cap = (faces_out >= 2) & (tet_quality(vertices, tets) < CAP_QUALITY)
+        if not cap.any() or cap.all():
+            break
+        tets = tets[~cap]
+    used = np.unique(tets)
+    if len(used) == len(vertices):
+        return vertices, tets
+    index = np.full(len(vertices), -1, dtype=np.int64)
+    index[used] = np.arange(len(used))
+    return vertices[used], index[tets].astype(tets.dtype)
+
+
+def _unit(x: np.ndarray) -> np.ndarray:
+    return x / np.maximum(np.linalg.norm(x, axis=1, keepdims=True), 1e-300)
 
 
 RESTORE_MAX_MOVE = 0.5     # a boundary vertex moves out by at most this many lattice spacings
