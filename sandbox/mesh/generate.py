@@ -282,8 +282,9 @@ def improve_quality(solid, vertices: np.ndarray, tets: np.ndarray) -> np.ndarray
     owner, corner = np.repeat(np.arange(len(tets)), 4), tets.ravel().astype(np.int64)
     order = np.argsort(corner, kind="stable")
     vertex_tets, offset = owner[order], np.searchsorted(corner[order], np.arange(n + 1))
-    edges = np.unique(np.sort(tets[:, [[0, 1], [0, 2], [0, 3], [1, 2], [1, 3], [2, 3]]].reshape(-1, 2), axis=1), axis=0)
-    a, b = np.concatenate([edges[:, 0], edges[:, 1]]), np.concatenate([edges[:, 1], edges[:, 0]])
+    pairs = np.sort(tets[:, [[0, 1], [0, 2], [0, 3], [1, 2], [1, 3], [2, 3]]].reshape(-1, 2).astype(np.int64), axis=1)
+    edges = np.unique(pairs[:, 0] * n + pairs[:, 1])          # one int64 per edge: a 1-D unique is fast
+    a, b = np.concatenate([edges // n, edges % n]), np.concatenate([edges % n, edges // n])
     on_boundary = np.zeros(n, dtype=bool)
     on_boundary[boundary_faces(tets).ravel()] = True
     surface_edge = on_boundary[a] & on_boundary[b]
@@ -296,8 +297,11 @@ def improve_quality(solid, vertices: np.ndarray, tets: np.ndarray) -> np.ndarray
         at = np.repeat(offset[vs], count) + np.arange(int(count.sum())) - np.repeat(np.cumsum(count) - count, count)
         return vertex_tets[at], np.repeat(np.arange(len(vs)), count)
 
+    from .. import interrupt
+
+    q = tet_quality(v, tets)
     for _ in range(SMOOTH_PASSES):
-        q = tet_quality(v, tets)
+        interrupt.check()           # a pass is a safe point: meshing stops within one of Ctrl-C
         poor = np.flatnonzero(q < SMOOTH_TARGET)
         if not len(poor):
             break
@@ -344,6 +348,7 @@ def improve_quality(solid, vertices: np.ndarray, tets: np.ndarray) -> np.ndarray
             pending = failed
             if not pending.any():
                 break
+        q[st] = tet_quality(v, tets[st])
     return v
 
 
@@ -357,7 +362,10 @@ def drop_sliver_caps(vertices: np.ndarray, tets: np.ndarray) -> tuple[np.ndarray
     held (a sliver's, nearly none) is given back by the boundary's move. Unused vertices are dropped."""
     from .tetmesh import boundary_with_owner
 
+    from .. import interrupt
+
     for _ in range(3):
+        interrupt.check()
         _, owner = boundary_with_owner(tets)
         faces_out = np.bincount(owner, minlength=len(tets))
         cap = (faces_out >= 2) & (tet_quality(vertices, tets) < CAP_QUALITY)
@@ -420,7 +428,10 @@ def restore_volume(solid, vertices: np.ndarray, tets: np.ndarray, volume: float,
     touching = np.flatnonzero((slot[tets] >= 0).any(axis=1))
     floor = np.minimum(tet_quality(vertices, tets[touching]), RESTORE_QUALITY)
     wanted = volume - float(tet_signed_volumes(vertices, tets).sum())
+    from .. import interrupt
+
     for attempt in range(12):
+        interrupt.check()
         u = np.zeros_like(vertices)
         u[b] = move
         out = vertices + _volume_scale(vertices, tets[touching], u, wanted) * u
