@@ -451,8 +451,7 @@ def run(elements=DEFAULT_ELEMENTS, arch: str = "cpu", json_path=None, seconds: f
         "benchmark": "explicit_step",
         "arch": rt.actual,
         "precision": rt.precision,
-        "machine": {"platform": platform.platform(), "processor": platform.processor(),
-                    "python": platform.python_version()},
+        "machine": _machine(),
         "results": results,
         "numpy_reference": references,    # bench.NumpyReference: the same step in NumPy, same meshes
     }
@@ -512,11 +511,7 @@ def run(elements=DEFAULT_ELEMENTS, arch: str = "cpu", json_path=None, seconds: f
                  f"{p['frames_over_50ms']} of {p['frames']} over 50 ms), simulated/wall {p['sim_wall_ratio']:.3g}, "
                  f"{p['debris']} debris" + (f", implicit {100 * p['implicit_share']:.0f}% of the time"
                                              if p["integrator"] != "explicit" else ""))
-    if json_path is not None:
-        path = Path(json_path)
-        path.parent.mkdir(parents=True, exist_ok=True)
-        path.write_text(json.dumps(report, indent=2))
-        echo(f"wrote {path}")
+    _write(report, json_path, echo)
     return report
 
 
@@ -673,11 +668,19 @@ def run_meshing(json_path=None, surfaces: dict | None = None, counts=None, echo=
     results = bench_meshing(surfaces, counts, echo=echo, ftetwild=ftetwild)
     report = {"benchmark": "meshing", "counts": list(counts), "results": results,
               "ftetwild": any("ftetwild" in r for r in results),
-              "machine": {"platform": platform.platform(), "processor": platform.processor(),
-                          "python": platform.python_version()}}
+              "machine": _machine()}
+    _write(report, json_path, echo)
+    return report
+
+
+def _machine() -> dict:
+    return {"platform": platform.platform(), "processor": platform.processor(), "python": platform.python_version()}
+
+
+def _write(report: dict, json_path, echo) -> None:
+    """Write a benchmark's report as JSON to `json_path` (if given), saying where."""
     if json_path is not None:
         path = Path(json_path)
         path.parent.mkdir(parents=True, exist_ok=True)
         path.write_text(json.dumps(report, indent=2))
         echo(f"wrote {path}")
-    return report
