@@ -484,3 +484,30 @@ def test_sharp_edges_lose_their_flat_caps_and_smooth_parts_reach_0_2(tmp_path, m
     assert tetrahedralize(capsule, 8192).quality().min() >= 0.2
     monkeypatch.setattr(generate, "CAP_QUALITY", 0.0)
     assert tetrahedralize(cone, 8192).quality().min() < 0.15
+
+
+def test_a_plate_keeps_its_holes_and_a_thin_bracket_its_volume(tmp_path):
+    """The meshing issue's two shapes, from the meshing benchmark. A 1 x 0.6 x 0.1 m plate with four
+    holes of r = 8 cm at 2048 tets: volume within 3% (measured to rounding), and no tet inside a hole
+    (centroids at least 1 cm off its axis' 8 cm; a filled hole would put centroids on the axis). A 4 cm
+    thick L bracket asked for 512 tets: a warning that it is thinner than the spacing, more tets than
+    asked, and its volume within 3%."""
+    import warnings
+
+    from sandbox import bench
+
+    surfaces = bench.meshing_surfaces()
+    surfaces["plate with holes"].export(tmp_path / "plate.obj")
+    surfaces["thin bracket"].export(tmp_path / "bracket.obj")
+    plate = tetrahedralize(sb.shapes.MeshFile(tmp_path / "plate.obj"), 2048)
+    assert plate.volumes().sum() == pytest.approx(surfaces["plate with holes"].volume, rel=0.03)
+    centroids = plate.vertices[plate.tets].mean(axis=1)
+    for x in (-0.3, 0.3):
+        for y in (-0.15, 0.15):
+            assert np.hypot(centroids[:, 0] - x, centroids[:, 1] - y).min() > 0.07
+    with warnings.catch_warnings(record=True) as caught:
+        warnings.simplefilter("always")
+        bracket = tetrahedralize(sb.shapes.MeshFile(tmp_path / "bracket.obj"), 512)
+    assert any("thinner than the spacing" in str(w.message) for w in caught)
+    assert bracket.tet_count > 1.15 * 512
+    assert bracket.volumes().sum() == pytest.approx(surfaces["thin bracket"].volume, rel=0.03)
