@@ -572,8 +572,6 @@ def bench_meshing(surfaces: dict | None = None, counts=MESHING_COUNTS, echo=prin
     import tempfile
     import warnings
 
-    import numpy as np
-
     from . import shapes
     from .mesh import io
     from .mesh.generate import tetrahedralize
