@@ -274,9 +274,9 @@ def improve_quality(solid, vertices: np.ndarray, tets: np.ndarray) -> np.ndarray
     seeded random priorities, a vertex kept if it beats every other candidate in its tets), and proposes
     for each the mean of its edge neighbours: for a boundary vertex, the mean of its boundary neighbours
     projected back onto the surface (smoothing along it). A move is kept only if it raises the lowest
-    quality of the vertex's tets; else half and a quarter of it are tried. The worst quality never
-    falls. Snapping leaves slivers along the surface (a 2048-tet Suzanne: 0.029, which set a stable
-    step 110x short); this lifts most meshes to 0.3 (Suzanne 0.32, fandisk 0.11 -> 0.31)."""
+    quality of the vertex's tets; else half and a quarter of it are tried, then six random moves of a
+    fifth of its mean edge. The worst quality never falls. Snapping leaves slivers along the surface (a
+    2048-tet Suzanne: 0.029, which set a stable step 139x short); this lifts most meshes to 0.25-0.3."""
     v = vertices.copy()
     n = len(v)
     owner, corner = np.repeat(np.arange(len(tets)), 4), tets.ravel().astype(np.int64)
@@ -285,17 +285,21 @@ def improve_quality(solid, vertices: np.ndarray, tets: np.ndarray) -> np.ndarray
     pairs = np.sort(tets[:, [[0, 1], [0, 2], [0, 3], [1, 2], [1, 3], [2, 3]]].reshape(-1, 2).astype(np.int64), axis=1)
     edges = np.unique(pairs[:, 0] * n + pairs[:, 1])          # one int64 per edge: a 1-D unique is fast
     a, b = np.concatenate([edges // n, edges % n]), np.concatenate([edges % n, edges // n])
+    by_vertex = np.argsort(a, kind="stable")                   # each vertex's neighbours (CSR)
+    neighbour, neighbour_offset = b[by_vertex], np.searchsorted(a[by_vertex], np.arange(n + 1))
     on_boundary = np.zeros(n, dtype=bool)
     on_boundary[boundary_faces(tets).ravel()] = True
-    surface_edge = on_boundary[a] & on_boundary[b]
-    degree = np.bincount(a, minlength=n)
-    surface_degree = np.bincount(a[surface_edge], minlength=n)
+    surface_degree = np.bincount(a[on_boundary[a] & on_boundary[b]], minlength=n)
     rng = np.random.default_rng(0)
 
+    def ring(vs, off, items):
+        """The CSR lists of vs (the tets of each, or its neighbours), with the index into vs of each."""
+        count = off[vs + 1] - off[vs]
+        at = np.repeat(off[vs], count) + np.arange(int(count.sum())) - np.repeat(np.cumsum(count) - count, count)
+        return items[at], np.repeat(np.arange(len(vs)), count)
+
     def star(vs):
-        count = offset[vs + 1] - offset[vs]
-        at = np.repeat(offset[vs], count) + np.arange(int(count.sum())) - np.repeat(np.cumsum(count) - count, count)
-        return vertex_tets[at], np.repeat(np.arange(len(vs)), count)
+        return ring(vs, offset, vertex_tets)
 
     from .. import interrupt
 
@@ -313,25 +317,24 @@ def improve_quality(solid, vertices: np.ndarray, tets: np.ndarray) -> np.ndarray
         beaten = np.zeros(len(candidates), dtype=bool)
         beaten[sv[priority[candidates][sv] < priority[tets[st]].max(axis=1)]] = True
         chosen = candidates[~beaten]
-        total = np.zeros((n, 3))
-        np.add.at(total, a, v[b])
-        target = total[chosen] / degree[chosen][:, None]
-        edge = chosen[on_boundary[chosen]]
-        if len(edge):
-            along = np.zeros((n, 3))
-            np.add.at(along, a[surface_edge], v[b[surface_edge]])
-            target[on_boundary[chosen]] = solid.project(along[edge] / surface_degree[edge][:, None])
+        start = v[chosen].copy()
+        # The chosen vertices' neighbours only (summing over every edge each pass was most of a pass).
+        nb, nv = ring(chosen, neighbour_offset, neighbour)
+        count = np.bincount(nv, minlength=len(chosen))[:, None]
+        target = np.stack([np.bincount(nv, weights=v[nb, d], minlength=len(chosen)) for d in range(3)], 1) / count
+        spread = (np.bincount(nv, weights=np.linalg.norm(v[nb] - start[nv], axis=1), minlength=len(chosen))
+                  / count[:, 0])[:, None]
+        edge = on_boundary[chosen]
+        if edge.any():
+            on = edge[nv] & on_boundary[nb]
+            along = np.stack([np.bincount(nv[on], weights=v[nb[on], d], minlength=len(chosen)) for d in range(3)], 1)
+            target[edge] = solid.project(along[edge] / surface_degree[chosen[edge]][:, None])
         st, sv = star(chosen)
         before = np.full(len(chosen), np.inf)
         np.minimum.at(before, sv, q[st])
-        start = v[chosen].copy()
-        pending = np.ones(len(chosen), dtype=bool)
         # The neighbours' mean, half and a quarter of it; then, where none raised the worst, random
         # moves of a fifth of the mean edge to the neighbours (a vertex pinned by one flat tet, whose
         # mean lies on that tet's side).
-        spread = np.zeros((n,))
-        np.add.at(spread, a, np.linalg.norm(v[a] - v[b], axis=1))
-        spread = (spread[chosen] / degree[chosen])[:, None]
         tries = [target - start, 0.5 * (target - start), 0.25 * (target - start)]
         tries += [0.2 * spread * _unit(rng.normal(size=start.shape)) for _ in range(6)]
         pending = np.ones(len(chosen), dtype=bool)
@@ -446,10 +449,9 @@ def restore_volume(solid, vertices: np.ndarray, tets: np.ndarray, volume: float,
 def _volume_scale(vertices: np.ndarray, tets: np.ndarray, u: np.ndarray, wanted: float) -> float:
     """The scale a in [0, RESTORE_MAX_SCALE] for which moving by a u changes the volume of `tets` by
     `wanted` (the nearest a if none does). The change is a cubic in a, fitted exactly through 4 samples."""
-    base = tet_signed_volumes(vertices, tets).sum()
     samples = np.array([0.0, 1.0, 2.0, 3.0])
-    change = [tet_signed_volumes(vertices + s * u, tets).sum() - base for s in samples]
-    cubic = np.polyfit(samples, change, 3)
+    volumes = np.array([tet_signed_volumes(vertices + s * u, tets).sum() for s in samples])
+    cubic = np.polyfit(samples, volumes - volumes[0], 3)
     cubic[-1] -= wanted
     roots = np.roots(cubic)
     roots = np.sort(roots[np.abs(roots.imag) < 1e-9].real)

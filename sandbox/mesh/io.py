@@ -68,35 +68,31 @@ def _parts(shells) -> int:
     return int(connected_components(coo_matrix((np.ones(len(i)), (i, j)), shape=(len(shells),) * 2))[0])
 
 
-def _overlapping_shells(shells) -> int:
+def _containment(shells) -> tuple[np.ndarray, np.ndarray]:
+    """(some, every): [i, j] true when some / every vertex of shell i is inside closed shell j by ray
+    parity (shells whose boxes do not overlap are skipped: neither)."""
+    k = len(shells)
+    some, every = np.zeros((k, k), dtype=bool), np.zeros((k, k), dtype=bool)
+    boxes = np.array([sh.bounds for sh in shells]) if k else np.zeros((0, 2, 3))
+    for i, j in itertools.permutations(range(k), 2):
+        if not shells[j].is_watertight or (boxes[i][0] > boxes[j][1]).any() or (boxes[i][1] < boxes[j][0]).any():
+            continue
+        inside = parity_inside(shells[j].triangles, np.asarray(shells[i].vertices))
+        some[i, j], every[i, j] = inside.any(), inside.all()
+    return some, every
+
+
+def _overlapping_shells(some: np.ndarray, every: np.ndarray) -> int:
     """How many closed shells cut into another (some of their vertices inside it, some outside): ray parity
     would make their overlap a hole, so such a surface is decided by winding numbers. A shell wholly inside
     another is a cavity, wholly outside a separate piece."""
-    if len(shells) < 2:
-        return 0
-    boxes = np.array([s.bounds for s in shells])
-    cutting = set()
-    for i, j in itertools.permutations(range(len(shells)), 2):
-        if (boxes[i][0] > boxes[j][1]).any() or (boxes[i][1] < boxes[j][0]).any():
-            continue
-        inside = parity_inside(shells[j].triangles, np.asarray(shells[i].vertices))
-        if inside.any() and not inside.all():
-            cutting.add(i)
-    return len(cutting)
+    return int((some & ~every).any(axis=1).sum())
 
 
-def nesting_depths(shells) -> np.ndarray:
-    """For each shell, how many closed shells hold it wholly (every vertex inside by ray parity): odd
-    for a cavity's shell, even for a solid's."""
-    depth = np.zeros(len(shells), dtype=np.int64)
-    if len(shells) < 2:
-        return depth
-    boxes = np.array([s.bounds for s in shells])
-    for i, j in itertools.permutations(range(len(shells)), 2):
-        if not shells[j].is_watertight or (boxes[i][0] < boxes[j][0]).any() or (boxes[i][1] > boxes[j][1]).any():
-            continue
-        depth[i] += bool(parity_inside(shells[j].triangles, np.asarray(shells[i].vertices)).all())
-    return depth
+def nesting_depths(every: np.ndarray) -> np.ndarray:
+    """For each shell, how many closed shells hold it wholly (`every` of _containment): odd for a
+    cavity's shell, even for a solid's."""
+    return every.sum(axis=1)
 
 
 def _count(n: int, noun: str) -> str:
@@ -138,7 +134,7 @@ def wound_outward(mesh):
     faces[turn] = faces[turn][:, ::-1]
     fixed = trimesh.Trimesh(mesh.vertices, faces, process=False)
     out = fixed.split(only_watertight=False, repair=False)
-    for shell, depth in zip(out, nesting_depths(out)):
+    for shell, depth in zip(out, nesting_depths(_containment(out)[1])):
         t = shell.triangles - shell.vertices.mean(axis=0)
         # Outward, or inward for a cavity (a shell inside an odd number of closed shells).
         if (np.einsum("ij,ij->i", t[:, 0], np.cross(t[:, 1], t[:, 2])).sum() < 0) == (depth % 2 == 0):
@@ -383,7 +379,8 @@ class SurfaceSolid:
         self.winding = None
         uses = np.unique(trimesh.grouping.hashable_rows(self.mesh.edges_sorted), return_counts=True)[1]
         open_edges, shared = int((uses == 1).sum()), int((uses > 2).sum())
-        if not self.mesh.is_winding_consistent:
+        wound = not self.mesh.is_winding_consistent
+        if wound:
             self.mesh, turned = wound_outward(self.mesh)
             self.repairs.append(f"{source}: {_count(turned, 'face')} wound against the neighbours: turned to match")
         shells = self.mesh.split(only_watertight=False, repair=False)
@@ -391,17 +388,18 @@ class SurfaceSolid:
         if open_edges or shared:
             defects = [f"{_count(open_edges, 'edge')} on one face only (holes)"] * bool(open_edges) + \
                       [f"{_count(shared, 'edge')} shared by three or more faces"] * bool(shared)
-            self._use_winding(shells, f"the surface is not a closed 2-manifold ({'; '.join(defects)})")
+            self._use_winding(wound, f"the surface is not a closed 2-manifold ({'; '.join(defects)})")
         else:
-            overlapping = _overlapping_shells(shells)
+            some, every = _containment(shells)
+            overlapping = _overlapping_shells(some, every)
             if overlapping:
-                self._use_winding(shells, f"{overlapping} of its {len(shells)} closed shells cut into another")
+                self._use_winding(wound, f"{overlapping} of its {len(shells)} closed shells cut into another")
             else:
                 # Each shell's volume counts out from the solid if it is a cavity (odd nesting depth),
                 # whatever way it is wound; parity ignores the winding.
                 if self.mesh.volume < 0:
                     self.mesh.invert()       # wound inward throughout: outward for render pieces' cuts
-                depth = nesting_depths(shells)
+                depth = nesting_depths(every)
                 self.volume = float(sum(abs(sh.volume) * (-1.0) ** d for sh, d in zip(shells, depth)))
         if not self.volume > 0:
             raise MeshError(f"{source}: the surface encloses no volume")
@@ -409,11 +407,11 @@ class SurfaceSolid:
         self._centroids = cKDTree(self.triangles.mean(axis=1))
         self._samples = cKDTree(self._dense_samples())
 
-    def _use_winding(self, shells, defect: str) -> None:
-        """Decide inside by the winding number of the shells wound outward; the volume is estimated."""
-        import trimesh
-
-        self.mesh = wound_outward(trimesh.util.concatenate(shells) if len(shells) > 1 else shells[0])[0]
+    def _use_winding(self, wound: bool, defect: str) -> None:
+        """Decide inside by the winding number of the shells wound outward (unless `wound` already); the
+        volume is estimated."""
+        if not wound:
+            self.mesh = wound_outward(self.mesh)[0]
         self.winding = WindingNumber(self.mesh.triangles)
         self.volume = self._estimated_volume()
         self.repairs.append(f"{self.source}: {defect}; inside is decided by generalized winding numbers (holes "
