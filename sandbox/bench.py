@@ -646,14 +646,16 @@ def _ftetwild(pytetwild, surface, elements: int, true: float) -> dict:
 
 
 def _concrete_dt(mesh) -> float:
-    """Concrete's stable explicit step [s] on `mesh` (0.5 of the CFL limit, as the scenes run)."""
+    """Concrete's stable explicit step [s] on `mesh` (the default CFL share of its bound, as the scenes
+    run; breakable, the default, so the bound of its tets' own frequencies)."""
     from . import materials
     from .fem.model import Model
     from .scene import Scene
+    from .simulation import CFL
 
     scene = Scene(name="bench", duration=0.1)
     scene.add_body(mesh, material=materials.CONCRETE, elements=None, name="b")
-    return float(Model.build(scene).stable_dt(0.5))
+    return float(Model.build(scene).stable_dt(CFL))
 
 
 def run_meshing(json_path=None, surfaces: dict | None = None, counts=None, echo=print, ftetwild: bool = True) -> dict:

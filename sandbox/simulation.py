@@ -39,6 +39,7 @@ def check_integrator(name) -> None:
 
 
 FRAGMENT_SIEVE = 0.005   # the share of the mass from which metrics()["large_fragments"] counts a fragment
+CFL = 0.9           # default share of the stable step's bound taken (LS-DYNA's default scale factor of its element step)
 STEP_FLOOR = 1e-9   # s: a stable step below this is a mesh problem (a sliver, a micron-sized body), not a run
 
 
@@ -88,7 +89,7 @@ def _warn_slow_mesh(model, cfl: float, dt: np.ndarray) -> None:
 class Simulation:
     """Simulate `scene` on `arch` (cpu | cuda | vulkan | auto).
 
-    `cfl` scales the stable time step (<= 1); `policy` picks the kernel launch strategy
+    `cfl` is the share of the stable step's bound taken (<= 1; fem/frequency.py); `policy` picks the kernel launch strategy
     (auto | serial | parallel). `precision` is f64 or f32 (default: f64 on the CPU, f32 on a GPU).
     `spare_impactors` reserves room for impactors added while running (`add_impactor`).
     `integrator`: "explicit" (symplectic Euler at the stable step: stress waves, the default),
@@ -109,7 +110,7 @@ class Simulation:
     0.951
     """
 
-    def __init__(self, scene, arch: str = "cpu", *, cfl: float = 0.5, policy: str = "auto",
+    def __init__(self, scene, arch: str = "cpu", *, cfl: float = CFL, policy: str = "auto",
                  precision: str | None = None, spare_impactors: int = 0, integrator: str = "explicit",
                  implicit_dt: float = IMPLICIT_DT):
         if not (is_real(cfl) and 0.0 < cfl <= 1.0):

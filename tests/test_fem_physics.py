@@ -1,5 +1,6 @@
 """Whole-body physics against analytic solutions and conservation laws."""
 import dataclasses
+import math
 
 import numpy as np
 import pytest
@@ -220,14 +221,16 @@ def test_a_bad_velocity_field_is_named():
 
 def test_a_sliver_does_not_let_damping_set_the_step_and_the_first_bending_mode_keeps_its_damping(cpu):
     """A stubby cantilever (0.4 x 0.1 x 0.1 m, 384 tets, beta = 1.1e-4 s) with one top vertex pushed 90%
-    of a cell into it: Kelvin-Voigt damping would overdamp the six slivers (zeta ~ 10) and cut the step
-    to 1.1e-7 s, 1/30 of the undamped one; their damping stress relaxes instead, so the step is within
-    20% of the undamped one (measured 0.81), set by the slivers' size alone. The first bending mode
+    of a cell into it: Kelvin-Voigt damping would overdamp the six slivers and cut the step to 1/10 of the
+    undamped one (of the body's assembled top frequency, which the slivers raise 2.3x; 1/44 of their own
+    bound); their damping stress relaxes instead, so the step is within 20% of the undamped one
+    (measured 0.81), set by the slivers alone. The first bending mode
     still gets Rayleigh's damping ratio beta omega / 2 within 5% (measured 1.002; the slivers hold
     almost none of its strain energy)."""
     import math
 
     from sandbox.mesh.generate import tetrahedralize
+    from sandbox.simulation import CFL
 
     box = tetrahedralize(sb.shapes.Box(size=(0.4, 0.1, 0.1), center=(0.2, 0, 0)), 384)    # cells 5 x 5 x 2.5 cm
     v = box.vertices.copy()
@@ -239,11 +242,11 @@ def test_a_sliver_does_not_let_damping_set_the_step_and_the_first_bending_mode_k
                    velocity=lambda p: np.column_stack([0 * p[:, 0], 0 * p[:, 0], 0.05 * (p[:, 0] / 0.4) ** 2]))
     sim = sb.Simulation(scene)
     top = sim.model.tet_omega()
-    undamped = 0.5 * np.min(2.0 / top)
+    undamped = CFL * np.min(2.0 / top)
     zeta_top = 0.5 * beta * top
-    kelvin_voigt = 0.5 * np.min(2.0 / top / (np.hypot(1.0, zeta_top) + zeta_top))
+    kelvin_voigt = CFL * np.min(2.0 / top / (np.hypot(1.0, zeta_top) + zeta_top))
     assert (sim.model.relaxation_times() > 0).sum() == 6
-    assert kelvin_voigt < 0.05 * undamped
+    assert kelvin_voigt < 0.15 * undamped
     assert sim.dt >= 0.8 * undamped
     tip = sim.model.rest_pos[:, 0] > 0.4 - 1e-9
     z, t = [], []
@@ -256,3 +259,93 @@ def test_a_sliver_does_not_let_damping_set_the_step_and_the_first_bending_mode_k
     omega = 2 * math.pi / np.diff(t[peak]).mean()
     zeta = -np.polyfit(t[peak], np.log(z[peak]), 1)[0] / omega
     assert zeta / (0.5 * beta * omega) == pytest.approx(1.0, abs=0.05)
+
+
+def _undamped_scene(mesh, fracture=None):
+    """A free stiff block (undamped, no gravity) kicked by a seeded random velocity field, so that
+    every mode, the top one included, starts with some energy. No body contact: shattered tets start
+    face to face, and contact would push them apart."""
+    rng = np.random.default_rng(3)
+    scene = sb.Scene(name="t", duration=1.0, gravity=(0, 0, 0), body_contact=False)
+    strength = math.inf if fracture is None else 1e8
+    scene.add_body(mesh, material=sb.Material(E=1e10, nu=0.3, density=1000.0, damping=0.0, tensile_strength=strength),
+                   elements=None, fracture=fracture, velocity=lambda p: 0.01 * rng.standard_normal(p.shape))
+    return scene
+
+
+def _shattered(mesh):
+    """The tets of `mesh`, each on its own four vertices: the state after every face has split."""
+    return TetMesh(mesh.vertices[mesh.tets.ravel()], np.arange(4 * mesh.tet_count).reshape(-1, 4), allow_pieces=True)
+
+
+def test_the_top_frequency_is_bounded_by_the_tets_own_and_2c_over_h_is_not_a_bound():
+    """fem/frequency.py: the assembled top frequency (Lanczos) of a lattice mesh lies below its tets'
+    largest own frequency (the element eigenvalue inequality; measured 0.8 of it here), equals it once
+    every tet stands alone (to Lanczos' tolerance, 1e-6 here), and lies above 2 c / h_min, the estimate
+    the step used before (measured 1.03x): that was not a bound."""
+    from sandbox.fem.frequency import assembled_omega, element_omega
+    from sandbox.mesh.generate import tetrahedralize
+
+    lam, mu, rho = 0.577e6, 0.385e6, 1000.0
+    for mesh in (tetrahedralize(sb.shapes.Box(size=(0.4, 0.2, 0.1)), 512), _shattered(
+            tetrahedralize(sb.shapes.Box(size=(0.2, 0.2, 0.2)), 64))):
+        E = len(mesh.tets)
+        p = mesh.vertices[mesh.tets]
+        Dm = np.stack([p[:, 1] - p[:, 0], p[:, 2] - p[:, 0], p[:, 3] - p[:, 0]], axis=2)
+        volume = np.linalg.det(Dm) / 6.0
+        mass = np.bincount(mesh.tets.ravel(), weights=np.repeat(rho * volume / 4.0, 4))
+        own = element_omega(np.linalg.inv(Dm), np.full(E, lam), np.full(E, mu), np.full(E, rho))
+        top = assembled_omega(mesh.tets, np.linalg.inv(Dm), volume, np.full(E, lam), np.full(E, mu), mass)
+        altitude = 3.0 * volume / np.array([np.linalg.norm(np.cross(p[:, b] - p[:, a], p[:, c] - p[:, a]), axis=1)
+                                            / 2.0 for a, b, c in ((0, 1, 2), (0, 1, 3), (0, 2, 3), (1, 2, 3))]).max(0)
+        estimate = (2.0 * np.sqrt((lam + 2.0 * mu) / rho) / altitude).max()
+        if mesh.vertex_count == 4 * E:
+            assert top == pytest.approx(own.max(), rel=1e-6)
+        else:
+            assert top < 0.9 * own.max() and top > 1.01 * estimate
+
+
+@pytest.mark.parametrize("shatter", [False, True])
+def test_the_step_is_stable_at_the_default_share_of_its_bound_and_not_at_1_1(cpu, shatter):
+    """An undamped block kicked in every mode runs 3000 substeps at the default cfl (0.9 of the bound:
+    its assembled top frequency, unbreakable) with its energy bounded and not growing, and blows up at
+    1.1 of the limit (the top mode grows 2.4x a substep there). Symplectic Euler conserves a modified
+    energy, y^2 + v^2 - (omega dt) y v per mode (y = omega x), so the plain energy of a mode at
+    omega dt = 1.8 swings within (1 -+ 0.9) of it: at most 19x where it started, never more. The same with its tets
+    shattered apart, where the bound is each tet's own frequency, the one breakable bodies run at."""
+    from sandbox.mesh.generate import tetrahedralize
+    from sandbox.simulation import CFL
+
+    mesh = tetrahedralize(sb.shapes.Box(size=(0.2, 0.2, 0.2)), 64 if shatter else 256)
+    if shatter:
+        mesh = _shattered(mesh)
+    sim = sb.Simulation(_undamped_scene(mesh))
+    limit = 2.0 / sim.model.tet_omega().max()
+    assert sim.dt <= CFL * limit and sim.dt > 0.98 * CFL * limit       # substep(): divides 1/1200 s
+    e0 = sim.metrics()["energy"]["kinetic"]
+    held = []
+    for _ in range(30):
+        sim.advance(100 * sim.dt)
+        e = sim.metrics()["energy"]
+        held.append(e["kinetic"] + e["elastic"])
+    assert max(held) < 19.0 * e0
+    assert max(held[20:]) < 2.0 * max(held[:10])     # the swings beat; an unstable mode grows 2.4x a substep
+    sim = sb.Simulation(_undamped_scene(mesh))
+    sim.dt = 1.1 * limit
+    with pytest.raises(sb.SimulationUnstable):
+        sim.advance(3000 * sim.dt)
+
+
+def test_a_breakable_body_steps_at_its_tets_own_bound_and_an_unbreakable_one_at_its_assembled(cpu):
+    """Splitting vertices can only raise the top frequency up to the tets' own bound, so a breakable
+    body takes that; an unbreakable one keeps its topology and takes its assembled top frequency (about
+    1.25x longer substeps here)."""
+    from sandbox.mesh.generate import tetrahedralize
+
+    mesh = tetrahedralize(sb.shapes.Box(size=(0.2, 0.2, 0.2)), 256)
+    broken = sb.Simulation(_undamped_scene(mesh, fracture=sb.Fracture()))
+    whole = sb.Simulation(_undamped_scene(mesh))
+    assert broken.model.body_omega_scale == (1.0,)
+    assert np.array_equal(broken.model.tet_omega(), broken.model.tet_element_omega)
+    assert whole.model.body_omega_scale[0] < 0.9
+    assert whole.dt > 1.15 * broken.dt

@@ -13,6 +13,10 @@ from ..fracture.criteria import SPECTRAL, Fracture, FractureModel, resolved_mode
 from ..mesh.generate import tetrahedralize
 from ..mesh.tetmesh import TET_FACES, TetMesh
 from ..errors import BadInput
+from .frequency import assembled_omega, element_omega, kuhn_omega
+
+
+LATTICE_ASSEMBLED = 0.8   # a lattice mesh's assembled top frequency / its tets' largest own (0.77 to 0.87, 1k to 65k)
 
 
 def is_cohesive(body) -> bool:
@@ -127,6 +131,7 @@ class Model:
     tet_beta: np.ndarray        # (E,) Rayleigh stiffness damping [s]
     tet_altitude: np.ndarray    # (E,) smallest altitude [m]
     tet_wave_speed: np.ndarray  # (E,) P-wave speed [m/s]
+    tet_element_omega: np.ndarray  # (E,) the tet's own top angular frequency, alone (fem/frequency.py) [rad/s]
     vertex_mass: np.ndarray     # (V,) lumped mass [kg]
     vertex_pinned: np.ndarray   # (V,) bool
     vertex_vel0: np.ndarray     # (V, 3) initial velocity [m/s]
@@ -154,6 +159,7 @@ class Model:
     particle_budget: int        # most debris particles alive at once
     camera: object              # the scene's Camera or None (for the renderer)
     body_pieces: tuple = ()     # per body: its PieceSet (render pieces, sandbox/pieces.py), or None
+    body_omega_scale: tuple = ()  # per body: its assembled top frequency / its tets' largest own (1: can break)
 
     @property
     def tet_mass(self) -> np.ndarray:
@@ -230,6 +236,18 @@ class Model:
         count = np.bincount(tets.ravel(), minlength=len(rest_pos))
         vertex_omega = np.bincount(tets.ravel(), weights=np.repeat(omega, 4), minlength=len(rest_pos)) \
             / np.maximum(count, 1)
+        Dm_inv = np.linalg.inv(Dm)
+        element = element_omega(Dm_inv, lam, mu, rho)
+        scale = []
+        for index, (body, b) in enumerate(zip(scene.bodies, bodies)):
+            # A body that can break changes its topology: its tets' own frequencies bound every state.
+            t, v = slice(b.tet_start, b.tet_stop), slice(b.vertex_start, b.vertex_stop)
+            if np.isfinite(strength[t]).any() or is_cohesive(body):
+                scale.append(1.0)
+                continue
+            interrupt.check()
+            top = assembled_omega(tets[t] - b.vertex_start, Dm_inv[t], volume[t], lam[t], mu[t], mass[v])
+            scale.append(min(1.0, top / float(element[t].max())))
         motions, support = [], []
         for body, b, mask in zip(scene.bodies, bodies, pinned):
             index = -1
@@ -239,8 +257,9 @@ class Model:
             support.append(np.where(mask, index, -1).astype(np.int32))
         return cls(
             rest_pos=rest_pos, tets=tets, tet_body=tet_body, tet_rest_volume=volume,
-            tet_Dm_inv=np.linalg.inv(Dm), tet_lame=np.stack([lam, mu], axis=1), tet_density=rho,
-            tet_beta=per_tet("damping"), tet_altitude=altitude, tet_wave_speed=wave_speed, vertex_mass=mass,
+            tet_Dm_inv=Dm_inv, tet_lame=np.stack([lam, mu], axis=1), tet_density=rho,
+            tet_beta=per_tet("damping"), tet_altitude=altitude, tet_wave_speed=wave_speed,
+            tet_element_omega=element, vertex_mass=mass,
             vertex_pinned=np.concatenate(pinned), vertex_vel0=np.concatenate(vel), bodies=bodies,
             vertex_capacity=4 * len(tets), tet_strength=strength, vertex_criterion=criterion,
             check_every=min(checks, default=1),
@@ -257,33 +276,40 @@ class Model:
             ground=scene.ground, impactors=tuple(scene.impactors), air_drag=bool(scene.air_drag),
             gravity_mode=scene.gravity_mode, body_contact=bool(scene.body_contact),
             particle_budget=int(scene.particle_budget), camera=scene.camera, body_pieces=tuple(pieces),
+            body_omega_scale=tuple(scale),
         )
 
-    def tet_omega(self, regular: bool = False) -> np.ndarray:
-        """Each tet's highest angular frequency estimate 2 c / h [rad/s] (h its smallest altitude; a lone
-        tet's exact one, lumped, is 1.37 to 1.41x that, an assembled mesh's a few per cent above it);
-        `regular`: that of a Kuhn tet of the body's mean tet volume instead (altitude a / sqrt 2,
-        a = (6 V)^(1/3))."""
-        altitude = self.tet_altitude
+    def tet_omega(self, regular: bool = False, assembled: bool = True) -> np.ndarray:
+        """Each tet's bound of the top angular frequency of its body [rad/s] (fem/frequency.py): its own,
+        alone on its share of the mass (the element eigenvalue inequality: no state fracture leaves
+        exceeds it), scaled for a body that cannot break to the body's assembled top frequency
+        (`assembled`; 0.78 to 0.87 of the tets' largest on the project's meshes, down to 0.2 where a few
+        slivers set the tets' largest). `regular`: that of a Kuhn tet (the lattice's) of the body's mean
+        tet volume instead, scaled by LATTICE_ASSEMBLED where the body cannot break."""
+        scale = np.asarray(self.body_omega_scale or np.ones(len(self.bodies)))
         if regular:
             count = np.bincount(self.tet_body)
-            mean = np.bincount(self.tet_body, weights=self.tet_rest_volume) / np.maximum(count, 1)
-            altitude = (6.0 * mean[self.tet_body]) ** (1.0 / 3.0) / np.sqrt(2.0)
-        return 2.0 * self.tet_wave_speed / altitude
+            mean = (np.bincount(self.tet_body, weights=self.tet_rest_volume) / np.maximum(count, 1))[self.tet_body]
+            omega = kuhn_omega(mean, self.tet_lame[:, 0], self.tet_lame[:, 1], self.tet_density)
+            scale = np.where(scale < 1.0, LATTICE_ASSEMBLED, 1.0)
+        else:
+            omega = self.tet_element_omega
+        return omega * scale[self.tet_body] if assembled else omega
 
     def relaxation_times(self, regular: bool = False) -> np.ndarray:
         """Per tet, its damping stress's relaxation time [s] (see relaxation_times; `regular`: on the
         regular mesh of tet_omega, which has no slivers)."""
         if regular:
             return np.zeros(self.tet_count)
-        return relaxation_times(self.tet_beta, self.tet_omega(), self.tet_omega(regular=True))
+        return relaxation_times(self.tet_beta, self.tet_omega(assembled=False),
+                                self.tet_omega(regular=True, assembled=False))
 
     def stable_dt(self, cfl: float, regular: bool = False) -> float:
-        """CFL limit of the P-wave speed over the smallest altitude, with the damping (`regular`: what a
-        regular mesh of the same counts would allow, see tet_omega).
+        """The explicit step's stability limit times `cfl`, with the damping (`regular`: what a regular mesh
+        of the same counts would allow, see tet_omega).
 
-        Undamped: dt <= 2 / omega_max with omega_max = 2 c / h. Kelvin-Voigt damping, zeta = beta omega / 2:
-        dt <= (2 / omega) / (sqrt(1 + zeta^2) + zeta) (Belytschko, Liu & Moran 2000, eq. 6.2.30), which
+        Undamped: dt <= 2 / omega_max, omega_max bounded by tet_omega. Kelvin-Voigt damping,
+        zeta = beta omega / 2: dt <= (2 / omega) / (sqrt(1 + zeta^2) + zeta) (Belytschko, Liu & Moran 2000, eq. 6.2.30), which
         falls as 1 / (beta omega^2) on small elements. A relaxed tet (relaxation_times) is stable for
         dt <= 2 / (omega sqrt(1 + 1 / r)) whatever beta (r = DAMPING_RELAXATION; at high frequency the
         branch adds the stiffness beta / tau of the elastic one and its damping vanishes) and within the
