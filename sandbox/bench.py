@@ -107,6 +107,19 @@ def _time_steps(sim, seconds: float) -> tuple[float, int]:
     return time.perf_counter() - start, steps
 
 
+def previous_dt(model) -> float:
+    """The substep the rule before the element bound gave (fem/frequency.py): 0.5 x the Kelvin-Voigt
+    limit per tet at omega = 2 c / h_min (h_min its smallest altitude), for the benchmark's before /
+    after (the wall has no slivers, so no relaxed damping)."""
+    import numpy as np
+
+    from .simulation import substep
+
+    omega = 2.0 * model.tet_wave_speed / model.tet_altitude
+    zeta = 0.5 * model.tet_beta * omega
+    return substep(0.5 * float(np.min(2.0 / omega / (np.hypot(1.0, zeta) + zeta))))
+
+
 def bench_step(elements: int, policy: str, arch: str, seconds: float = 1.0) -> dict:
     """Time the explicit step on a concrete wall of about `elements` tets."""
     from .simulation import Simulation
@@ -118,6 +131,8 @@ def bench_step(elements: int, policy: str, arch: str, seconds: float = 1.0) -> d
         "vertices": sim.model.vertex_count,
         "policy": sim.stepper.policy,
         "dt": sim.dt,
+        "dt_before": previous_dt(sim.model),
+        "substeps_per_simulated_s": 1.0 / sim.dt,
         "steps": steps,
         "ms_per_step": 1e3 * wall / steps,
         "million_element_steps_per_s": sim.model.tet_count * steps / wall / 1e6,
@@ -431,7 +446,8 @@ def run(elements=DEFAULT_ELEMENTS, arch: str = "cpu", json_path=None, seconds: f
     rt = runtime.ensure(arch)
     results, references = [], []
     echo(f"explicit step, concrete wall, arch={rt.actual}, precision={rt.precision}")
-    echo(f"{'tets':>8} {'policy':>9} {'dt [s]':>10} {'ms/step':>9} {'M el-steps/s':>13} {'sim s / wall s':>15}")
+    echo(f"{'tets':>8} {'policy':>9} {'dt [s]':>10} {'ms/step':>9} {'M el-steps/s':>13} {'sim s / wall s':>15} "
+         f"{'dt before':>10}")
     for n in elements:
         for policy in ("serial", "parallel"):
             if rt.is_gpu and policy == "serial":
@@ -439,7 +455,7 @@ def run(elements=DEFAULT_ELEMENTS, arch: str = "cpu", json_path=None, seconds: f
             r = bench_step(n, policy, arch, seconds)
             results.append(r)
             echo(f"{r['elements']:>8} {r['policy']:>9} {r['dt']:>10.3g} {r['ms_per_step']:>9.3f} "
-                 f"{r['million_element_steps_per_s']:>13.2f} {r['realtime_factor']:>15.2e}")
+                 f"{r['million_element_steps_per_s']:>13.2f} {r['realtime_factor']:>15.2e} {r['dt_before']:>10.3g}")
         if not rt.is_gpu:
             r = bench_numpy_reference(n, seconds)
             best = max(x["million_element_steps_per_s"] for x in results if x["elements"] == r["elements"])

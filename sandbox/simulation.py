@@ -89,7 +89,8 @@ def _warn_slow_mesh(model, cfl: float, dt: np.ndarray) -> None:
 class Simulation:
     """Simulate `scene` on `arch` (cpu | cuda | vulkan | auto).
 
-    `cfl` is the share of the stable step's bound taken (<= 1; fem/frequency.py); `policy` picks the kernel launch strategy
+    `cfl` is the share of the stable step's bound taken (<= 1; fem/frequency.py; cohesive bodies take at
+    most COHESIVE_CFL = 0.67 of theirs, fem/model.py); `policy` picks the kernel launch strategy
     (auto | serial | parallel). `precision` is f64 or f32 (default: f64 on the CPU, f32 on a GPU).
     `spare_impactors` reserves room for impactors added while running (`add_impactor`).
     `integrator`: "explicit" (symplectic Euler at the stable step: stress waves, the default),

@@ -42,6 +42,8 @@ def test_bench_writes_json(tmp_path, capsys):
     policies = {r["policy"] for r in data["results"]}
     assert policies == {"serial", "parallel"}
     assert all(r["million_element_steps_per_s"] > 0 and r["dt"] > 0 for r in data["results"])
+    # The wall is cohesive: 0.67 of its element bound, the step before within 10% (README, Time step).
+    assert all(0.9 * r["dt_before"] < r["dt"] < 1.1 * r["dt_before"] for r in data["results"])
     # The same step in NumPy, timed beside it on the same mesh.
     (ref,) = data["numpy_reference"]
     assert ref["elements"] == data["results"][0]["elements"] and ref["sandbox_speedup"] > 0

@@ -222,7 +222,7 @@ def test_a_bad_velocity_field_is_named():
 def test_a_sliver_does_not_let_damping_set_the_step_and_the_first_bending_mode_keeps_its_damping(cpu):
     """A stubby cantilever (0.4 x 0.1 x 0.1 m, 384 tets, beta = 1.1e-4 s) with one top vertex pushed 90%
     of a cell into it: Kelvin-Voigt damping would overdamp the six slivers and cut the step to 1/10 of the
-    undamped one (of the body's assembled top frequency, which the slivers raise 2.3x; 1/44 of their own
+    undamped one (of the body's assembled top frequency, which the slivers raise 3x; 1/44 under their own
     bound); their damping stress relaxes instead, so the step is within 20% of the undamped one
     (measured 0.81), set by the slivers alone. The first bending mode
     still gets Rayleigh's damping ratio beta omega / 2 within 5% (measured 1.002; the slivers hold

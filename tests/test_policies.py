@@ -97,7 +97,9 @@ def cantilever_sag(policy: str, tolerance: float) -> float:
 
 
 def test_cantilever_sag_is_the_same_whatever_the_launch(precision):
-    tolerance = 1e-12 if precision == "f64" else 1e-5      # f32's kinetic floor: a looser stop
+    # f32's kinetic floor is near 1e-6 of the elastic energy: a looser stop (at 1e-5 it could stop on an
+    # early peak of the kinetic damping, 2% short of the sag).
+    tolerance = 1e-12 if precision == "f64" else 3e-6
     serial, parallel = cantilever_sag("serial", tolerance), cantilever_sag("parallel", tolerance)
     # Two cells across the thickness lock to 0.63 of beam theory (test_fem_physics checks the
     # convergence rate); both launches compute the same sums in the same order, so they agree to the

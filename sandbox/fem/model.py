@@ -17,6 +17,12 @@ from .frequency import assembled_omega, element_omega, kuhn_omega
 
 
 LATTICE_ASSEMBLED = 0.8   # a lattice mesh's assembled top frequency / its tets' largest own (0.77 to 0.87, 1k to 65k)
+# The most of its bound a cohesive body's step takes, whatever cfl: the step before the element bound
+# (0.5 / (2 c / h_min), the bound being 1.3 to 1.36 x 2 c / h_min). Longer steps make the cap on the
+# cohesive springs (fracture/cohesive.py) bind on heavier vertices: at 0.9 of the bound a slowly bent
+# notched beam's faces were lowered after opening so often that their own account of the energy they
+# spent fell 40% below the work their forces did (6% at this share; tests/test_cohesive.py).
+COHESIVE_CFL = 0.67
 
 
 def is_cohesive(body) -> bool:
@@ -320,7 +326,8 @@ class Model:
         return float(np.min(self.tet_stable_dt(cfl, regular)))
 
     def tet_stable_dt(self, cfl: float, regular: bool = False) -> np.ndarray:
-        """Each tet's own limit of stable_dt [s]: the smallest sets the step."""
+        """Each tet's own limit of stable_dt [s]: the smallest sets the step. Tets of cohesive bodies take
+        at most COHESIVE_CFL of their limit."""
         from ..materials import DAMPING_RELAXATION
 
         omega = self.tet_omega(regular)
@@ -328,7 +335,8 @@ class Model:
         dt = 2.0 / omega / (np.hypot(1.0, zeta) + zeta)
         relaxed = self.relaxation_times(regular) > 0.0
         dt[relaxed] = np.maximum(dt[relaxed], 2.0 / (omega[relaxed] * np.sqrt(1.0 + 1.0 / DAMPING_RELAXATION)))
-        return cfl * dt
+        cohesive = np.array([kind is FractureModel.COHESIVE for kind in self.body_model], dtype=bool)
+        return np.where(cohesive[self.tet_body], min(cfl, COHESIVE_CFL), cfl) * dt
 
 
 def relaxation_times(beta: np.ndarray, omega: np.ndarray, omega_regular: np.ndarray) -> np.ndarray:

@@ -34,7 +34,6 @@ from .criteria import FractureModel, weibull_shape
 
 INTACT, ACTIVE, BROKEN = 0, 1, 2
 STIFFNESS_ROOM = 0.5    # most dt^2 sum(k A / 3) / m of the cohesive springs on a vertex (see _limit_stiffness)
-ROOM_SHARE = 0.9        # of the room the elastic step leaves below (omega dt)^2 = 4 that the springs may take
 ivec6 = A.ti.types.vector(6, A.ti.i32)
 
 
@@ -79,8 +78,6 @@ class CohesiveFaces:
                                "use sandbox.Fracture(model=sandbox.FractureModel.BRITTLE)")
         self.body_is_cohesive = cohesive
         self.tet_is_cohesive = cohesive[model.tet_body]
-        # the elastic top frequency bound of the cohesive tets (fem/frequency.py) [rad/s]
-        self.omega_top = float(model.tet_element_omega[self.tet_is_cohesive].max(initial=0.0))
         tets = model.tets
         slots = tets[:, TET_FACES].reshape(-1, 3)
         keys = face_keys(slots)
@@ -144,28 +141,21 @@ class CohesiveFaces:
 
     def _limit_stiffness(self, f: np.ndarray, ids: np.ndarray, mass: np.ndarray, dt: float) -> None:
         """Lower the stiffness of active faces f (corner vertices ids (F, 6)) where the springs on a
-        vertex would outrun the explicit step: per vertex, dt^2 sum(k A / 3) / m <= spring_room(dt). A
+        vertex would outrun the explicit step: per vertex, dt^2 sum(k A / 3) / m <= STIFFNESS_ROOM. By
+        Weyl's inequality the top eigenvalue of the tets and springs together is at most the tets' (at
+        most (2 COHESIVE_CFL / dt)^2 with the element bound, fem/model.py) plus the springs' (about
+        twice that per-vertex sum, by Gershgorin): 1.8 + 1 below the (omega dt)^2 = 4 of stability. A
         split vertex that keeps one tet has a fraction of an interior vertex's mass and would otherwise
         go unstable under the faces around it. Never raised again, so a face's law only ever softens."""
         spring = np.repeat((self.stiffness[f] * self.area[f] / 3.0)[:, None], 6, axis=1)
         load = np.bincount(ids.ravel(), weights=spring.ravel(), minlength=len(mass))
-        room = self.spring_room(dt) * mass / np.maximum(load * dt * dt, 1e-300)
+        room = STIFFNESS_ROOM * mass / np.maximum(load * dt * dt, 1e-300)
         scale = np.minimum(1.0, room[ids].min(axis=1))
         lowered = scale < 1.0
         if lowered.any():
             g = f[lowered]
             self.stiffness[g] *= scale[lowered]
             self._shape_law(g)
-
-    def spring_room(self, dt: float) -> float:
-        """The most dt^2 sum(k A / 3) / m the cohesive springs may put on a vertex at the substep dt [s].
-        By Weyl's inequality the top eigenvalue of M^-1 (K + K_c) is at most that of M^-1 K, below
-        omega_top^2, plus that of M^-1 K_c, below about twice the largest per-vertex dt^-2 room
-        (Gershgorin, two vertices to a spring); the step is stable while (omega dt)^2 <= 4. So the
-        springs get ROOM_SHARE of (4 - (omega_top dt)^2) / 2, at most STIFFNESS_ROOM: 0.34 at cfl 0.9,
-        0.5 (as before the element bound) below cfl 0.85."""
-        elastic = (self.omega_top * dt) ** 2
-        return float(np.clip(ROOM_SHARE * (4.0 - elastic) / 2.0, 0.05, STIFFNESS_ROOM))
 
     @property
     def any(self) -> bool:
