@@ -7,7 +7,7 @@ import numpy as np
 
 from .fem import contact as C
 from .shapes import Box, Sphere
-from .errors import BadInput, is_integer, is_real
+from .errors import BadInput, is_integer
 
 
 

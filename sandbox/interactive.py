@@ -14,8 +14,8 @@ from pathlib import Path
 import numpy as np
 
 from .controls import HELP, Controls, OrbitCamera, launch_velocity, ray_hit
-from .windows import GuiWindow, NoDisplay
-from .errors import BadInput, is_integer, is_real
+from .windows import GuiWindow
+from .errors import BadInput, is_integer
 
 PLAY_ELEMENTS = 1024      # default resolution: the largest that plays at 20 fps or more here (sandbox bench)
 SHOTS = 32                # balls alive at once; the oldest is reused after that

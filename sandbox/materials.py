@@ -9,7 +9,7 @@ import math
 from dataclasses import dataclass
 
 import numpy as np
-from .errors import BadInput, is_integer, is_real, plain
+from .errors import BadInput, is_real, plain
 
 Color = tuple[float, float, float]
 

@@ -21,7 +21,7 @@ from typing import Callable
 
 import numpy as np
 
-from .errors import BadInput, is_integer, is_real
+from .errors import BadInput, is_integer
 
 METHODS = ("voronoi",)
 COUNTS = (1, 100_000)

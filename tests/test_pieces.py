@@ -139,7 +139,7 @@ def test_quaternions_round_trip_for_every_pivot():
 
 def test_a_body_that_splits_moves_each_piece_with_its_side(cpu):
     """A weak block pulled apart (v = +-0.5 m/s in x, no gravity) breaks; each piece then moves with the
-    fragment of its tet: its displacement is within 10% of the gap between the fragments of its own
+    fragment of its tet: its displacement is within 10% of the gap between the end fragments of its own
     fragment's mean displacement."""
     weak = sb.Material(name="weak", E=1e7, nu=0.25, density=1000.0, tensile_strength=2e4, fracture_energy=0.5)
     scene = sb.Scene(name="t", duration=1.0, gravity=(0, 0, 0))
@@ -154,7 +154,9 @@ def test_a_body_that_splits_moves_each_piece_with_its_side(cpu):
     ps = sim.pieces(0)
     x, rest = snap["vertex_pos"], sim.model.rest_pos[snap["vertex_origin"]]
     disp = np.array([(x - rest)[np.unique(snap["tets"][frag == k])].mean(axis=0) for k in range(frag.max() + 1)])
-    big = np.bincount(frag).argsort()[-2:]     # the two largest fragments
+    # the fragments at the two ends (it may break at one cross-section or at several)
+    cx = sim.model.rest_pos[sim.model.tets].mean(axis=1)[:, 0]
+    big = frag[[np.argmin(cx), np.argmax(cx)]]
     gap = np.linalg.norm(disp[big[0]] - disp[big[1]])
     assert gap > 0.03    # they have separated (0.06 s at 1 m/s apart, less the time to break)
     own = frag[snap["piece_tet"]]

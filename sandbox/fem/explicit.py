@@ -100,7 +100,7 @@ class ExplicitStepper:
     def _launch_parallel(self, state, n: int) -> int:
         """n substeps of a few parallel kernels each (contact, forces, footprints on an impedance ground,
         the vertex update, impactors); stops after a check that finds the flag up (negated count)."""
-        m, t, c, im, sc, co = self.tets, self.topology, self.contact, self.impactors, self.screen, self.cohesive
+        t, c, im, sc, co = self.topology, self.contact, self.impactors, self.screen, self.cohesive
         gh, gf, gr, has, gz, gk = self.ground
         for s in range(n):
             if c.count:

@@ -18,7 +18,7 @@ import numpy as np
 from ..shapes import Box, Cylinder, MeshFile, Sphere, TetFile
 from .tetmesh import (MeshError, TetMesh, boundary_faces, face_components, keep_largest_piece, tet_quality,
                       tet_signed_volumes)
-from ..errors import BadInput, is_integer, is_real
+from ..errors import BadInput, is_integer
 
 # Kuhn (Freudenthal) split of the unit cube: one tet per axis order, each a path 000 -> 111.
 _KUHN = []

@@ -10,7 +10,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from .camera import View
-from ..errors import BadInput, is_integer, is_real
+from ..errors import BadInput, is_integer
 
 LIGHT_DIR = np.array([-0.45, -0.35, 1.0]) / np.linalg.norm([-0.45, -0.35, 1.0])   # towards the light
 
