@@ -1,18 +1,18 @@
 """The top angular frequency that sets the explicit step: each tet's own, and each unbreakable body's.
 
 Symplectic Euler is stable for dt <= 2 / omega_max, omega_max^2 the largest eigenvalue of M^-1 K (lumped
-M). Two measures of it, both of the rest configuration (the corotated stiffness in x depends on the rest
-shape, not the deformed one):
+M). Two measures of it, both of the rest configuration (the corotated forces act through the rest
+shape's gradients; deformation changes the stiffness by terms of the order of the strain):
 
 - per tet, `element_omega`: omega_e^2 = lambda_max(K_e) / (rho V / 4), the tet alone on its own share
   of the mass. The element eigenvalue inequality (Irons & Treharne 1971; Hughes, "The Finite Element
   Method", 1987) bounds omega_max by max_e omega_e for any assembly of tets whose vertex masses are
   sums of those shares, so it holds in every state node splitting leaves (a split vertex that keeps
-  one tet reaches it). It is 1.3 to 1.36 times 2 c / h_min (h_min the smallest altitude) on the
-  lattice's tets.
+  one tet reaches it). Its largest is 1.2 to 1.36 times the largest 2 c / h_min (h_min a tet's smallest
+  altitude) on the project's meshes.
 - per body, `assembled_omega`: omega_max itself, by Lanczos (ARPACK through scipy's eigsh, from a fixed
-  start vector) on M^-1/2 K M^-1/2: 1.03 to 1.04 times 2 c / h_min on the project's
-  meshes, 0.78 to 0.86 of the element bound. 2 c / h_min, the estimate this replaced, was below it:
+  start vector) on M^-1/2 K M^-1/2: 1.03 to 1.05 times 2 c / h_min on the project's
+  meshes, 0.77 to 0.87 of the element bound. 2 c / h_min, the estimate this replaced, was below it:
   not a bound. Used only for bodies that cannot break, whose topology never changes.
 """
 from __future__ import annotations

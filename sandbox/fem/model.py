@@ -16,12 +16,13 @@ from ..errors import BadInput
 from .frequency import assembled_omega, element_omega, kuhn_omega
 
 
-LATTICE_ASSEMBLED = 0.8   # a lattice mesh's assembled top frequency / its tets' largest own (0.77 to 0.87, 1k to 65k)
+LATTICE_ASSEMBLED = 0.8   # a lattice mesh's assembled top frequency / its tets' largest own (0.77 to 0.87)
 # The most of its bound a cohesive body's step takes, whatever cfl: the step before the element bound
-# (0.5 / (2 c / h_min), the bound being 1.3 to 1.36 x 2 c / h_min). Longer steps make the cap on the
+# (0.5 / (2 c / h_min), the bound being 1.2 to 1.36 x 2 c / h_min). Longer steps make the cap on the
 # cohesive springs (fracture/cohesive.py) bind on heavier vertices: at 0.9 of the bound a slowly bent
 # notched beam's faces were lowered after opening so often that their own account of the energy they
-# spent fell 40% below the work their forces did (6% at this share; tests/test_cohesive.py).
+# spent fell 40% below the work their forces did (within the test's 10% at this share, as before;
+# tests/test_cohesive.py).
 COHESIVE_CFL = 0.67
 
 
@@ -245,7 +246,7 @@ class Model:
         Dm_inv = np.linalg.inv(Dm)
         element = element_omega(Dm_inv, lam, mu, rho)
         scale = []
-        for index, (body, b) in enumerate(zip(scene.bodies, bodies)):
+        for body, b in zip(scene.bodies, bodies):
             # A body that can break changes its topology: its tets' own frequencies bound every state.
             t, v = slice(b.tet_start, b.tet_stop), slice(b.vertex_start, b.vertex_stop)
             if np.isfinite(strength[t]).any() or is_cohesive(body):
@@ -289,7 +290,7 @@ class Model:
         """Each tet's bound of the top angular frequency of its body [rad/s] (fem/frequency.py): its own,
         alone on its share of the mass (the element eigenvalue inequality: no state fracture leaves
         exceeds it), scaled for a body that cannot break to the body's assembled top frequency
-        (`assembled`; 0.78 to 0.87 of the tets' largest on the project's meshes, down to 0.2 where a few
+        (`assembled`; 0.78 to 0.87 of the tets' largest on the project's meshes, down to 0.24 where a few
         slivers set the tets' largest). `regular`: that of a Kuhn tet (the lattice's) of the body's mean
         tet volume instead, scaled by LATTICE_ASSEMBLED where the body cannot break."""
         scale = np.asarray(self.body_omega_scale or np.ones(len(self.bodies)))
@@ -315,9 +316,9 @@ class Model:
         of the same counts would allow, see tet_omega).
 
         Undamped: dt <= 2 / omega_max, omega_max bounded by tet_omega. Kelvin-Voigt damping,
-        zeta = beta omega / 2: dt <= (2 / omega) / (sqrt(1 + zeta^2) + zeta) (Belytschko, Liu & Moran 2000, eq. 6.2.30), which
-        falls as 1 / (beta omega^2) on small elements. A relaxed tet (relaxation_times) is stable for
-        dt <= 2 / (omega sqrt(1 + 1 / r)) whatever beta (r = DAMPING_RELAXATION; at high frequency the
+        zeta = beta omega / 2: dt <= (2 / omega) / (sqrt(1 + zeta^2) + zeta) (Belytschko, Liu & Moran
+        2000, eq. 6.2.30), which falls as 1 / (beta omega^2) on small elements. A relaxed tet
+        (relaxation_times) is stable for dt <= 2 / (omega sqrt(1 + 1 / r)) whatever beta (r = DAMPING_RELAXATION; at high frequency the
         branch adds the stiffness beta / tau of the elastic one and its damping vanishes) and within the
         Kelvin-Voigt limit, so it takes the longer. (Checked by the amplification matrix of symplectic
         Euler with the branch over beta / dt in [1e-4, 1e3]: never above the true limit, which falls to

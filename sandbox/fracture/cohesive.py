@@ -122,9 +122,10 @@ class CohesiveFaces:
         self.peak, self.delta_c = np.empty(n), np.empty(n)
         self._shape_law(np.arange(n))
         self.state = np.zeros(n, dtype=np.int8)
-        self.pair = {}
-        for f, (t0, t1) in enumerate(zip(self.tet0.tolist(), self.tet1.tolist())):
-            self.pair[(t0, t1) if t0 < t1 else (t1, t0)] = f
+        # The faces by the key lo x E + hi of their tets, sorted (cut looks pairs up in it).
+        key = np.minimum(self.tet0, self.tet1) * model.tet_count + np.maximum(self.tet0, self.tet1)
+        self.pair_face = np.argsort(key, kind="stable")
+        self.pair_key = key[self.pair_face]
         self.active = np.zeros(0, dtype=np.int64)           # face ids in the device list, in order
         self.count = 0
         self.spent_removed = 0.0        # [J] by faces taken off the list (a tet became debris, or separated)
@@ -203,10 +204,14 @@ class CohesiveFaces:
         """Current vertex indices of side 0 of `faces` (F, 3)."""
         return tets[self.tet0[faces, None], TET_FACES[self.local[faces]]]
 
-    def cut(self, a: int, b: int) -> bool:
-        """Do tets a and b meet across a face that has activated (so no longer joins them)?"""
-        f = self.pair.get((a, b) if a < b else (b, a))
-        return f is not None and self.state[f] != INTACT
+    def cut(self, a: np.ndarray, b: np.ndarray) -> np.ndarray:
+        """Per pair, do tets a[i] and b[i] meet across a face that has activated (so no longer joins
+        them)?"""
+        if not len(self.pair_key):
+            return np.zeros(len(a), dtype=bool)
+        key = np.minimum(a, b).astype(np.int64) * self.model.tet_count + np.maximum(a, b)
+        at = np.minimum(np.searchsorted(self.pair_key, key), len(self.pair_key) - 1)
+        return (self.pair_key[at] == key) & (self.state[self.pair_face[at]] != INTACT)
 
     # ----------------------------------------------------------------------------------- the list
     def _history(self) -> np.ndarray:

@@ -10,13 +10,16 @@ from __future__ import annotations
 
 import numpy as np
 
+OTHER = np.array([[1, 2, 3], [0, 2, 3], [0, 1, 3], [0, 1, 2]])    # the corners of a tet but the k-th
+
 
 class NodeSplitter:
     """Tet -> vertex indices, with vertex -> incident tets kept up to date as nodes split."""
 
     def __init__(self, tets: np.ndarray, vertex_count: int, capacity: int, cut=None):
         self.tets = np.array(tets, dtype=np.int32)
-        self.cut = cut              # (tet a, tet b) -> True when their shared face no longer joins them
+        self.cut = cut              # (tets a, tets b) arrays -> True where their shared face no longer joins them
+        self.removed = np.zeros(len(self.tets), dtype=bool)     # tets taken out (remove_tet)
         self.vertex_count = int(vertex_count)
         self.capacity = int(capacity)
         self.parent: dict[int, int] = {}              # new vertex -> the vertex it was copied from
@@ -24,8 +27,8 @@ class NodeSplitter:
         order = np.argsort(self.tets.ravel(), kind="stable")
         counts = np.bincount(self.tets.ravel(), minlength=self.vertex_count)
         bounds = np.concatenate([[0], np.cumsum(counts)])
-        tet_of = order // 4
-        self.incident = [list(tet_of[bounds[v]:bounds[v + 1]]) for v in range(self.vertex_count)]
+        tet_of = (order // 4).tolist()       # Python ints: slicing a list is 10x faster than numpy slices
+        self.incident = [tet_of[a:b] for a, b in zip(bounds[:-1].tolist(), bounds[1:].tolist())]
 
     def _new_vertex(self, source: int) -> int | None:
         if self.vertex_count >= self.capacity:
@@ -62,57 +65,73 @@ class NodeSplitter:
         return j
 
     def separate_thin_joins(self, vertices) -> list[int]:
-        """For each vertex, group its tets by shared faces (through the vertex); every group but the
-        largest moves to a new copy of the vertex. Returns the new vertices. Stops between vertices once
-        Ctrl-C or SIGTERM asked (sandbox.interrupt), leaving a whole topology."""
+        """For each vertex, group its tets by the faces through it that join them (not `cut`); every
+        group but the largest (ties: the one holding the lowest tet) moves to a new copy of the vertex.
+        All the vertices at once, repeated over the vertices of the tets that moved until nothing
+        moves: a copy made at one vertex ends the face joins through it (two tets that shared face
+        (v, u, w) no longer do once u is split between them), which can leave another vertex a thin
+        join. Returns the new vertices, in order. Stops between rounds once Ctrl-C or SIGTERM asked
+        (sandbox.interrupt), leaving a whole topology."""
         from .. import interrupt
 
-        created = []
-        for v in vertices:
+        created: list[int] = []
+        todo = np.unique(np.fromiter((int(v) for v in vertices), dtype=np.int64))
+        while len(todo) and not self.full:
             if interrupt.requested():
-                # Between nodes the topology is whole: a stopped run ends here, the rest unsplit.
-                return created
-            tets = self.incident[v]
-            if len(tets) < 2:
-                continue
-            groups = self._face_groups(v, tets)
-            if len(groups) < 2:
-                continue
-            groups.sort(key=len, reverse=True)
-            for group in groups[1:]:
-                j = self._new_vertex(v)
-                if j is None:
-                    return created
-                self._move(group, v, j)
-                created.append(j)
+                return created      # between rounds the topology is whole: the rest stays unsplit
+            moved = self._separate(todo, created)
+            if not len(moved):
+                break
+            todo = np.unique(self.tets[moved])
         return created
 
-    def _face_groups(self, v: int, tets: list[int]) -> list[list[int]]:
-        """Connected groups of `tets` (all containing v), joined when two share a face (3 vertices) that
-        is not `cut`. Two tets around v share a face through v when they share an edge opposite v in it:
-        each tet's three such edges, as keys, pair the tets (at most two per face)."""
-        parent = list(range(len(tets)))
+    def _separate(self, todo: np.ndarray, created: list[int]) -> np.ndarray:
+        """One round of separate_thin_joins over the vertices `todo` (sorted); returns the tets moved."""
+        from scipy.sparse import coo_matrix
+        from scipy.sparse.csgraph import connected_components
 
-        def find(a):
-            while parent[a] != a:
-                parent[a] = parent[parent[a]]
-                a = parent[a]
-            return a
-
-        first: dict[tuple[int, int], int] = {}
-        for a, (t, row) in enumerate(zip(tets, self.tets[tets].tolist())):
-            p, q, r = (u for u in row if u != v)
-            for edge in ((p, q) if p < q else (q, p), (p, r) if p < r else (r, p), (q, r) if q < r else (r, q)):
-                b = first.setdefault(edge, a)
-                if b != a and not (self.cut is not None and self.cut(tets[b], t)):
-                    parent[find(a)] = find(b)
-        groups: dict[int, list[int]] = {}
-        for a, t in enumerate(tets):
-            groups.setdefault(find(a), []).append(t)
-        return list(groups.values())
+        tet, k = np.nonzero(np.isin(self.tets, todo) & ~self.removed[:, None])     # the corners at todo
+        if not len(tet):
+            return tet
+        vertex = self.tets[tet, k].astype(np.int64)
+        others = np.sort(self.tets[tet[:, None], OTHER[k]], axis=1).astype(np.int64)    # (C, 3)
+        # Two corners at the same vertex join when their tets share an edge opposite it (so a face).
+        edges = np.concatenate([others[:, [0, 1]], others[:, [0, 2]], others[:, [1, 2]]])
+        corner = np.tile(np.arange(len(tet)), 3)
+        at = np.tile(vertex, 3)
+        order = np.lexsort((edges[:, 1], edges[:, 0], at))
+        same = (at[order][1:] == at[order][:-1]) & np.all(edges[order][1:] == edges[order][:-1], axis=1)
+        a, b = corner[order][:-1][same], corner[order][1:][same]
+        if self.cut is not None and len(a):
+            keep = ~self.cut(tet[a], tet[b])
+            a, b = a[keep], b[keep]
+        graph = coo_matrix((np.ones(len(a)), (a, b)), shape=(len(tet), len(tet)))
+        _, group = connected_components(graph, directed=False)
+        # Per vertex, its groups by size (largest first), then by their lowest tet: all but the first move.
+        size = np.bincount(group)
+        low = np.full(len(size), np.iinfo(np.int64).max)
+        np.minimum.at(low, group, tet)
+        first = np.unique(group, return_index=True)[1]           # a corner of each group
+        g_vertex = vertex[first]
+        rank = np.lexsort((low, -size, g_vertex))                # groups by vertex, then largest, then lowest tet
+        ordered = g_vertex[rank]
+        moves = rank[np.concatenate([[False], ordered[1:] == ordered[:-1]])]   # not the first of its vertex
+        by_group = np.argsort(group, kind="stable")
+        bounds = np.concatenate([[0], np.cumsum(size)])
+        moved = []
+        for g in moves.tolist():        # in vertex order: new vertices are numbered deterministically
+            j = self._new_vertex(int(g_vertex[g]))
+            if j is None:
+                break
+            group_tets = tet[by_group[bounds[g]:bounds[g + 1]]].tolist()
+            self._move(group_tets, int(g_vertex[g]), j)
+            created.append(j)
+            moved.extend(group_tets)
+        return np.array(moved, dtype=np.int64)
 
     def remove_tet(self, t: int) -> None:
         """Take tet t out of the mesh (it became debris): it no longer joins or splits anything."""
+        self.removed[t] = True
         for v in self.tets[t].tolist():
             self.incident[v] = [u for u in self.incident[v] if u != t]
 
