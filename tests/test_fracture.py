@@ -122,6 +122,48 @@ def test_a_stop_request_ends_the_split_pass_between_nodes():
     assert not set(topo.tets[0]) & set(topo.tets[1])
 
 
+def _face_connected_at_every_vertex(tets: np.ndarray) -> bool:
+    """Independent check: around every vertex, its tets are one group joined through faces that
+    contain the vertex (two tets sharing three vertices, the vertex among them)."""
+    for v in np.unique(tets):
+        around = [set(row) for row in tets[np.any(tets == v, axis=1)].tolist()]
+        seen, stack = {0}, [0]
+        while stack:
+            a = stack.pop()
+            for b in range(len(around)):
+                if b not in seen and len(around[a] & around[b]) == 3:
+                    seen.add(b)
+                    stack.append(b)
+        if len(seen) != len(around):
+            return False
+    return True
+
+
+def test_thin_joins_are_gone_at_every_vertex_after_random_splits():
+    """A 512-tet block with 40 seeded random node splits: after the post-pass every vertex's tets are
+    face-connected through it (checked independently, tet pair by tet pair), no face join was cut
+    (the same count of shared faces), and a second pass finds nothing."""
+    from sandbox.mesh.generate import tetrahedralize
+    from sandbox.mesh.tetmesh import boundary_faces
+
+    mesh = tetrahedralize(sb.shapes.Box(size=(0.4, 0.2, 0.2)), 512)
+    topo = NodeSplitter(mesh.tets, mesh.vertex_count, 4 * mesh.tet_count)
+    pos = np.zeros((topo.capacity, 3))
+    pos[: mesh.vertex_count] = mesh.vertices
+    rng = np.random.default_rng(7)
+    for i in rng.choice(mesh.vertex_count, 40, replace=False):
+        j = topo.split_node(int(i), rng.standard_normal(3), pos)
+        if j is not None:
+            pos[j] = pos[i]
+    assert topo.vertex_count > mesh.vertex_count + 20
+    assert not _face_connected_at_every_vertex(topo.tets)
+    shared = len(topo.tets) * 4 - len(boundary_faces(topo.tets))
+    topo.separate_thin_joins(range(topo.vertex_count))
+    assert _face_connected_at_every_vertex(topo.tets)
+    assert len(topo.tets) * 4 - len(boundary_faces(topo.tets)) == shared
+    assert topo.separate_thin_joins(range(topo.vertex_count)) == []
+
+
 def test_split_with_all_tets_on_one_side_does_nothing():
     x, tets = two_tets("face")
     topo = NodeSplitter(tets, len(x), 8)

@@ -67,32 +67,26 @@ class NodeSplitter:
     def separate_thin_joins(self, vertices) -> list[int]:
         """For each vertex, group its tets by the faces through it that join them (not `cut`); every
         group but the largest (ties: the one holding the lowest tet) moves to a new copy of the vertex.
-        All the vertices at once, repeated over the vertices of the tets that moved until nothing
-        moves: a copy made at one vertex ends the face joins through it (two tets that shared face
-        (v, u, w) no longer do once u is split between them), which can leave another vertex a thin
-        join. Returns the new vertices, in order. Stops between rounds once Ctrl-C or SIGTERM asked
-        (sandbox.interrupt), leaving a whole topology."""
+        All the vertices at once: one pass is enough, since two tets that share a face are joined
+        through it at each of its three vertices, so a copy made at one vertex never ends a face join
+        that another vertex relies on. Returns the new vertices, in order. Does nothing once Ctrl-C or
+        SIGTERM asked (sandbox.interrupt), leaving a whole topology."""
         from .. import interrupt
 
         created: list[int] = []
         todo = np.unique(np.fromiter((int(v) for v in vertices), dtype=np.int64))
-        while len(todo) and not self.full:
-            if interrupt.requested():
-                return created      # between rounds the topology is whole: the rest stays unsplit
-            moved = self._separate(todo, created)
-            if not len(moved):
-                break
-            todo = np.unique(self.tets[moved])
+        if len(todo) and not interrupt.requested():
+            self._separate(todo, created)
         return created
 
-    def _separate(self, todo: np.ndarray, created: list[int]) -> np.ndarray:
-        """One round of separate_thin_joins over the vertices `todo` (sorted); returns the tets moved."""
+    def _separate(self, todo: np.ndarray, created: list[int]) -> None:
+        """separate_thin_joins over the vertices `todo` (sorted), appending the new vertices to `created`."""
         from scipy.sparse import coo_matrix
         from scipy.sparse.csgraph import connected_components
 
         tet, k = np.nonzero(np.isin(self.tets, todo) & ~self.removed[:, None])     # the corners at todo
         if not len(tet):
-            return tet
+            return
         vertex = self.tets[tet, k].astype(np.int64)
         others = np.sort(self.tets[tet[:, None], OTHER[k]], axis=1).astype(np.int64)    # (C, 3)
         # Two corners at the same vertex join when their tets share an edge opposite it (so a face).
@@ -118,16 +112,12 @@ class NodeSplitter:
         moves = rank[np.concatenate([[False], ordered[1:] == ordered[:-1]])]   # not the first of its vertex
         by_group = np.argsort(group, kind="stable")
         bounds = np.concatenate([[0], np.cumsum(size)])
-        moved = []
         for g in moves.tolist():        # in vertex order: new vertices are numbered deterministically
             j = self._new_vertex(int(g_vertex[g]))
             if j is None:
                 break
-            group_tets = tet[by_group[bounds[g]:bounds[g + 1]]].tolist()
-            self._move(group_tets, int(g_vertex[g]), j)
+            self._move(tet[by_group[bounds[g]:bounds[g + 1]]].tolist(), int(g_vertex[g]), j)
             created.append(j)
-            moved.extend(group_tets)
-        return np.array(moved, dtype=np.int64)
 
     def remove_tet(self, t: int) -> None:
         """Take tet t out of the mesh (it became debris): it no longer joins or splits anything."""
