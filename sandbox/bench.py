@@ -111,13 +111,11 @@ def previous_dt(model) -> float:
     """The substep the rule before the element bound gave (fem/frequency.py): 0.5 x the Kelvin-Voigt
     limit per tet at omega = 2 c / h_min (h_min its smallest altitude), for the benchmark's before /
     after (the wall has no slivers, so no relaxed damping)."""
-    import numpy as np
-
+    from .fem.model import kelvin_voigt_limit
     from .simulation import substep
 
     omega = 2.0 * model.tet_wave_speed / model.tet_altitude
-    zeta = 0.5 * model.tet_beta * omega
-    return substep(0.5 * float(np.min(2.0 / omega / (np.hypot(1.0, zeta) + zeta))))
+    return substep(0.5 * float(kelvin_voigt_limit(omega, model.tet_beta).min()))
 
 
 def bench_step(elements: int, policy: str, arch: str, seconds: float = 1.0) -> dict:
@@ -613,15 +611,15 @@ def bench_meshing(surfaces: dict | None = None, counts=MESHING_COUNTS, echo=prin
                     warnings.simplefilter("ignore")
                     mesh = tetrahedralize(shapes.MeshFile(path), n)
                     seconds = time.perf_counter() - start
-                    true = io.SurfaceSolid.load(path).volume
+                    solid = io.SurfaceSolid.load(path)       # the one tetrahedralize read (cached)
                     dt = _concrete_dt(mesh)
                 q = mesh.quality()
                 r = {"surface": name, "faces": int(len(surface.faces)), "asked": n, "tets": mesh.tet_count,
                      "min_quality": float(q.min()), "mean_quality": float(q.mean()),
-                     "volume_error": float(mesh.volumes().sum() / true - 1.0), "stable_dt": float(dt),
-                     "seconds": seconds, "winding": io.SurfaceSolid.load(path).winding is not None}
+                     "volume_error": float(mesh.volumes().sum() / solid.volume - 1.0), "stable_dt": float(dt),
+                     "seconds": seconds, "winding": solid.winding is not None}
                 if pytetwild is not None:
-                    r["ftetwild"] = _ftetwild(pytetwild, surface, n, true)
+                    r["ftetwild"] = _ftetwild(pytetwild, surface, n, solid.volume)
                 out.append(r)
                 echo(f"{name:>18} {r['faces']:>6} {n:>6} {r['tets']:>6} {r['min_quality']:>6.3f} "
                      f"{r['mean_quality']:>6.3f} {100 * r['volume_error']:>+7.2f}% {dt:>9.2e} {seconds:>8.2f}")
@@ -635,12 +633,12 @@ def bench_meshing(surfaces: dict | None = None, counts=MESHING_COUNTS, echo=prin
 
 def _ftetwild(pytetwild, surface, elements: int, true: float) -> dict:
     """fTetWild's mesh of `surface` at the edge length of a regular tet of volume / elements."""
+    import os
+    import tempfile
+
     import numpy as np
 
     from .mesh.tetmesh import TetMesh
-
-    import os
-    import tempfile
 
     edge = (6.0 * np.sqrt(2.0) * true / elements) ** (1.0 / 3.0)
     here = os.getcwd()

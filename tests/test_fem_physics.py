@@ -167,8 +167,6 @@ def test_unstable_run_stops_with_a_diagnosis(cpu):
 
 
 def test_support_motion_moves_the_pinned_vertices_exactly(cpu):
-    import math
-
     amplitude, frequency = 0.01, 5.0
     motion = lambda t: (amplitude * math.sin(2 * math.pi * frequency * t), 0.0, 0.0)  # noqa: E731
     scene = sb.Scene(name="shake", duration=1.0)
@@ -227,8 +225,6 @@ def test_a_sliver_does_not_let_damping_set_the_step_and_the_first_bending_mode_k
     (measured 0.81), set by the slivers alone. The first bending mode
     still gets Rayleigh's damping ratio beta omega / 2 within 5% (measured 1.002; the slivers hold
     almost none of its strain energy)."""
-    import math
-
     from sandbox.mesh.generate import tetrahedralize
     from sandbox.simulation import CFL
 

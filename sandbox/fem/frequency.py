@@ -57,11 +57,13 @@ def element_omega(Dm_inv: np.ndarray, lam: np.ndarray, mu: np.ndarray, rho: np.n
 
 def kuhn_omega(volume: np.ndarray, lam: np.ndarray, mu: np.ndarray, rho: np.ndarray) -> np.ndarray:
     """The element_omega of a Kuhn tet (one of the six of a cube of side a, the lattice's tet) of each
-    `volume` (a = (6 V)^(1/3)) [rad/s]: what a regular mesh of that tet volume has."""
+    `volume` (a = (6 V)^(1/3)) [rad/s]: what a regular mesh of that tet volume has. One eigen solve per
+    material: the frequency scales as 1 / a."""
     kuhn = np.array([[0.0, 0, 0], [1, 0, 0], [1, 1, 0], [1, 1, 1]])
-    Dm_inv = np.linalg.inv((kuhn[1:] - kuhn[0]).T)
-    unit = element_omega(np.broadcast_to(Dm_inv, (len(volume), 3, 3)), lam, mu, rho)
-    return unit / (6.0 * volume) ** (1.0 / 3.0)
+    materials, which = np.unique(np.column_stack([lam, mu, rho]), axis=0, return_inverse=True)
+    Dm_inv = np.broadcast_to(np.linalg.inv((kuhn[1:] - kuhn[0]).T), (len(materials), 3, 3))
+    unit = element_omega(Dm_inv, materials[:, 0], materials[:, 1], materials[:, 2])
+    return unit[which.ravel()] / (6.0 * volume) ** (1.0 / 3.0)
 
 
 def assembled_omega(tets: np.ndarray, Dm_inv: np.ndarray, volume: np.ndarray, lam: np.ndarray,

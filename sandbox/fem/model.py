@@ -332,12 +332,19 @@ class Model:
         from ..materials import DAMPING_RELAXATION
 
         omega = self.tet_omega(regular)
-        zeta = 0.5 * self.tet_beta * omega
-        dt = 2.0 / omega / (np.hypot(1.0, zeta) + zeta)
+        dt = kelvin_voigt_limit(omega, self.tet_beta)
         relaxed = self.relaxation_times(regular) > 0.0
         dt[relaxed] = np.maximum(dt[relaxed], 2.0 / (omega[relaxed] * np.sqrt(1.0 + 1.0 / DAMPING_RELAXATION)))
         cohesive = np.array([kind is FractureModel.COHESIVE for kind in self.body_model], dtype=bool)
         return np.where(cohesive[self.tet_body], min(cfl, COHESIVE_CFL), cfl) * dt
+
+
+def kelvin_voigt_limit(omega: np.ndarray, beta: np.ndarray) -> np.ndarray:
+    """Symplectic Euler's stable step [s] for a mode of angular frequency omega under Kelvin-Voigt
+    damping beta: (2 / omega) / (sqrt(1 + zeta^2) + zeta), zeta = beta omega / 2 (Belytschko, Liu &
+    Moran 2000, eq. 6.2.30)."""
+    zeta = 0.5 * beta * omega
+    return 2.0 / omega / (np.hypot(1.0, zeta) + zeta)
 
 
 def relaxation_times(beta: np.ndarray, omega: np.ndarray, omega_regular: np.ndarray) -> np.ndarray:

@@ -25,19 +25,9 @@ from __future__ import annotations
 
 import numpy as np
 
+from ..mesh.tetmesh import vertex_corner_csr
 from . import arrays as A
 from .model import lumped_mass
-
-
-def vertex_corner_csr(tets: np.ndarray, vertex_capacity: int) -> tuple[np.ndarray, np.ndarray]:
-    """CSR adjacency vertex -> flat corner slots (4 e + k) of the tets that use it, in slot order
-    (the per-vertex force gather sums in this fixed order: deterministic)."""
-    flat = tets.ravel().astype(np.int64)
-    order = np.argsort(flat, kind="stable").astype(np.int32)
-    counts = np.bincount(flat, minlength=vertex_capacity)
-    offset = np.zeros(vertex_capacity + 1, dtype=np.int32)
-    np.cumsum(counts, out=offset[1:])
-    return offset, order
 
 
 class Topology:

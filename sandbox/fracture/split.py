@@ -10,6 +10,8 @@ from __future__ import annotations
 
 import numpy as np
 
+from ..mesh.tetmesh import vertex_corner_csr
+
 OTHER = np.array([[1, 2, 3], [0, 2, 3], [0, 1, 3], [0, 1, 2]])    # the corners of a tet but the k-th
 
 
@@ -24,10 +26,8 @@ class NodeSplitter:
         self.capacity = int(capacity)
         self.parent: dict[int, int] = {}              # new vertex -> the vertex it was copied from
         self.full = False
-        order = np.argsort(self.tets.ravel(), kind="stable")
-        counts = np.bincount(self.tets.ravel(), minlength=self.vertex_count)
-        bounds = np.concatenate([[0], np.cumsum(counts)])
-        tet_of = (order // 4).tolist()       # Python ints: slicing a list is 10x faster than numpy slices
+        bounds, slot = vertex_corner_csr(self.tets, self.vertex_count)
+        tet_of = (slot // 4).tolist()       # Python ints: slicing a list is 10x faster than numpy slices
         self.incident = [tet_of[a:b] for a, b in zip(bounds[:-1].tolist(), bounds[1:].tolist())]
 
     def _new_vertex(self, source: int) -> int | None:

@@ -16,8 +16,8 @@ import math
 import numpy as np
 
 from ..shapes import Box, Cylinder, MeshFile, Sphere, TetFile
-from .tetmesh import (MeshError, TetMesh, boundary_faces, face_components, keep_largest_piece, tet_quality,
-                      tet_signed_volumes)
+from .tetmesh import (MeshError, TetMesh, boundary_faces, boundary_with_owner, face_components, keep_largest_piece,
+                      tet_quality, tet_signed_volumes, vertex_corner_csr)
 from ..errors import BadInput, is_integer
 
 # Kuhn (Freudenthal) split of the unit cube: one tet per axis order, each a path 000 -> 111.
@@ -279,9 +279,8 @@ def improve_quality(solid, vertices: np.ndarray, tets: np.ndarray) -> np.ndarray
     2048-tet Suzanne: 0.029, which set a stable step 139x short); this lifts most meshes to 0.25-0.3."""
     v = vertices.copy()
     n = len(v)
-    owner, corner = np.repeat(np.arange(len(tets)), 4), tets.ravel().astype(np.int64)
-    order = np.argsort(corner, kind="stable")
-    vertex_tets, offset = owner[order], np.searchsorted(corner[order], np.arange(n + 1))
+    offset, slot = vertex_corner_csr(tets, n)
+    vertex_tets = slot // 4
     pairs = np.sort(tets[:, [[0, 1], [0, 2], [0, 3], [1, 2], [1, 3], [2, 3]]].reshape(-1, 2).astype(np.int64), axis=1)
     edges = np.unique(pairs[:, 0] * n + pairs[:, 1])          # one int64 per edge: a 1-D unique is fast
     a, b = np.concatenate([edges // n, edges % n]), np.concatenate([edges % n, edges // n])
@@ -363,8 +362,6 @@ def drop_sliver_caps(vertices: np.ndarray, tets: np.ndarray) -> tuple[np.ndarray
     along a sharp edge or a corner all four of their vertices are on the surface, so no move of a vertex
     can open them (a cone's rim, a plate's edges). Cutting one off exposes its inner faces; the volume it
     held (a sliver's, nearly none) is given back by the boundary's move. Unused vertices are dropped."""
-    from .tetmesh import boundary_with_owner
-
     from .. import interrupt
 
     for _ in range(3):

@@ -29,6 +29,17 @@ def tet_quality(vertices: np.ndarray, tets: np.ndarray) -> np.ndarray:
     return 12.0 * np.cbrt(3.0 * vol) ** 2 / np.where(l2 > 0, l2, np.inf) * np.sign(vol)
 
 
+def vertex_corner_csr(tets: np.ndarray, vertex_capacity: int) -> tuple[np.ndarray, np.ndarray]:
+    """CSR adjacency vertex -> flat corner slots (4 e + k) of the tets that use it, in slot order
+    (the per-vertex force gather sums in this fixed order: deterministic). For triangles, slots 3 f + k."""
+    flat = tets.ravel().astype(np.int64)
+    order = np.argsort(flat, kind="stable").astype(np.int32)
+    counts = np.bincount(flat, minlength=vertex_capacity)
+    offset = np.zeros(vertex_capacity + 1, dtype=np.int32)
+    np.cumsum(counts, out=offset[1:])
+    return offset, order
+
+
 def face_components(tets: np.ndarray, joined: np.ndarray | None = None) -> np.ndarray:
     """Connected component label per tet, tets being connected through shared faces (and the extra
     tet pairs `joined`, (P, 2), if given)."""
