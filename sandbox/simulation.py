@@ -458,8 +458,8 @@ class Simulation:
     def _energy(self, x, v, m, px, pv, pm, elastic, impactor_kinetic, impactor_gravity) -> dict:
         """The energy ledger [J]: what the bodies, particles and impactors hold now, what fracture,
         crushing, damping, contacts, the ground and air drag have taken out, and the work kinematic
-        impactors did on the scene. `balance` = held + dissipated - work_in is constant up to the
-        integrator's error (moving supports' work is not booked)."""
+        impactors and moving supports did on the scene (`work`, summed in `work_in`). `balance` = held +
+        dissipated - work_in is constant up to the integrator's error."""
         fr, g = self.fracture, self.model.gravity
         body, particles = self.stepper.spent(), self.particles.spent()
         stored = fr.cohesive.stored(x)
@@ -481,9 +481,26 @@ class Simulation:
             "ground": body["ground"] + particles["ground"],
             "drag": particles["drag"],
         }
-        work_in = -driven
-        return {**held, "dissipated": dissipated, "work_in": work_in,
+        work = {"impactors": -driven, "supports": body["supports"]}
+        work_in = sum(work.values())
+        return {**held, "dissipated": dissipated, "work": work, "work_in": work_in,
                 "balance": sum(held.values()) + sum(dissipated.values()) - work_in}
+
+    def _supports(self) -> dict:
+        """Per body with a support_motion: the prescribed displacement now [m], the work the support has
+        done [J] and the impulse it has given [N s] since the start (explicit steps; the mean reaction
+        over an interval is the impulse's change over its length, in vertex order, so reproducible)."""
+        model = self.model
+        if not model.support_motions:
+            return {}
+        work, impulse = self.stepper.support_loads(len(model.support_motions))
+        out = {}
+        for b in model.bodies:
+            for k in np.unique(model.vertex_support[b.vertex_start:b.vertex_stop]):
+                if k >= 0:
+                    out[b.name] = {"displacement": [float(d) for d in model.support_motions[k](self.time)],
+                                   "work": float(work[k]), "impulse": impulse[k].tolist()}
+        return out
 
     def _impactor_snapshot(self) -> dict:
         im = self.impactors
@@ -541,6 +558,7 @@ class Simulation:
             "pieces": int(sum(p.count for p in self.model.body_pieces if p is not None)),
             "pieces_drawn": int(sum(topo.alive[p.tet].sum() for p in self.model.body_pieces if p is not None)),
             "energy": self._energy(x, v, m, px, pv, pm, energy, ik, ig),
+            "supports": self._supports(),
             # Bodies, particles and dust (dust leaves the simulation with its momentum at conversion).
             "linear_momentum": ((m[:, None] * v).sum(axis=0) + (pm[:, None] * pv).sum(axis=0)
                                 + fr.dust_momentum + ip).tolist(),

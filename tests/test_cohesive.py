@@ -145,6 +145,52 @@ def test_a_slowly_bent_notched_beam_stays_stable_and_its_faces_only_spend():
     print("kinetic", max(kinetic), "spent", spent[-1], "of G_f A", g_f_area, "crack", m["crack_area"])
 
 
+def test_a_notched_beam_bent_by_a_roller_to_failure_books_the_roller_s_work():
+    """The beam of the test above (1920 tets, damping off), now loaded as in a three-point bend test by
+    a kinematic roller (r = 10 mm, frictionless, inelastic) pushed down at up to 20 mm/s, until it has
+    broken through (40 ms, 0.75 mm). The roller's work W is all booked: held + dissipated stays within 5%
+    of W (measured 3.2%; the faces' work taken at the kicked velocity of the vertices the roller held
+    read -1 J). The load, dW / dd, has fallen below 5% of its peak. The work of fracture W / (G_f x
+    ligament) lies in [1, 2] (measured 1.60, 1.44 at 4320 tets: faces off the ligament open too;
+    RILEM's 10% is not met yet, see README)."""
+    import tempfile
+    from pathlib import Path
+
+    cells, v_max, ramp = (20, 2, 8), 0.02, 0.005
+    length, width, depth, span, notch, radius = 0.5, 0.05, 0.1, 0.4, 0.05, 0.01
+
+    def push(t):
+        if t < ramp:
+            return v_max * (t / 2 - ramp / (2 * np.pi) * np.sin(np.pi * t / ramp))
+        return v_max * (t - ramp / 2)
+
+    with tempfile.TemporaryDirectory() as tmp:
+        path = write_box(Path(tmp) / "beam.vtu", (length, width, depth), cells, center=(0, 0, depth / 2),
+                         notch=(0.0, notch))
+        scene = sb.Scene(name="bend", duration=1.0, gravity=(0.0, 0.0, 0.0))
+        scene.add_body(sb.shapes.TetFile(path), material=UNDAMPED, elements=None,
+                       fracture=sb.Fracture(strength_spread=0.05), debris=None)
+        roller = dataclasses.replace(sb.materials.STEEL, friction=0.0, restitution=0.0)
+        for x in (-span / 2, span / 2):
+            scene.add_impactor(sb.shapes.Cylinder(radius=radius, height=0.1, axis="y"), material=roller,
+                               kinematic=True, path=lambda t, x=x: (x, 0.0, -radius))
+        scene.add_impactor(sb.shapes.Cylinder(radius=radius, height=0.1, axis="y"), material=roller,
+                           kinematic=True, path=lambda t: (0.0, 0.0, depth + radius - push(t)))
+        sim = sb.Simulation(scene)
+    g_f_area = CONCRETE.fracture_energy * width * (depth - notch)
+    work, loads = [0.0], []
+    for k in range(1, 81):
+        sim.advance_to(0.0005 * k)
+        e = sim.metrics()["energy"]
+        work.append(e["work"]["impactors"])
+        loads.append((work[-1] - work[-2]) / (push(0.0005 * k) - push(0.0005 * (k - 1))))
+    w = work[-1]
+    assert abs(e["balance"]) < 0.05 * w
+    assert max(loads[-4:]) < 0.05 * max(loads)
+    assert 1.0 < w / g_f_area < 2.0
+    print("W / G_f A", w / g_f_area, "peak load", max(loads), "balance", e["balance"])
+
+
 def test_the_closing_penalty_fades_in_so_a_returning_corner_gets_no_kick(cpu):
     """A fully softened face (every corner past delta_c: no cohesive traction left) whose corner 1 sits
     7 mm into the other side, torn sideways beyond the penalty's reach, is drawn back inside it: the

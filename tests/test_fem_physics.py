@@ -183,6 +183,40 @@ def test_support_motion_moves_the_pinned_vertices_exactly(cpu):
     assert np.abs(x[~base, 0] - x0[~base, 0]).max() > 1e-3     # the column is dragged along
 
 
+def test_a_press_reads_hookes_load_and_does_the_strain_energy_s_work(cpu):
+    """A concrete bar (1 x 0.1 x 0.1 m, nu = 0, undamped) on a frictionless rigid ground, its top face
+    pinned and pressed down 0.1 mm by support_motion over 20 ms (18 periods of its axial mode, a half
+    cosine): the support's mean reaction over 24..28 ms, from its impulse, is E A d / L within 1% (a
+    uniform strain, which linear tets represent exactly; measured 0.13%, the ringing left), its work
+    1/2 k d^2 within 1% (measured 0.05%), and the ledger's balance (held + dissipated - work_in, the
+    support's work now booked) stays within 0.5% of that work (measured 0.05%)."""
+    mat = dataclasses.replace(sb.materials.CONCRETE, nu=0.0, damping=0.0)
+    length, side, d, ramp = 1.0, 0.1, 1e-4, 0.02
+
+    def press(t):
+        return (0.0, 0.0, -d * 0.5 * (1.0 - math.cos(math.pi * min(t / ramp, 1.0))))
+
+    scene = sb.Scene(name="press", duration=1.0, gravity=(0, 0, 0))
+    scene.add_ground(friction=0.0)
+    scene.add_body(sb.shapes.Box(size=(side, side, length), center=(0, 0, length / 2)), material=mat,
+                   elements=160, fracture=None, debris=None, name="bar",
+                   pinned=lambda p: p[:, 2] >= length - 1e-9, support_motion=press)
+    sim = sb.Simulation(scene)
+    start = sim.metrics()["energy"]["balance"]
+    sim.advance_to(0.024)
+    before = sim.metrics()["supports"]["bar"]
+    sim.advance_to(0.028)
+    m = sim.metrics()
+    after, e = m["supports"]["bar"], m["energy"]
+    k = mat.E * side * side / length
+    load = -(after["impulse"][2] - before["impulse"][2]) / 0.004
+    assert after["displacement"] == pytest.approx([0.0, 0.0, -d])
+    assert load == pytest.approx(k * d, rel=0.01)
+    assert after["work"] == pytest.approx(0.5 * k * d * d, rel=0.01)
+    assert e["work"]["supports"] == after["work"]
+    assert abs(e["balance"] - start) < 0.005 * after["work"]
+
+
 def test_support_motion_errors_name_the_problem():
     box = sb.shapes.Box(size=(0.2, 0.2, 0.2))
     with pytest.raises(ValueError, match="pinned"):

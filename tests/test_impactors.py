@@ -113,16 +113,44 @@ def test_invalid_impactors(kwargs, message):
 
 
 def test_a_kinematic_paddle_s_work_is_booked_in_the_energy_ledger():
-    """A kinematic box driven at 2 m/s into a free rubber block (no gravity) does work on it: the ledger's
-    balance (held + dissipated - work_in) stays at its start within 1% of that work (measured 0.2%)."""
+    """A kinematic box driven at 2 m/s into a free rubber block (no gravity, inelastic frictionless
+    contact) does work on it, most of it pressing against the block for many substeps: the ledger's
+    balance (held + dissipated - work_in) stays at its start within 1% of that work (measured 0.14%;
+    booking the contact's loss as kinetic energy before minus after, which counts the kick the
+    block's forces give each pressed vertex every substep, read 10.7%)."""
+    import dataclasses
+
+    rubber = dataclasses.replace(sb.materials.RUBBER, friction=0.0, restitution=0.0)
+    steel = dataclasses.replace(STEEL, friction=0.0, restitution=0.0)
     scene = sb.Scene(name="paddle", duration=1.0, gravity=(0, 0, 0))
-    scene.add_body(sb.shapes.Box(size=(0.4, 0.4, 0.4)), material=sb.materials.RUBBER, elements=256, fracture=None,
+    scene.add_body(sb.shapes.Box(size=(0.4, 0.4, 0.4)), material=rubber, elements=256, fracture=None,
                    debris=None)
-    scene.add_impactor(sb.shapes.Box(size=(0.1, 0.6, 0.6)), material=sb.materials.STEEL, position=(-0.26, 0, 0),
+    scene.add_impactor(sb.shapes.Box(size=(0.1, 0.6, 0.6)), material=steel, position=(-0.26, 0, 0),
                        kinematic=True, path=lambda t: (-0.26 + 2.0 * t, 0.0, 0.0))
     sim = sb.Simulation(scene)
     start = sim.metrics()["energy"]["balance"]
     sim.advance(0.08)
     e = sim.metrics()["energy"]
     assert e["work_in"] > 100.0
+    assert e["work"]["impactors"] == e["work_in"]
     assert abs(e["balance"] - start) < 0.01 * e["work_in"]
+
+
+def test_a_resting_block_on_an_impactor_keeps_its_balance():
+    """A concrete block (undamped) resting under gravity on a fixed kinematic slab, whose contact has
+    a restitution of 0.32: pressed by gravity every substep, its bottom vertices neither bounce in place
+    nor book the kick the contact takes back, so over 0.04 s (4600 substeps) the ledger's balance moves
+    by less than 1e-4 J (measured 1.4e-5; kinetic energy before minus after booked 5.0e-3, and the
+    mean-velocity rule without the restitution threshold gained 3.6e-3)."""
+    import dataclasses
+
+    mat = dataclasses.replace(sb.materials.CONCRETE, damping=0.0)
+    scene = sb.Scene(name="rest", duration=1.0)
+    scene.add_body(sb.shapes.Box(size=(0.4, 0.4, 0.2), center=(0, 0, 0.2)), material=mat, elements=256,
+                   fracture=None, debris=None)
+    scene.add_impactor(sb.shapes.Box(size=(1.0, 1.0, 0.2)), material=STEEL, position=(0, 0, 0.0),
+                       kinematic=True, path=lambda t: (0.0, 0.0, 0.0))
+    sim = sb.Simulation(scene)
+    start = sim.metrics()["energy"]["balance"]
+    sim.advance(0.04)
+    assert abs(sim.metrics()["energy"]["balance"] - start) < 1e-4

@@ -151,7 +151,8 @@ def apply_corrections(serial: ti.template(), n: ti.i32, pos: V3, vel: V3, radius
         if touched[i] != 0:
             x, v = pos[i], vel[i]
             for k in range(imp_count):
-                x, v = contact.contact_impulse(imp, acc, k, x, v, 1.0 / mass[i], restitution, friction, radius[i])
+                x, v = contact.contact_impulse(imp, acc, k, x, v, 1.0 / mass[i], restitution, friction, radius[i],
+                                                 vec3(0.0))
             ledger[i][1] += 0.5 * mass[i] * (vel[i].dot(vel[i]) - v.dot(v))
             pos[i] = x
             vel[i] = v

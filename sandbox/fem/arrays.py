@@ -59,12 +59,13 @@ def from_numpy(dtype, data, capacity: int | None = None, fill=0):
 
 
 def read_rows(arr, n: int) -> np.ndarray:
-    """The first n rows of a vec3 ndarray as float64 (n, 3), copying only those rows."""
-    from .kernels import copy_rows
+    """The first n rows of a vec3 or vec4 ndarray as float64 (n, 3 or 4), copying only those rows."""
+    from .kernels import copy_rows, copy_rows4
 
-    out = np.empty((n, 3), dtype=np_real())
+    width = arr.n
+    out = np.empty((n, width), dtype=np_real())
     if n:
-        copy_rows(n, arr, out)
+        (copy_rows4 if width == 4 else copy_rows)(n, arr, out)
     return out.astype(np.float64, copy=False)
 
 

@@ -176,12 +176,22 @@ def impactor_sdf(imp: ti.template(), k, x):
 
 
 @ti.func
-def contact_impulse(imp: ti.template(), acc: ti.template(), k, x, v, inv_m, e_other, mu_other, radius):
-    """Push the point x (a sphere of `radius`, inverse mass inv_m, velocity v) out of impactor k and
-    exchange the contact impulse. Returns the corrected position and velocity."""
+def contact_impulse(imp: ti.template(), acc: ti.template(), k, x, v, inv_m, e_other, mu_other, radius, kick):
+    """Push the point x (a sphere of `radius`, inverse mass inv_m, velocity v, of which `kick` came from
+    this substep's forces) out of impactor k and exchange the contact impulse. Returns the corrected
+    position and velocity."""
     if near(imp, k, x, radius):
-        x, v = _contact_impulse(imp, acc, k, x, v, inv_m, e_other, mu_other, radius)
+        x, v = _contact_impulse(imp, acc, k, x, v, inv_m, e_other, mu_other, radius, kick)
     return x, v
+
+
+@ti.func
+def bounces(vn, kick_n):
+    """Whether an approach at normal speed -vn rebounds with the restitution: only faster than twice
+    what this substep's forces gave it (kick_n), so a resting or sliding contact, which its forces
+    press in every substep, is inelastic instead of bouncing in place (a restitution threshold, as in
+    Guendelman, Bridson & Fedkiw 2003)."""
+    return -vn > 2.0 * ti.abs(kick_n)
 
 
 @ti.func
@@ -208,7 +218,7 @@ def touches(imp: ti.template(), k, x, radius):
 
 
 @ti.func
-def _contact_impulse(imp: ti.template(), acc: ti.template(), k, x, v, inv_m, e_other, mu_other, radius):
+def _contact_impulse(imp: ti.template(), acc: ti.template(), k, x, v, inv_m, e_other, mu_other, radius, kick):
     phi, n, R = impactor_sdf(imp, k, x)
     phi -= radius
     if phi < 0.0:
@@ -224,7 +234,9 @@ def _contact_impulse(imp: ti.template(), acc: ti.template(), k, x, v, inv_m, e_o
             rn = r.cross(n)
             w = inv_m + dynamic * (imp[k, INV_MASS] + rn.dot(Iw @ rn))
             if w > 0.0:
-                e = ti.sqrt(imp[k, RESTITUTION] * e_other)
+                e = 0.0
+                if bounces(vn, kick.dot(n)):
+                    e = ti.sqrt(imp[k, RESTITUTION] * e_other)
                 mu = ti.sqrt(imp[k, FRICTION] * mu_other)
                 jn = -(1.0 + e) * vn / w
                 vt = rel - vn * n

@@ -48,7 +48,9 @@ class ExplicitStepper:
         # minus the work of the body-contact and cohesive forces.
         self.damping_work = A.new(None, model.tet_count, fill=0.0)   # (E,)
         self.damping_stress = A.new(A.mat3, model.tet_count, fill=0.0)  # (E,) [Pa] the last substep's
-        self.ledger = A.new(A.vec3, model.vertex_capacity, fill=0.0)  # (C,) (ground, contact, cohesive)
+        self.ledger = A.new(A.vec4, model.vertex_capacity, fill=0.0)  # (C,) (ground, contact, cohesive, support)
+        self.support_impulse = A.new(A.vec3, model.vertex_capacity, fill=0.0)  # (C,) [N s] a moving support's
+        self.start_v = A.new(A.vec3, model.vertex_capacity, fill=0.0)  # (C,) [m/s] before the vertex update
         self.energy = A.new(None, model.tet_count)               # (E,) [J] read-out
         self._contact_until = -1          # substep up to which the contact pair lists hold
 
@@ -95,7 +97,7 @@ class ExplicitStepper:
             c.thickness, c.cv_vertex, c.cv_normal, c.cv_offset, c.cand_face, t.face, t.vertex_omega, c.depth_state,
             c.slip, c.contact_force, t.vertex_support, t.vertex_rest, self.supports.path, t.face_offset, t.face_adj,
             self.footprint, self.damping_work, self.damping_stress, co.count, co.vertex, co.param, co.history,
-            self.cohesive_force, self.ledger)
+            self.cohesive_force, self.ledger, self.support_impulse)
 
     def _launch_parallel(self, state, n: int) -> int:
         """n substeps of a few parallel kernels each (contact, forces, footprints on an impedance ground,
@@ -119,11 +121,12 @@ class ExplicitStepper:
                 t.vertex_count, state.dt, self.gravity, gh, gf, gr, has, gz, gk, state.x, state.v, t.vertex_mass,
                 t.vertex_gravity, t.vertex_pinned, t.adj_offset, t.adj_corner, self.corner_force, c.contact_force,
                 t.vertex_support, t.vertex_rest, self.supports.path, self.footprint, self.cohesive_force, self.ledger,
-                s)
+                self.support_impulse, s, int(im.count > 0), self.start_v)
             if im.count:
-                kernels.collide_vertices_impactors(self.serial_sums, t.vertex_count, state.x, state.v, t.vertex_mass,
+                kernels.collide_vertices_impactors(self.serial_sums, t.vertex_count, state.dt, state.x, state.v, t.vertex_mass,
                                                    t.vertex_pinned, im.count, im.table, im.impulse,
-                                                   t.vertex_contact, self.touched, self.ledger)
+                                                   t.vertex_contact, self.touched, self.ledger, self.start_v,
+                                                   self.cohesive_force, c.contact_force)
                 kernels.integrate_impactors(im.count, state.dt, self.gravity, has, gh, gf, gr, im.table, im.impulse,
                                             im.path, s)
             if sc.active and (state.step + s + 1) % self.check_every == 0 and sc.raised():
@@ -145,16 +148,30 @@ class ExplicitStepper:
 
     def reset_ledger(self) -> None:
         """Start the energy ledger over (after `Simulation.settle`, whose velocity resets book nothing)."""
-        for arr in (self.damping_work, self.damping_stress, self.ledger):
+        for arr in (self.damping_work, self.damping_stress, self.ledger, self.support_impulse):
             arr.fill(0.0)
 
     def spent(self) -> dict:
         """Energy the step has taken out so far [J]: Rayleigh damping, the ground, body and impactor
         contact (the vertices' side; the impactors' side is theirs), and minus the cohesive forces' work
-        (the faces' spent plus stored energy)."""
+        (the faces' spent plus stored energy); and the work moving supports did."""
         ledger = A.read_rows(self.ledger, self.topology.vertex_count)
         return {"damping": float(A.read(self.damping_work).sum()), "ground": float(ledger[:, 0].sum()),
-                "contact": float(ledger[:, 1].sum()), "cohesive": float(ledger[:, 2].sum())}
+                "contact": float(ledger[:, 1].sum()), "cohesive": float(ledger[:, 2].sum()),
+                "supports": float(ledger[:, 3].sum())}
+
+    def support_loads(self, motions: int) -> tuple[np.ndarray, np.ndarray]:
+        """Per support motion, summed in vertex order over its pinned vertices since the start: the work it
+        did (motions,) [J] and the impulse it gave (motions, 3) [N s], so that the mean reaction over an
+        interval is the impulse's change over the interval's length."""
+        n = self.topology.vertex_count
+        which = self.model.vertex_support[self.topology.origin[:n]]
+        work, impulse = np.zeros(motions), np.zeros((motions, 3))
+        ledger, given = A.read_rows(self.ledger, n)[:, 3], A.read_rows(self.support_impulse, n)
+        for k in range(motions):
+            mine = which == k
+            work[k], impulse[k] = ledger[mine].sum(), given[mine].sum(axis=0)
+        return work, impulse
 
     def stress_energy(self, state) -> tuple[np.ndarray, np.ndarray]:
         """Cauchy stress (E, 3, 3) [Pa] and elastic energy (E,) [J] per tet, at `state`."""

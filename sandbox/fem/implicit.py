@@ -526,9 +526,10 @@ class ImplicitStepper(ExplicitStepper):
                       self.pair_normal, self.pair_weight, self.pair_depth, self.pair_k, self.pair_mu, self.pair_kt,
                       self.pair_p, RELEASE * c.thickness, self.stats)
         if im.count:
-            kernels.collide_vertices_impactors(self.serial_sums, t.vertex_count, state.x, state.v, t.vertex_mass,
+            kernels.collide_vertices_impactors(self.serial_sums, t.vertex_count, h, state.x, state.v, t.vertex_mass,
                                                t.vertex_pinned, im.count, im.table, im.impulse,
-                                               t.vertex_contact, self.touched, self.ledger)
+                                               t.vertex_contact, self.touched, self.ledger, state.v,
+                                               self.cohesive_force, c.contact_force)
             kernels.integrate_impactors(im.count, h, self.gravity, has, gh, gf, gr, im.table, im.impulse,
                                         im.path, 0)
         stats = self.stats.to_numpy()

@@ -94,24 +94,37 @@ def tet_corner_forces(e, dt, x: ti.template(), v: ti.template(), tet: ti.templat
 
 
 @ti.func
+def contact_loss(m, v0, v_free, v_after):
+    """The energy a rigid contact took from a vertex of mass m in one substep [J]: its impulse
+    m (v_after - v_free) at the mean of the substep's start and end velocity. A vertex held at rest by
+    its forces against the contact, or sliding on it without friction, loses nothing (the kinetic energy
+    before minus after would book, every substep, the kick its forces gave it and the contact took
+    back); one landing at speed s loses 1/2 m s^2 (1 - e^2). Friction is booked only to first order:
+    a light vertex in stick-slip, its velocity reversed within a substep, can show a gain."""
+    return -m * (v_after - v_free).dot(0.5 * (v0 + v_after))
+
+
+@ti.func
 def vertex_update(i, dt, gravity, ground_height, ground_friction, ground_restitution, has_ground,
                   ground_impedance, ground_stiffness, x: ti.template(), v: ti.template(), mass: ti.template(),
                   gravity_scale: ti.template(), pinned: ti.template(), adj_offset: ti.template(),
                   adj_corner: ti.template(), corner_force: ti.template(), contact_force: ti.template(),
                   support: ti.template(), rest: ti.template(), motion: ti.template(), footprint: ti.template(),
-                  cohesive_force: ti.template(), ledger: ti.template(), step):
+                  cohesive_force: ti.template(), ledger: ti.template(), support_impulse: ti.template(), step,
+                  clear):
     """Symplectic Euler for vertex i: gather corner forces (CSR, fixed order), the body-contact and the
-    cohesive force (then clear them), kick, drift, then the ground (rigid: projection; with an
+    cohesive force (then clear them, unless `clear` is 0: the impactor contacts do), kick, drift, then the ground (rigid: projection; with an
     impedance: implicit dashpot and spring on the vertex's `footprint`, computed before the vertex
     loop). A pinned vertex stays put, or follows its body's prescribed support motion (rest +
-    motion[step]). The energy the ground takes (kinetic energy before minus after its response) and
-    minus the work of the body-contact and the cohesive forces go to ledger[i] = (ground, contact,
-    cohesive) [J]."""
+    motion[step]). The energy the ground takes (kinetic energy before minus after its response), minus
+    the work of the body-contact and the cohesive forces, and the work a moving support does go to
+    ledger[i] = (ground, contact, cohesive, support) [J]; the support's impulse to support_impulse[i]."""
     if mass[i] > 0.0:
         fc = contact_force[i]
-        contact_force[i] = vec3(0.0)
         fq = cohesive_force[i]
-        cohesive_force[i] = vec3(0.0)
+        if clear != 0:
+            contact_force[i] = vec3(0.0)
+            cohesive_force[i] = vec3(0.0)
         f = fc + fq
         for k in range(adj_offset[i], adj_offset[i + 1]):
             f += corner_force[adj_corner[k]]
@@ -120,48 +133,66 @@ def vertex_update(i, dt, gravity, ground_height, ground_friction, ground_restitu
             vi = vec3(0.0)
             if support[i] >= 0:
                 vi = (rest[i] + motion[step, support[i]] - x[i]) / dt
+                # The support moves the vertex by dt vi against the forces on it, f + m g, and gives it its
+                # change of kinetic energy: its reaction R = m (vi - v) / dt - f - m g, its work
+                # 1/2 m (|vi|^2 - |v|^2) - dt (f + m g) . vi. The contact and cohesive forces' share is theirs.
+                weight = mass[i] * gravity_scale[i] * gravity
+                spent = ledger[i]
+                spent[1] -= dt * fc.dot(vi)
+                spent[2] -= dt * fq.dot(vi)
+                spent[3] += 0.5 * mass[i] * (vi.dot(vi) - v[i].dot(v[i])) - dt * (f + weight).dot(vi)
+                ledger[i] = spent
+                support_impulse[i] += mass[i] * (vi - v[i]) - dt * (f + weight)
         xi = x[i] + dt * vi
         if pinned[i] == 0:
-            # The work of a force over the substep at the mean velocity: exactly the kinetic energy it gave.
             spent = ledger[i]
-            mean = 0.5 * (v[i] + vi)
-            spent[1] -= dt * fc.dot(mean)
-            spent[2] -= dt * fq.dot(mean)
             if has_ground != 0:
                 free = vi
                 if ground_impedance > 0.0:
                     if xi[2] < ground_height:
                         xi, vi = contact.compliant_ground(x[i], vi, mass[i], footprint[i], dt, ground_height,
                                                           ground_friction, ground_impedance, ground_stiffness)
+                    spent[0] += contact_loss(mass[i], v[i], free, vi)
                 else:
-                    xi, vi = contact.ground_response(xi, vi, 0.0, ground_height, ground_friction,
-                                                     ground_restitution)
-                # The ground's impulse m (v' - v_free) at the mean of the start and end velocity: a vertex
-                # held at rest takes nothing, a landing one its approach energy.
-                spent[0] -= mass[i] * (vi - free).dot(0.5 * (v[i] + vi))
+                    e = ground_restitution
+                    if not contact.bounces(vi[2], vi[2] - v[i][2]):
+                        e = 0.0
+                    xi, vi = contact.ground_response(xi, vi, 0.0, ground_height, ground_friction, e)
+                    spent[0] += contact_loss(mass[i], v[i], free, vi)
+            # The body-contact and cohesive forces' work at the mean of the start and end velocity (after the
+            # ground; the impactors correct it): the kinetic energy they gave, but none where a contact
+            # takes their kick away every substep (a vertex held at rest on it).
+            mean = 0.5 * (v[i] + vi)
+            spent[1] -= dt * fc.dot(mean)
+            spent[2] -= dt * fq.dot(mean)
             ledger[i] = spent
         v[i] = vi
         x[i] = xi
 
 
 @ti.func
-def vertex_impactor_contact(i, x: ti.template(), v: ti.template(), mass: ti.template(), pinned: ti.template(),
+def vertex_impactor_contact(i, dt, v0, fc, fq, x: ti.template(), v: ti.template(), mass: ti.template(), pinned: ti.template(),
                             imp_count, imp: ti.template(), acc: ti.template(), vertex_contact: ti.template(),
                             ledger: ti.template()):
-    """Impactor contacts of vertex i, after its update: impulses exchanged with the impactors (the
-    vertex's kinetic energy lost goes to ledger[i][1]). A pinned vertex is infinitely heavy: it pushes
-    the impactor and stays put."""
+    """Impactor contacts of vertex i, after its update from velocity v0 under the body-contact and
+    cohesive forces fc, fq: impulses exchanged with the impactors (what they took, `contact_loss`, goes
+    to ledger[i][1]; fc's and fq's work moves to the mean velocity after them, as on the ground). A pinned vertex is infinitely
+    heavy: it pushes the impactor and stays put."""
     if mass[i] > 0.0:
         xi, vi = x[i], v[i]
         inv_m = 0.0 if pinned[i] != 0 else 1.0 / mass[i]
         for k in range(imp_count):
             xc, vc = contact.contact_impulse(imp, acc, k, xi, vi, inv_m, vertex_contact[i][0], vertex_contact[i][1],
-                                             0.0)
+                                             0.0, v[i] - v0)
             if pinned[i] == 0:
                 xi, vi = xc, vc
         if pinned[i] == 0:
-            # Kinetic energy lost at the contact (over-states a sustained contact: see README).
-            ledger[i][1] += 0.5 * mass[i] * (v[i].dot(v[i]) - vi.dot(vi))
+            # Frame-independent: a kinematic impactor books -v_imp . P as its gain.
+            spent = ledger[i]
+            change = 0.5 * dt * (vi - v[i])
+            spent[1] += contact_loss(mass[i], v0, v[i], vi) - fc.dot(change)
+            spent[2] -= fq.dot(change)
+            ledger[i] = spent
         v[i] = vi
         x[i] = xi
 
@@ -190,11 +221,17 @@ def integrate_vertices(vertex_count: ti.i32, dt: float, gravity: vec3, ground_he
                        ground_friction: float, ground_restitution: float, has_ground: ti.i32, ground_impedance: float,
                        ground_stiffness: float, x: V3, v: V3, mass: F1, gravity_scale: F1, pinned: I1,
                        adj_offset: I1, adj_corner: I1, corner_force: V3, contact_force: V3, support: I1, rest: V3,
-                       motion: P2, footprint: F1, cohesive_force: V3, ledger: V3, step: ti.i32):
+                       motion: P2, footprint: F1, cohesive_force: V3, ledger: V4, support_impulse: V3, step: ti.i32,
+                       keep_start: ti.i32, start_v: V3):
+    """The vertex update; with keep_start, each vertex's velocity before it goes to start_v and its
+    cohesive and body-contact forces are kept (for the impactor contacts, which clear them)."""
     for i in range(vertex_count):
+        if keep_start != 0:
+            start_v[i] = v[i]
         vertex_update(i, dt, gravity, ground_height, ground_friction, ground_restitution, has_ground,
                       ground_impedance, ground_stiffness, x, v, mass, gravity_scale, pinned, adj_offset, adj_corner,
-                      corner_force, contact_force, support, rest, motion, footprint, cohesive_force, ledger, step)
+                      corner_force, contact_force, support, rest, motion, footprint, cohesive_force, ledger,
+                      support_impulse, step, 1 - keep_start)
 
 
 @ti.kernel
@@ -205,10 +242,13 @@ def compute_footprints(vertex_count: ti.i32, x: V3, face: I3, face_offset: I1, f
 
 
 @ti.kernel
-def collide_vertices_impactors(serial: ti.template(), vertex_count: ti.i32, x: V3, v: V3, mass: F1, pinned: I1,
-                               imp_count: ti.i32, imp: T2, acc: T2, vertex_contact: L2, touched: I1, ledger: V3):
-    """Impactor contacts of all vertices. The impulses sum into the impactors' accumulators, so on the
-    CPU (`serial`) the vertices that touch one (found first in parallel) are resolved in index order."""
+def collide_vertices_impactors(serial: ti.template(), vertex_count: ti.i32, dt: float, x: V3, v: V3, mass: F1, pinned: I1,
+                               imp_count: ti.i32, imp: T2, acc: T2, vertex_contact: L2, touched: I1, ledger: V4,
+                               start_v: V3, cohesive_force: V3, contact_force: V3):
+    """Impactor contacts of all vertices, updated from the velocities start_v under the cohesive forces
+    (cleared here with the body-contact forces). The impulses sum into the impactors' accumulators, so
+    on the CPU (`serial`) the vertices that touch one (found first in parallel) are resolved in index
+    order."""
     for i in range(vertex_count):
         hit = 0
         for k in range(imp_count):
@@ -218,7 +258,11 @@ def collide_vertices_impactors(serial: ti.template(), vertex_count: ti.i32, x: V
     ti.loop_config(serialize=serial)
     for i in range(vertex_count):
         if touched[i] != 0:
-            vertex_impactor_contact(i, x, v, mass, pinned, imp_count, imp, acc, vertex_contact, ledger)
+            vertex_impactor_contact(i, dt, start_v[i], contact_force[i], cohesive_force[i], x, v, mass, pinned,
+                                    imp_count, imp, acc, vertex_contact, ledger)
+    for i in range(vertex_count):
+        cohesive_force[i] = vec3(0.0)
+        contact_force[i] = vec3(0.0)
 
 
 @ti.kernel
@@ -240,7 +284,7 @@ def step_serial(substeps: ti.i32, first_step: ti.i32, check_every: ti.i32, tet_c
                 cv_normal: V3, cv_offset: I1, cand_face: I1, face: I3, vertex_omega: F1, depth_state: L2, slip: V3,
                 contact_force: V3, support: I1, rest: V3, motion: P2, face_offset: I1, face_adj: I1,
                 footprint: F1, damping_work: F1, damping_stress: M3, cohesive_count: ti.i32, cohesive_vertex: I6, cohesive_param: V4,
-                cohesive_history: V4, cohesive_force: V3, ledger: V3) -> ti.i32:
+                cohesive_history: V4, cohesive_force: V3, ledger: V4, support_impulse: V3) -> ti.i32:
     """Up to `substeps` whole substeps in one serial launch (small meshes are dominated by launch
     cost). Stops early once the fracture flag is up at a check: a substep count (from the run's start,
     `first_step` + done) that is a multiple of `check_every`, so where a check falls does not depend
@@ -261,11 +305,12 @@ def step_serial(substeps: ti.i32, first_step: ti.i32, check_every: ti.i32, tet_c
             for i in range(vertex_count):
                 footprint[i] = contact.ground_footprint(i, x, face, face_offset, face_adj)
         for i in range(vertex_count):
+            v0, fc, fq = v[i], contact_force[i], cohesive_force[i]
             vertex_update(i, dt, gravity, ground_height, ground_friction, ground_restitution, has_ground,
                           ground_impedance, ground_stiffness, x, v, mass, gravity_scale, pinned, adj_offset,
                           adj_corner, corner_force, contact_force, support, rest, motion, footprint, cohesive_force,
-                          ledger, done)
-            vertex_impactor_contact(i, x, v, mass, pinned, imp_count, imp, acc, vertex_contact, ledger)
+                          ledger, support_impulse, done, 1)
+            vertex_impactor_contact(i, dt, v0, fc, fq, x, v, mass, pinned, imp_count, imp, acc, vertex_contact, ledger)
         for k in range(imp_count):
             contact.integrate_impactor(imp, acc, k, dt, gravity, has_ground, ground_height, ground_friction,
                                        ground_restitution, path, done)
@@ -299,5 +344,12 @@ def compute_stress_energy(tet_count: ti.i32, x: V3, tet: I4, Dm_inv: M3, rest_vo
 @ti.kernel
 def copy_rows(n: ti.i32, src: V3, dst: V3):
     """The first n rows of src into dst (a host array on the CPU: no full-buffer copy)."""
+    for i in range(n):
+        dst[i] = src[i]
+
+
+@ti.kernel
+def copy_rows4(n: ti.i32, src: V4, dst: V4):
+    """copy_rows for vec4 rows."""
     for i in range(n):
         dst[i] = src[i]
