@@ -50,6 +50,16 @@ def upload(arr, data, fill=0) -> None:
     arr.from_numpy(full)
 
 
+def upload_rows(arr, data, start: int = 0) -> None:
+    """Write `data` into rows [start, start + len(data)) of `arr`, leaving the other rows as they are:
+    one small copy where `upload` would copy (and first fill) the whole capacity."""
+    from .kernels import write_rows
+
+    data = np.ascontiguousarray(data, dtype=_np_type(arr))
+    if len(data):
+        write_rows(int(start), data, arr, 0 if data.ndim == 1 else data.shape[1])
+
+
 def from_numpy(dtype, data, capacity: int | None = None, fill=0):
     """A new ndarray of `dtype` holding `data` in its first rows (capacity rows in all, the rest `fill`)."""
     data = np.asarray(data)

@@ -349,6 +349,17 @@ def copy_rows(n: ti.i32, src: V3, dst: V3):
 
 
 @ti.kernel
+def write_rows(start: ti.i32, src: ti.types.ndarray(), dst: ti.types.ndarray(), width: ti.template()):
+    """Rows of the host array src (n,) or (n, width) into dst[start:start + n] (arrays.upload_rows)."""
+    for i in range(src.shape[0]):
+        if ti.static(width == 0):
+            dst[start + i] = src[i]
+        else:
+            for j in ti.static(range(width)):
+                dst[start + i][j] = src[i, j]
+
+
+@ti.kernel
 def copy_rows4(n: ti.i32, src: V4, dst: V4):
     """copy_rows for vec4 rows."""
     for i in range(n):

@@ -71,3 +71,9 @@ class State:
         """Overwrite the velocities [m/s] with v (V, 3); the rest of the capacity is zeroed."""
         A.upload(self.v, v)
         self.version += 1
+
+    def set_rows(self, start: int, x: np.ndarray, v: np.ndarray) -> None:
+        """Positions [m] and velocities [m/s] of vertices start.. (new ones), the others left as they are."""
+        A.upload_rows(self.x, x, start)
+        A.upload_rows(self.v, v, start)
+        self.version += 1

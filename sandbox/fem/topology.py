@@ -58,6 +58,8 @@ class Topology:
         self.face_adj = A.new(A.ti.i32, 12 * e)
         self.faces = np.zeros((0, 3), np.int32)               # (F, 3) host copy of the boundary triangles
         self.face_owner = np.zeros(0, np.int32)               # (F,) alive-tet index owning each
+        self._uploaded = 0                                    # vertices whose inherited rows are on the device
+        self._alive_uploaded = None                           # the alive mask the rest volumes were sent for
         self.update_faces()
         self.upload()
 
@@ -77,32 +79,52 @@ class Topology:
                 "vertex_rest": (A.vec3, m.rest_pos), "vertex_support": (A.ti.i32, m.vertex_support)}
 
     def upload(self) -> None:
-        """Mirror the host topology to the device (after build and after every fracture pass)."""
+        """Mirror the host topology to the device (after build and after every fracture pass). After the
+        first, only the rows that can have changed: the kernels read vertex rows below vertex_count,
+        and a vertex's inherited values never change once it exists."""
         m, v = self.model, self.vertex_count
+        first = self._uploaded == 0
         A.upload(self.tet, self.tets)
-        A.upload(self.tet_rest_volume, np.where(self.alive, m.tet_rest_volume, 0.0))
+        if self._alive_uploaded is None or not np.array_equal(self._alive_uploaded, self.alive):
+            A.upload(self.tet_rest_volume, np.where(self.alive, m.tet_rest_volume, 0.0))
+            self._alive_uploaded = self.alive.copy()
         # All tets, dead ones included: their volume is 0, so their corner forces are 0.
-        offset, corner = vertex_corner_csr(self.tets, m.vertex_capacity)
-        A.upload(self.adj_offset, offset)
+        offset, corner = vertex_corner_csr(self.tets, v)
         A.upload(self.adj_corner, corner)
-        A.upload(self.vertex_mass, self.mass[:v])
-        A.upload(self.vertex_pinned, self.pinned[:v].astype(np.int32))
-        A.upload(self.vertex_gravity, self.gravity_scale[:v], fill=1.0)
+        per_vertex = ((self.vertex_mass, self.mass[:v], 0.0), (self.vertex_gravity, self.gravity_scale[:v], 1.0))
+        if first:
+            A.upload(self.adj_offset, offset, fill=offset[-1])
+            for arr, values, fill in per_vertex:
+                A.upload(arr, values, fill=fill)
+        else:
+            A.upload_rows(self.adj_offset, offset)
+            for arr, values, _ in per_vertex:
+                A.upload_rows(arr, values)
+        # A vertex's pinning, like what it inherits, is fixed once it exists.
+        if first:
+            A.upload(self.vertex_pinned, self.pinned[:v].astype(np.int32))
+        else:
+            A.upload_rows(self.vertex_pinned, self.pinned[self._uploaded:v].astype(np.int32), self._uploaded)
         for name, (_, rest_values) in self._inherited().items():
-            A.upload(getattr(self, name), rest_values[self.origin[:v]])
+            if first:
+                A.upload(getattr(self, name), rest_values[self.origin[:v]])
+            else:
+                A.upload_rows(getattr(self, name), rest_values[self.origin[self._uploaded:v]], self._uploaded)
+        self._uploaded = v
         self.version += 1
 
     @property
     def face_count(self) -> int:
         return len(self.faces)
 
-    def update_faces(self) -> None:
-        """Boundary triangles of the alive tets, each with its owner (an index into the alive tets)."""
-        from ..mesh.tetmesh import boundary_with_owner
+    def update_faces(self, table=None) -> None:
+        """Boundary triangles of the alive tets, each with its owner (an index into the alive tets).
+        `table`: the alive tets' FaceTable (mesh/tetmesh.py), if the fracture pass made one."""
+        from ..mesh.tetmesh import FaceTable
 
         alive = self.alive_tets
         if len(alive):
-            self.faces, self.face_owner = boundary_with_owner(alive)
+            self.faces, self.face_owner = (table if table is not None else FaceTable(alive)).boundary()
         else:
             self.faces, self.face_owner = np.zeros((0, 3), np.int32), np.zeros(0, np.int32)
         A.upload(self.face, self.faces)

@@ -6,10 +6,10 @@ import numpy as np
 from ..mesh.tetmesh import boundary_faces, face_components, face_keys
 
 
-def fragment_labels(tets: np.ndarray, joined: np.ndarray | None = None) -> np.ndarray:
+def fragment_labels(tets: np.ndarray, joined: np.ndarray | None = None, table=None) -> np.ndarray:
     """Fragment id per tet: connected components over shared faces (and the tet pairs `joined`, e.g.
-    across cohesive faces that still hold), numbered by first tet."""
-    labels = face_components(tets, joined)
+    across cohesive faces that still hold), numbered by first tet. `table`: the tets' FaceTable."""
+    labels = face_components(tets, joined, table)
     _, first = np.unique(labels, return_index=True)
     rank = np.empty(len(first), dtype=np.int64)
     rank[np.argsort(np.argsort(first))] = np.arange(len(first))

@@ -18,6 +18,7 @@ import numpy as np
 from ..debris.convert import crushed_tet, debris_from_tet, kinetic
 from ..fem import arrays as A
 from ..materials import srgb_to_linear
+from ..mesh.tetmesh import FaceTable
 from .criteria import Criterion
 from .cohesive import ACTIVE, CohesiveFaces
 from .islands import CrackCounter, fragment_labels
@@ -74,7 +75,12 @@ class Fracturing:
         self.debris_mass = 0.0
         self.dust_mass = 0.0
         self.dust_momentum = np.zeros(3)
-        self.splitter: NodeSplitter | None = None                    # built at the first split
+        # Vertex -> tet incidence, built with the run (not in the first fracture pass, which it slowed by a
+        # third) where any body can break.
+        self.splitter: NodeSplitter | None = None
+        if any(f is not None for f in model.body_fracture):
+            self.splitter = NodeSplitter(topology.tets, topology.vertex_count, model.vertex_capacity,
+                                         cut=self.cohesive.cut if self.cohesive.any else None)
         self.rng = np.random.default_rng([int(model.seed), 104729])
         fractures = model.body_fracture
         self.jitter = np.array([math.radians(f.direction_jitter if f is not None else 0.0) for f in fractures])
@@ -100,8 +106,8 @@ class Fracturing:
         self.node_sigma = A.new(A.mat3, cap)
         self.severity = A.new(None, cap)
         self.normal = A.new(A.vec3, cap)
-        self.node_criterion = A.new(A.ti.i32, cap)
-        self.node_strength = A.new(None, cap)
+        self.node_criterion = A.new(A.ti.i32, cap, fill=0)
+        self.node_strength = A.new(None, cap, fill=1e300)
         self.floor = np.zeros(cap)                       # severity floor of nodes that failed unsplit
         self.node_floor = A.from_numpy(None, self.floor)
         self.vertex_body = np.repeat(np.arange(len(model.bodies)),
@@ -146,8 +152,9 @@ class Fracturing:
             threshold = np.where(alive, np.maximum(threshold, self.screen.read()), np.inf)
         self._threshold = threshold
         self.screen.set(threshold)
-        A.upload(self.node_strength, np.minimum(strength, 1e300), fill=1e300)
-        A.upload(self.node_criterion, model.vertex_criterion[topo.origin[:v]])
+        # Rows below the vertex count: the detection kernel reads no others.
+        A.upload_rows(self.node_strength, np.minimum(strength, 1e300))
+        A.upload_rows(self.node_criterion, model.vertex_criterion[topo.origin[:v]])
         topo.gravity_scale = self._gravity_scale()
 
     def _gravity_scale(self) -> np.ndarray:
@@ -238,22 +245,24 @@ class Fracturing:
         created = splitter.vertex_count - start
         if created or converted or len(new_faces) or len(broken):
             topo.tets = splitter.tets.copy()
-            self.labels = self._fragment_labels()
+            table = FaceTable(topo.alive_tets)      # one face sort for the fragments and the boundary
+            self.labels = self._fragment_labels(table)
             small = self._convert(self._small_fragments(), x, vel)
             if small:
-                self.labels = self._fragment_labels()   # the alive tets were renumbered
+                table = FaceTable(topo.alive_tets)
+                self.labels = self._fragment_labels(table)   # the alive tets were renumbered
             converted += small
-            self._apply(start, x, vel, time, new_faces)
+            self._apply(start, x, vel, time, new_faces, table)
         return created + converted
 
-    def _fragment_labels(self) -> np.ndarray:
+    def _fragment_labels(self, table=None) -> np.ndarray:
         """Per alive tet; tets across a cohesive face that still holds belong to one fragment."""
         topo = self.topology
         joined = None
         if self.cohesive.any:
             index = np.cumsum(topo.alive) - 1
             joined = index[self.cohesive.joined_pairs(topo.alive)]
-        return fragment_labels(topo.alive_tets, joined)
+        return fragment_labels(topo.alive_tets, joined, table)
 
     def _mohr_coulomb(self, tet_sigma: np.ndarray, bound: np.ndarray) -> np.ndarray:
         """Cohesive tets that crush: s1 / f_t - s3 / f_c >= 1 with compression dominating."""
@@ -345,9 +354,11 @@ class Fracturing:
         # Rodrigues' rotation of n about an axis perpendicular to it.
         return n * math.cos(angle) + np.cross(axis, n) * math.sin(angle)
 
-    def _apply(self, start: int, x: np.ndarray, vel: np.ndarray, time: float, new_faces: np.ndarray) -> None:
+    def _apply(self, start: int, x: np.ndarray, vel: np.ndarray, time: float, new_faces: np.ndarray,
+               table) -> None:
         """The host topology after a pass: new vertices inherit origin and pinning from their source
-        (itself maybe new); masses re-lumped (converted tets' mass went to debris); then one upload."""
+        (itself maybe new); masses re-lumped (converted tets' mass went to debris); then one upload.
+        `table`: the alive tets' FaceTable."""
         topo, splitter = self.topology, self.splitter
         new = [(j, splitter.parent[j]) for j in range(start, splitter.vertex_count)]
         v_old = topo.vertex_count
@@ -367,12 +378,12 @@ class Fracturing:
             co.sync(new_faces, topo.tets, topo.origin, topo.alive, tet_label, topo.mass, self.state.dt)
             holding = co.rest_keys[co.active[co.state[co.active] == ACTIVE]]
         self._refresh()
-        topo.update_faces()
+        topo.update_faces(table)
         self._publish_surfaces()
         self.broken_faces, self.crack_area = self.cracks.stats(topo.faces, topo.origin, holding)
         topo.upload()
-        self.state.set_positions(x[: topo.vertex_count])
-        self.state.set_velocities(vel[: topo.vertex_count])
+        # Only the new vertices' rows changed (copies of their sources).
+        self.state.set_rows(start, x[start: topo.vertex_count], vel[start: topo.vertex_count])
         self.splits += len(new)
         if self.first_fracture_time is None:
             self.first_fracture_time = time

@@ -40,24 +40,43 @@ def vertex_corner_csr(tets: np.ndarray, vertex_capacity: int) -> tuple[np.ndarra
     return offset, order
 
 
-def face_components(tets: np.ndarray, joined: np.ndarray | None = None) -> np.ndarray:
+class FaceTable:
+    """The four faces of every tet (slot 4 e + k) sorted by an order-independent key once, for both the
+    boundary (faces no other tet shares) and the face-connected components."""
+
+    def __init__(self, tets: np.ndarray):
+        self.tets = tets
+        self.faces = tets[:, TET_FACES].reshape(-1, 3)
+        if len(tets) == 0 or tets.max() < 1 << 21:
+            keys = face_keys(self.faces)      # one int64 per face: sorting them is ~10x faster than rows
+        else:
+            keys = np.unique(np.sort(self.faces, axis=1), axis=0, return_inverse=True)[1].ravel()
+        self.order = np.argsort(keys, kind="stable")
+        ordered = keys[self.order]
+        self.same = ordered[1:] == ordered[:-1]      # sorted neighbours that are one face of two tets
+
+    def boundary(self) -> tuple[np.ndarray, np.ndarray]:
+        """Faces shared by no other tet, wound outward, (F, 3) int32 in slot order, and their tets."""
+        shared = np.zeros(len(self.order), dtype=bool)
+        shared[:-1] |= self.same
+        shared[1:] |= self.same
+        single = np.empty(len(self.order), dtype=bool)
+        single[self.order] = ~shared
+        return self.faces[single].astype(np.int32), (np.flatnonzero(single) // 4).astype(np.int32)
+
+
+def face_components(tets: np.ndarray, joined: np.ndarray | None = None, table: FaceTable | None = None) -> np.ndarray:
     """Connected component label per tet, tets being connected through shared faces (and the extra
-    tet pairs `joined`, (P, 2), if given)."""
+    tet pairs `joined`, (P, 2), if given). `table`: the tets' FaceTable, if already made."""
     from scipy.sparse import coo_matrix
     from scipy.sparse.csgraph import connected_components
 
     e = len(tets)
     if e == 0:
         return np.zeros(0, dtype=np.int64)
-    faces = tets[:, TET_FACES].reshape(-1, 3)
-    owner = np.repeat(np.arange(e), 4)
-    if tets.max() < 1 << 21:
-        keys = face_keys(faces)           # one int64 per face: sorting them is ~10x faster than rows
-    else:
-        keys = np.unique(np.sort(faces, axis=1), axis=0, return_inverse=True)[1].ravel()
-    order = np.argsort(keys, kind="stable")
-    same = keys[order][1:] == keys[order][:-1]
-    a, b = owner[order][:-1][same], owner[order][1:][same]
+    table = table if table is not None else FaceTable(tets)
+    owner = table.order // 4
+    a, b = owner[:-1][table.same], owner[1:][table.same]
     if joined is not None and len(joined):
         a, b = np.concatenate([a, joined[:, 0]]), np.concatenate([b, joined[:, 1]])
     graph = coo_matrix((np.ones(len(a)), (a, b)), shape=(e, e))
@@ -153,10 +172,7 @@ def face_keys(faces: np.ndarray) -> np.ndarray:
 
 def boundary_with_owner(tets: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     """Faces of `tets` shared by no other tet, wound outward, (F, 3) int32, and the tet owning each."""
-    faces = tets[:, TET_FACES].reshape(-1, 3)
-    _, inverse, counts = np.unique(face_keys(faces), return_inverse=True, return_counts=True)
-    single = counts[inverse.ravel()] == 1
-    return faces[single].astype(np.int32), (np.flatnonzero(single) // 4).astype(np.int32)
+    return FaceTable(tets).boundary()
 
 
 def boundary_faces(tets: np.ndarray) -> np.ndarray:
