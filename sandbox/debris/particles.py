@@ -10,7 +10,7 @@ momentum is conserved. The ground projects particles onto z = height + r with Co
 import taichi as ti
 
 from ..fem import contact
-from ..fem.kernels import F1, I1, I3, T2, V3
+from ..fem.kernels import F1, I1, I3, T2, V3, V4
 from ..fem.tetmath import coulomb_friction
 
 vec3 = ti.math.vec3
@@ -81,24 +81,29 @@ def integrate_particles(n: ti.i32, dt: float, gravity: vec3, drag: ti.i32, pos: 
 
 @ti.kernel
 def build_hash(n: ti.i32, table_size: ti.i32, cell_size: float, pos: V3, cell_count: I1, cell_start: I1,
-               cell_fill: I1, sorted_index: I1, sorted_cell: I3):
+               cell_fill: I1, sorted_index: I1, sorted_cell: I3, sorted_point: V4, radius: F1):
+    """The particle hash: per bucket its particles in index order (sorted_index), with each one's cell
+    and its position and radius (sorted_point), so a neighbour search reads a bucket's candidates
+    in a row instead of each particle's arrays at random."""
     for c in range(table_size):
         cell_count[c] = 0
     for i in range(n):
         ti.atomic_add(cell_count[cell_hash(cell_of(pos[i], cell_size), table_size)], 1)
     bucket_starts(table_size, cell_count, cell_start, cell_fill)
+    cell_start[table_size] = n          # bucket h is cell_start[h] .. cell_start[h + 1]: one read for both ends
     ti.loop_config(serialize=True)      # each bucket lists its particles in index order
     for i in range(n):
         c = cell_of(pos[i], cell_size)
         slot = ti.atomic_add(cell_fill[cell_hash(c, table_size)], 1)
         sorted_index[slot] = i
         sorted_cell[slot] = c
+        sorted_point[slot] = ti.Vector([pos[i][0], pos[i][1], pos[i][2], radius[i]])
 
 
 @ti.kernel
 def collide_particles(n: ti.i32, table_size: ti.i32, cell_size: float, restitution: float, pos: V3, vel: V3,
                       radius: F1, mass: F1, cell_count: I1, cell_start: I1, sorted_index: I1, sorted_cell: I3,
-                      dpos: V3, dvel: V3, rest: I1, wake: ti.i32):
+                      sorted_point: V4, dpos: V3, dvel: V3, rest: I1, wake: ti.i32):
     for i in range(n):
         xi, vi, ri, mi = pos[i], vel[i], radius[i], mass[i]
         base = cell_of(xi, cell_size)
@@ -107,15 +112,17 @@ def collide_particles(n: ti.i32, table_size: ti.i32, cell_size: float, restituti
         for a in ti.static(range(27)):
             here = base + ti.Vector([a // 9 - 1, (a // 3) % 3 - 1, a % 3 - 1])
             h = cell_hash(here, table_size)
-            for k in range(cell_start[h], cell_start[h] + cell_count[h]):
-                j = sorted_index[k]
+            for k in range(cell_start[h], cell_start[h + 1]):
                 # Only the particles of this very cell: two neighbour cells may share a bucket, and a
                 # pair must count once from each side (or momentum would not balance).
-                if j != i and all(sorted_cell[k] == here) and not (asleep(i, rest, wake) and asleep(j, rest, wake)):
-                    d = xi - pos[j]
+                if all(sorted_cell[k] == here):
+                    q = sorted_point[k]
+                    d = xi - ti.Vector([q[0], q[1], q[2]])
                     dist = d.norm()
-                    overlap = ri + radius[j] - dist
-                    if overlap > 0.0 and dist > 1e-12:
+                    overlap = ri + q[3] - dist
+                    j = sorted_index[k]
+                    if overlap > 0.0 and dist > 1e-12 and j != i and not (asleep(i, rest, wake) and
+                                                                          asleep(j, rest, wake)):
                         nrm = d / dist
                         share = mass[j] / (mi + mass[j])
                         if asleep(j, rest, wake):

@@ -6,7 +6,7 @@ Device arrays (P = the particle budget):
     rest (P,) i32: steps in a row each has been slower than particles.SLEEP_SPEED (asleep from SLEEP_STEPS);
     start (P,) vec3: positions at the step's start
     dpos, dvel, touched, hit_face, hit_impulse, hit_weight: per-step scratch of the collision passes
-    cell_count, cell_start, cell_fill, sorted_index, sorted_cell: the particle hash (cells of the largest
+    cell_count, cell_start, cell_fill, sorted_index, sorted_cell, sorted_point: the particle hash (cells of the largest
     diameter; each listed particle with its cell)
     face_cell_count, face_cell_start, face_cell_fill, face_entries: the hash of the bodies' boundary
         triangles (`Topology.face`), for particles against body surfaces
@@ -52,9 +52,10 @@ class ParticleSystem:
         self.steps = 0                              # particle steps taken (the sleepers' wake-up cadence)
         self.sleep = False                          # may particles sleep (particles.SLEEP_SPEED)? play: yes
         self.table_size = _table(cap)
-        self.cell_count, self.cell_start = A.new(i32, self.table_size), A.new(i32, self.table_size)
+        self.cell_count, self.cell_start = A.new(i32, self.table_size), A.new(i32, self.table_size + 1)
         self.cell_fill, self.sorted_index = A.new(i32, self.table_size), A.new(i32, cap)
         self.sorted_cell = A.new(A.ti.types.vector(3, i32), cap)   # the cell of each listed particle
+        self.sorted_point = A.new(A.vec4, cap)                       # and its (position, radius)
         faces = 4 * tet_count
         self.face_table = _table(faces)
         self.face_cell_count, self.face_cell_start = A.new(i32, self.face_table), A.new(i32, self.face_table)
@@ -124,9 +125,9 @@ class ParticleSystem:
         k.integrate_particles(n, dt, A.vec3(*gravity), int(drag), self.pos, self.vel, self.radius, self.mass,
                               self.ledger, self.rest, self.start, wake)
         k.build_hash(n, self.table_size, cell, self.pos, self.cell_count, self.cell_start, self.cell_fill,
-                     self.sorted_index, self.sorted_cell)
+                     self.sorted_index, self.sorted_cell, self.sorted_point, self.radius)
         k.collide_particles(n, self.table_size, cell, RESTITUTION, self.pos, self.vel, self.radius, self.mass,
-                            self.cell_count, self.cell_start, self.sorted_index, self.sorted_cell, self.dpos,
+                            self.cell_count, self.cell_start, self.sorted_index, self.sorted_cell, self.sorted_point, self.dpos,
                             self.dvel, self.rest, wake)
         k.apply_corrections(self.serial, n, self.pos, self.vel, self.radius, self.mass, RESTITUTION, FRICTION,
                             self.dpos, self.dvel, impactors.count, impactors.table, impactors.impulse, self.touched,
