@@ -151,8 +151,8 @@ def test_a_notched_beam_bent_by_a_roller_to_failure_books_the_roller_s_work():
     broken through (40 ms, 0.75 mm). The roller's work W is all booked: held + dissipated stays within 5%
     of W (measured 3.2%; the faces' work taken at the kicked velocity of the vertices the roller held
     read -1 J). The load, dW / dd, has fallen below 5% of its peak. The work of fracture W / (G_f x
-    ligament) lies in [1, 2] (measured 1.60, 1.44 at 4320 tets: faces off the ligament open too;
-    RILEM's 10% is not met yet, see README)."""
+    ligament) lies in [1, 2] (measured 1.60; 1.44 at 4320 and 1.22 at 18000 tets: the faces under the
+    roller break around its compression zone too; RILEM's 10% is not met yet, see README)."""
     import tempfile
     from pathlib import Path
 

@@ -36,8 +36,8 @@ and a hybrid run steps explicitly while any is active.
 
 It is unconditionally stable for the linear model and dissipative: an undamped free vibration loses
 energy, contacts are inelastic, and stress waves, which the explicit step resolves, are smeared over a
-step. The energy ledger books no damping or contact work for implicit steps: backward Euler's own loss
-goes to the balance's residual.
+step. The energy ledger books no damping, contact or moving-support work for implicit steps: backward
+Euler's own loss goes to the balance's residual.
 """
 
 import math
