@@ -96,40 +96,58 @@ def test_an_expanding_prism_breaks_alike_at_1k_and_4k_tets():
     assert 15.0 < spent[1] < 90.0
 
 
-def test_a_slowly_bent_notched_beam_stays_stable_and_its_faces_only_spend():
-    """A notched concrete beam (0.5 x 0.05 x 0.1 m, notch half the depth, span 0.4 m, damping off) bent
-    by a rigid plate pushed down at up to 20 mm/s, on frictionless static rollers. Its faces sit at small
-    openings for thousands of substeps, where the purely extrinsic law's tangent stiffness T / delta is
-    unbounded: that once pumped the kinetic energy up a thousandfold within 10 ms. Now the kinetic energy
-    stays below a fifth of G_f x ligament (the quasi-static run's ringing: measured 0.07), the energy the
-    faces spent never falls (at most by 1% of G_f x ligament, the integrator's error), it agrees with their
-    own account from the histories within 10% (measured 6%: a face whose stiffness was lowered after it
-    opened, as its vertices split, has its account redrawn on the new law), and the crack runs up the
-    ligament."""
-    cells, plate, v_max, ramp = (20, 2, 8), 0.025, 0.02, 0.005
-    length, width, depth, span, notch, radius = 0.5, 0.05, 0.1, 0.4, 0.05, 0.01
+# The notched beam of the bending tests: 0.5 x 0.05 x 0.1 m, a sharp notch half the depth at midspan,
+# on frictionless static rollers 0.4 m apart (r = 10 mm), 1920 tets, damping off.
+BEAM = dict(cells=(20, 2, 8), length=0.5, width=0.05, depth=0.1, span=0.4, notch=0.05, radius=0.01)
+BEAM_G_F_AREA = CONCRETE.fracture_energy * BEAM["width"] * (BEAM["depth"] - BEAM["notch"])
 
-    def push(t):    # the plate's travel [m]: the speed ramps up as a half cosine over `ramp`
-        if t < ramp:
-            return v_max * (t / 2 - ramp / (2 * np.pi) * np.sin(np.pi * t / ramp))
-        return v_max * (t - ramp / 2)
 
+def push(t, v_max=0.02, ramp=0.005):
+    """The loading's travel [m]: the speed ramps up to v_max as a half cosine over `ramp`."""
+    if t < ramp:
+        return v_max * (t / 2 - ramp / (2 * np.pi) * np.sin(np.pi * t / ramp))
+    return v_max * (t - ramp / 2)
+
+
+def bent_beam(load: str) -> sb.Simulation:
+    """The beam loaded at midspan by `load`: "plate" (its top vertices within 25 mm of midspan pinned and
+    pushed down by `push`) or "roller" (a frictionless, inelastic kinematic roller pushed down by it)."""
     import tempfile
     from pathlib import Path
+
+    g = BEAM
+    depth, radius = g["depth"], g["radius"]
+    roller = dataclasses.replace(sb.materials.STEEL, friction=0.0,
+                                 restitution=0.0 if load == "roller" else sb.materials.STEEL.restitution)
     with tempfile.TemporaryDirectory() as tmp:
-        path = write_box(Path(tmp) / "beam.vtu", (length, width, depth), cells, center=(0, 0, depth / 2),
-                         notch=(0.0, notch))
+        path = write_box(Path(tmp) / "beam.vtu", (g["length"], g["width"], depth), g["cells"],
+                         center=(0, 0, depth / 2), notch=(0.0, g["notch"]))
         scene = sb.Scene(name="bend", duration=1.0, gravity=(0.0, 0.0, 0.0))
+        held = {}
+        if load == "plate":
+            held = dict(pinned=lambda p: (np.abs(p[:, 0]) <= 0.025 + 1e-9) & (p[:, 2] >= depth - 1e-9),
+                        support_motion=lambda t: (0.0, 0.0, -push(t)))
         scene.add_body(sb.shapes.TetFile(path), material=UNDAMPED, elements=None,
-                       pinned=lambda p: (np.abs(p[:, 0]) <= plate + 1e-9) & (p[:, 2] >= depth - 1e-9),
-                       support_motion=lambda t: (0.0, 0.0, -push(t)), fracture=sb.Fracture(strength_spread=0.05),
-                       debris=None)
-        roller = dataclasses.replace(sb.materials.STEEL, friction=0.0)
-        for x in (-span / 2, span / 2):
+                       fracture=sb.Fracture(strength_spread=0.05), debris=None, **held)
+        for x in (-g["span"] / 2, g["span"] / 2):
             scene.add_impactor(sb.shapes.Cylinder(radius=radius, height=0.1, axis="y"), material=roller,
                                kinematic=True, path=lambda t, x=x: (x, 0.0, -radius))
-        sim = sb.Simulation(scene)
-    g_f_area = CONCRETE.fracture_energy * width * (depth - notch)
+        if load == "roller":
+            scene.add_impactor(sb.shapes.Cylinder(radius=radius, height=0.1, axis="y"), material=roller,
+                               kinematic=True, path=lambda t: (0.0, 0.0, depth + radius - push(t)))
+        return sb.Simulation(scene)
+
+
+def test_a_slowly_bent_notched_beam_stays_stable_and_its_faces_only_spend():
+    """The notched beam bent by a rigid plate (its pinned top vertices) pushed down at up to 20 mm/s.
+    Its faces sit at small openings for thousands of substeps, where the purely extrinsic law's tangent
+    stiffness T / delta is unbounded: that once pumped the kinetic energy up a thousandfold within 10 ms.
+    Now the kinetic energy stays below a fifth of G_f x ligament (the quasi-static run's ringing:
+    measured 0.09 of it), the energy the faces spent never falls (at most by 1% of G_f x ligament, the
+    integrator's error), it agrees with their own account from the histories within 10% (measured 6%:
+    a face whose stiffness was lowered after it opened, as its vertices split, has its account redrawn
+    on the new law), and the crack runs up the ligament."""
+    sim = bent_beam("plate")
     spent, kinetic = [0.0], []
     for k in range(1, 13):
         sim.advance_to(0.002 * k)
@@ -137,47 +155,23 @@ def test_a_slowly_bent_notched_beam_stays_stable_and_its_faces_only_spend():
         spent.append(e["dissipated"]["fracture"])
         kinetic.append(e["kinetic"])
     m = sim.metrics()
-    assert max(kinetic) < 0.2 * g_f_area
-    assert np.all(np.diff(spent) > -0.01 * g_f_area)
-    assert spent[-1] > 0.5 * g_f_area
+    assert max(kinetic) < 0.2 * BEAM_G_F_AREA
+    assert np.all(np.diff(spent) > -0.01 * BEAM_G_F_AREA)
+    assert spent[-1] > 0.5 * BEAM_G_F_AREA
     assert sim.fracture.cohesive.dissipated() == pytest.approx(spent[-1], rel=0.10)
-    assert m["crack_area"] > 0.1 * width * (depth - notch)
-    print("kinetic", max(kinetic), "spent", spent[-1], "of G_f A", g_f_area, "crack", m["crack_area"])
+    assert m["crack_area"] > 0.1 * BEAM["width"] * (BEAM["depth"] - BEAM["notch"])
+    print("kinetic", max(kinetic), "spent", spent[-1], "of G_f A", BEAM_G_F_AREA, "crack", m["crack_area"])
 
 
 def test_a_notched_beam_bent_by_a_roller_to_failure_books_the_roller_s_work():
-    """The beam of the test above (1920 tets, damping off), now loaded as in a three-point bend test by
-    a kinematic roller (r = 10 mm, frictionless, inelastic) pushed down at up to 20 mm/s, until it has
-    broken through (40 ms, 0.75 mm). The roller's work W is all booked: held + dissipated stays within 5%
-    of W (measured 3.2%; the faces' work taken at the kicked velocity of the vertices the roller held
-    read -1 J). The load, dW / dd, has fallen below 5% of its peak. The work of fracture W / (G_f x
-    ligament) lies in [1, 2] (measured 1.60; 1.44 at 4320 and 1.22 at 18000 tets: the faces under the
-    roller break around its compression zone too; RILEM's 10% is not met yet, see README)."""
-    import tempfile
-    from pathlib import Path
-
-    cells, v_max, ramp = (20, 2, 8), 0.02, 0.005
-    length, width, depth, span, notch, radius = 0.5, 0.05, 0.1, 0.4, 0.05, 0.01
-
-    def push(t):
-        if t < ramp:
-            return v_max * (t / 2 - ramp / (2 * np.pi) * np.sin(np.pi * t / ramp))
-        return v_max * (t - ramp / 2)
-
-    with tempfile.TemporaryDirectory() as tmp:
-        path = write_box(Path(tmp) / "beam.vtu", (length, width, depth), cells, center=(0, 0, depth / 2),
-                         notch=(0.0, notch))
-        scene = sb.Scene(name="bend", duration=1.0, gravity=(0.0, 0.0, 0.0))
-        scene.add_body(sb.shapes.TetFile(path), material=UNDAMPED, elements=None,
-                       fracture=sb.Fracture(strength_spread=0.05), debris=None)
-        roller = dataclasses.replace(sb.materials.STEEL, friction=0.0, restitution=0.0)
-        for x in (-span / 2, span / 2):
-            scene.add_impactor(sb.shapes.Cylinder(radius=radius, height=0.1, axis="y"), material=roller,
-                               kinematic=True, path=lambda t, x=x: (x, 0.0, -radius))
-        scene.add_impactor(sb.shapes.Cylinder(radius=radius, height=0.1, axis="y"), material=roller,
-                           kinematic=True, path=lambda t: (0.0, 0.0, depth + radius - push(t)))
-        sim = sb.Simulation(scene)
-    g_f_area = CONCRETE.fracture_energy * width * (depth - notch)
+    """The notched beam loaded as in a three-point bend test, by a kinematic roller (r = 10 mm,
+    frictionless, inelastic) pushed down at up to 20 mm/s, until it has broken through (40 ms,
+    0.75 mm). The roller's work W is all booked: held + dissipated stays within 5% of W (measured 3.2%;
+    the faces' work taken at the kicked velocity of the vertices the roller held read -1 J). The load,
+    dW / dd, has fallen below 5% of its peak. The work of fracture W / (G_f x ligament) lies in [1, 2]
+    (measured 1.60; 1.44 at 4320 and 1.22 at 18000 tets: the faces under the roller break around its
+    compression zone too; RILEM's 10% is not met yet, see README)."""
+    sim = bent_beam("roller")
     work, loads = [0.0], []
     for k in range(1, 81):
         sim.advance_to(0.0005 * k)
@@ -187,8 +181,8 @@ def test_a_notched_beam_bent_by_a_roller_to_failure_books_the_roller_s_work():
     w = work[-1]
     assert abs(e["balance"]) < 0.05 * w
     assert max(loads[-4:]) < 0.05 * max(loads)
-    assert 1.0 < w / g_f_area < 2.0
-    print("W / G_f A", w / g_f_area, "peak load", max(loads), "balance", e["balance"])
+    assert 1.0 < w / BEAM_G_F_AREA < 2.0
+    print("W / G_f A", w / BEAM_G_F_AREA, "peak load", max(loads), "balance", e["balance"])
 
 
 def test_the_closing_penalty_fades_in_so_a_returning_corner_gets_no_kick(cpu):

@@ -127,8 +127,8 @@ class ParticleSystem:
         k.build_hash(n, self.table_size, cell, self.pos, self.cell_count, self.cell_start, self.cell_fill,
                      self.sorted_index, self.sorted_cell, self.sorted_point, self.radius)
         k.collide_particles(n, self.table_size, cell, RESTITUTION, self.pos, self.vel, self.radius, self.mass,
-                            self.cell_count, self.cell_start, self.sorted_index, self.sorted_cell, self.sorted_point, self.dpos,
-                            self.dvel, self.rest, wake)
+                            self.cell_count, self.cell_start, self.sorted_index, self.sorted_cell, self.sorted_point,
+                            self.dpos, self.dvel, self.rest, wake)
         k.apply_corrections(self.serial, n, self.pos, self.vel, self.radius, self.mass, RESTITUTION, FRICTION,
                             self.dpos, self.dvel, impactors.count, impactors.table, impactors.impulse, self.touched,
                             self.ledger)

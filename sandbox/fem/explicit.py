@@ -123,8 +123,8 @@ class ExplicitStepper:
                 t.vertex_support, t.vertex_rest, self.supports.path, self.footprint, self.cohesive_force, self.ledger,
                 self.support_impulse, s, int(im.count > 0), self.start_v)
             if im.count:
-                kernels.collide_vertices_impactors(self.serial_sums, t.vertex_count, state.dt, state.x, state.v, t.vertex_mass,
-                                                   t.vertex_pinned, im.count, im.table, im.impulse,
+                kernels.collide_vertices_impactors(self.serial_sums, t.vertex_count, state.dt, state.x, state.v,
+                                                   t.vertex_mass, t.vertex_pinned, im.count, im.table, im.impulse,
                                                    t.vertex_contact, self.touched, self.ledger, self.start_v,
                                                    self.cohesive_force, c.contact_force)
                 kernels.integrate_impactors(im.count, state.dt, self.gravity, has, gh, gf, gr, im.table, im.impulse,

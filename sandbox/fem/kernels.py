@@ -113,11 +113,11 @@ def vertex_update(i, dt, gravity, ground_height, ground_friction, ground_restitu
                   cohesive_force: ti.template(), ledger: ti.template(), support_impulse: ti.template(), step,
                   clear):
     """Symplectic Euler for vertex i: gather corner forces (CSR, fixed order), the body-contact and the
-    cohesive force (then clear them, unless `clear` is 0: the impactor contacts do), kick, drift, then the ground (rigid: projection; with an
-    impedance: implicit dashpot and spring on the vertex's `footprint`, computed before the vertex
-    loop). A pinned vertex stays put, or follows its body's prescribed support motion (rest +
-    motion[step]). The energy the ground takes (kinetic energy before minus after its response), minus
-    the work of the body-contact and the cohesive forces, and the work a moving support does go to
+    cohesive force (then clear them, unless `clear` is 0: the impactor contacts do), kick, drift, then
+    the ground (rigid: projection; with an impedance: implicit dashpot and spring on the vertex's
+    `footprint`, computed before the vertex loop). A pinned vertex stays put, or follows its body's
+    prescribed support motion (rest + motion[step]). What the ground takes (`contact_loss`), minus the
+    work of the body-contact and the cohesive forces, and the work a moving support does go to
     ledger[i] = (ground, contact, cohesive, support) [J]; the support's impulse to support_impulse[i]."""
     if mass[i] > 0.0:
         fc = contact_force[i]
@@ -171,14 +171,14 @@ def vertex_update(i, dt, gravity, ground_height, ground_friction, ground_restitu
 
 
 @ti.func
-def vertex_impactor_contact(i, dt, v0, fc, fq, x: ti.template(), v: ti.template(), mass: ti.template(), pinned: ti.template(),
-                            imp_count, imp: ti.template(), acc: ti.template(), vertex_contact: ti.template(),
-                            ledger: ti.template()):
+def vertex_impactor_contact(i, dt, v0, fc, fq, x: ti.template(), v: ti.template(), mass: ti.template(),
+                            pinned: ti.template(), imp_count, imp: ti.template(), acc: ti.template(),
+                            vertex_contact: ti.template(), ledger: ti.template()):
     """Impactor contacts of vertex i, after its update from velocity v0 under the body-contact and
     cohesive forces fc, fq: impulses exchanged with the impactors (what they took, `contact_loss`, goes
-    to ledger[i][1]; fc's and fq's work moves to the mean velocity after them, as on the ground). A pinned vertex is infinitely
-    heavy: it pushes the impactor and stays put."""
-    if mass[i] > 0.0:
+    to ledger[i][1]; fc's and fq's work moves to the mean velocity after them, as on the ground). A
+    pinned vertex is infinitely heavy: it pushes the impactor and stays put."""
+    if mass[i] > 0.0 and imp_count > 0:
         xi, vi = x[i], v[i]
         inv_m = 0.0 if pinned[i] != 0 else 1.0 / mass[i]
         for k in range(imp_count):
@@ -242,9 +242,9 @@ def compute_footprints(vertex_count: ti.i32, x: V3, face: I3, face_offset: I1, f
 
 
 @ti.kernel
-def collide_vertices_impactors(serial: ti.template(), vertex_count: ti.i32, dt: float, x: V3, v: V3, mass: F1, pinned: I1,
-                               imp_count: ti.i32, imp: T2, acc: T2, vertex_contact: L2, touched: I1, ledger: V4,
-                               start_v: V3, cohesive_force: V3, contact_force: V3):
+def collide_vertices_impactors(serial: ti.template(), vertex_count: ti.i32, dt: float, x: V3, v: V3, mass: F1,
+                               pinned: I1, imp_count: ti.i32, imp: T2, acc: T2, vertex_contact: L2, touched: I1,
+                               ledger: V4, start_v: V3, cohesive_force: V3, contact_force: V3):
     """Impactor contacts of all vertices, updated from the velocities start_v under the cohesive forces
     (cleared here with the body-contact forces). The impulses sum into the impactors' accumulators, so
     on the CPU (`serial`) the vertices that touch one (found first in parallel) are resolved in index
@@ -310,7 +310,8 @@ def step_serial(substeps: ti.i32, first_step: ti.i32, check_every: ti.i32, tet_c
                           ground_impedance, ground_stiffness, x, v, mass, gravity_scale, pinned, adj_offset,
                           adj_corner, corner_force, contact_force, support, rest, motion, footprint, cohesive_force,
                           ledger, support_impulse, done, 1)
-            vertex_impactor_contact(i, dt, v0, fc, fq, x, v, mass, pinned, imp_count, imp, acc, vertex_contact, ledger)
+            vertex_impactor_contact(i, dt, v0, fc, fq, x, v, mass, pinned, imp_count, imp, acc, vertex_contact,
+                                    ledger)
         for k in range(imp_count):
             contact.integrate_impactor(imp, acc, k, dt, gravity, has_ground, ground_height, ground_friction,
                                        ground_restitution, path, done)
