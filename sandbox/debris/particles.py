@@ -102,8 +102,8 @@ def build_hash(n: ti.i32, table_size: ti.i32, cell_size: float, pos: V3, cell_co
 
 @ti.kernel
 def collide_particles(n: ti.i32, table_size: ti.i32, cell_size: float, restitution: float, pos: V3, vel: V3,
-                      radius: F1, mass: F1, cell_count: I1, cell_start: I1, sorted_index: I1, sorted_cell: I3,
-                      sorted_point: V4, dpos: V3, dvel: V3, rest: I1, wake: ti.i32):
+                      radius: F1, mass: F1, cell_start: I1, sorted_index: I1, sorted_cell: I3, sorted_point: V4,
+                      dpos: V3, dvel: V3, rest: I1, wake: ti.i32):
     for i in range(n):
         xi, vi, ri, mi = pos[i], vel[i], radius[i], mass[i]
         base = cell_of(xi, cell_size)

@@ -6,8 +6,8 @@ Device arrays (P = the particle budget):
     rest (P,) i32: steps in a row each has been slower than particles.SLEEP_SPEED (asleep from SLEEP_STEPS);
     start (P,) vec3: positions at the step's start
     dpos, dvel, touched, hit_face, hit_impulse, hit_weight: per-step scratch of the collision passes
-    cell_count, cell_start, cell_fill, sorted_index, sorted_cell, sorted_point: the particle hash (cells of the largest
-    diameter; each listed particle with its cell)
+    cell_count, cell_start, cell_fill, sorted_index, sorted_cell, sorted_point: the particle hash (cells of
+    the largest diameter; each listed particle with its cell, position and radius)
     face_cell_count, face_cell_start, face_cell_fill, face_entries: the hash of the bodies' boundary
         triangles (`Topology.face`), for particles against body surfaces
 """
@@ -127,8 +127,8 @@ class ParticleSystem:
         k.build_hash(n, self.table_size, cell, self.pos, self.cell_count, self.cell_start, self.cell_fill,
                      self.sorted_index, self.sorted_cell, self.sorted_point, self.radius)
         k.collide_particles(n, self.table_size, cell, RESTITUTION, self.pos, self.vel, self.radius, self.mass,
-                            self.cell_count, self.cell_start, self.sorted_index, self.sorted_cell, self.sorted_point,
-                            self.dpos, self.dvel, self.rest, wake)
+                            self.cell_start, self.sorted_index, self.sorted_cell, self.sorted_point, self.dpos,
+                            self.dvel, self.rest, wake)
         k.apply_corrections(self.serial, n, self.pos, self.vel, self.radius, self.mass, RESTITUTION, FRICTION,
                             self.dpos, self.dvel, impactors.count, impactors.table, impactors.impulse, self.touched,
                             self.ledger)

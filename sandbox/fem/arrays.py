@@ -55,7 +55,8 @@ def upload_rows(arr, data, start: int = 0) -> None:
     one small copy where `upload` would copy (and first fill) the whole capacity."""
     from .kernels import write_rows
 
-    data = np.ascontiguousarray(data, dtype=_np_type(arr))
+    with np.errstate(over="ignore"):      # as in `upload`: in f32, 1e300 ("never") becomes inf
+        data = np.ascontiguousarray(data, dtype=_np_type(arr))
     if len(data):
         write_rows(int(start), data, arr, 0 if data.ndim == 1 else data.shape[1])
 
@@ -70,12 +71,11 @@ def from_numpy(dtype, data, capacity: int | None = None, fill=0):
 
 def read_rows(arr, n: int) -> np.ndarray:
     """The first n rows of a vec3 or vec4 ndarray as float64 (n, 3 or 4), copying only those rows."""
-    from .kernels import copy_rows, copy_rows4
+    from . import kernels
 
-    width = arr.n
-    out = np.empty((n, width), dtype=np_real())
+    out = np.empty((n, arr.n), dtype=np_real())
     if n:
-        (copy_rows4 if width == 4 else copy_rows)(n, arr, out)
+        kernels.read_rows(n, arr, out, arr.n)
     return out.astype(np.float64, copy=False)
 
 

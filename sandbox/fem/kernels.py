@@ -343,10 +343,12 @@ def compute_stress_energy(tet_count: ti.i32, x: V3, tet: I4, Dm_inv: M3, rest_vo
 
 
 @ti.kernel
-def copy_rows(n: ti.i32, src: V3, dst: V3):
-    """The first n rows of src into dst (a host array on the CPU: no full-buffer copy)."""
+def read_rows(n: ti.i32, src: ti.types.ndarray(), dst: ti.types.ndarray(), width: ti.template()):
+    """The first n rows of the vector ndarray src into the host array dst (n, width) (arrays.read_rows:
+    no full-buffer copy)."""
     for i in range(n):
-        dst[i] = src[i]
+        for j in ti.static(range(width)):
+            dst[i, j] = src[i][j]
 
 
 @ti.kernel
@@ -359,9 +361,3 @@ def write_rows(start: ti.i32, src: ti.types.ndarray(), dst: ti.types.ndarray(), 
             for j in ti.static(range(width)):
                 dst[start + i][j] = src[i, j]
 
-
-@ti.kernel
-def copy_rows4(n: ti.i32, src: V4, dst: V4):
-    """copy_rows for vec4 rows."""
-    for i in range(n):
-        dst[i] = src[i]

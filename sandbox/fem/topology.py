@@ -46,13 +46,15 @@ class Topology:
         # device
         self.tet = A.new(A.ivec4, e)
         self.tet_rest_volume = A.new(None, e)
-        self.adj_offset = A.new(A.ti.i32, cap + 1)
+        # Vertex rows are written below vertex_count only (`upload`); the rest keep these fills: an
+        # offset past the last vertex is the corner count, as a CSR's tail must be.
+        self.adj_offset = A.new(A.ti.i32, cap + 1, fill=4 * e)
         self.adj_corner = A.new(A.ti.i32, 4 * e)
-        self.vertex_mass = A.new(None, cap)
-        self.vertex_pinned = A.new(A.ti.i32, cap)
-        self.vertex_gravity = A.new(None, cap)
+        self.vertex_mass = A.new(None, cap, fill=0.0)
+        self.vertex_pinned = A.new(A.ti.i32, cap, fill=0)
+        self.vertex_gravity = A.new(None, cap, fill=1.0)
         for name, (dtype, _) in self._inherited().items():
-            setattr(self, name, A.new(dtype, cap))
+            setattr(self, name, A.new(dtype, cap, fill=0))
         self.face = A.new(A.ivec3, 4 * e)
         self.face_offset = A.new(A.ti.i32, cap + 1)
         self.face_adj = A.new(A.ti.i32, 12 * e)
@@ -79,11 +81,10 @@ class Topology:
                 "vertex_rest": (A.vec3, m.rest_pos), "vertex_support": (A.ti.i32, m.vertex_support)}
 
     def upload(self) -> None:
-        """Mirror the host topology to the device (after build and after every fracture pass). After the
-        first, only the rows that can have changed: the kernels read vertex rows below vertex_count,
-        and a vertex's inherited values never change once it exists."""
-        m, v = self.model, self.vertex_count
-        first = self._uploaded == 0
+        """Mirror the host topology to the device (after build and after every fracture pass): only the
+        rows that can have changed. The kernels read vertex rows below vertex_count, and a vertex's
+        pinning and inherited values never change once it exists, so those go up for new vertices only."""
+        m, v, new = self.model, self.vertex_count, self._uploaded
         A.upload(self.tet, self.tets)
         if self._alive_uploaded is None or not np.array_equal(self._alive_uploaded, self.alive):
             A.upload(self.tet_rest_volume, np.where(self.alive, m.tet_rest_volume, 0.0))
@@ -91,25 +92,12 @@ class Topology:
         # All tets, dead ones included: their volume is 0, so their corner forces are 0.
         offset, corner = vertex_corner_csr(self.tets, v)
         A.upload(self.adj_corner, corner)
-        per_vertex = ((self.vertex_mass, self.mass[:v], 0.0), (self.vertex_gravity, self.gravity_scale[:v], 1.0))
-        if first:
-            A.upload(self.adj_offset, offset, fill=offset[-1])
-            for arr, values, fill in per_vertex:
-                A.upload(arr, values, fill=fill)
-        else:
-            A.upload_rows(self.adj_offset, offset)
-            for arr, values, _ in per_vertex:
-                A.upload_rows(arr, values)
-        # A vertex's pinning, like what it inherits, is fixed once it exists.
-        if first:
-            A.upload(self.vertex_pinned, self.pinned[:v].astype(np.int32))
-        else:
-            A.upload_rows(self.vertex_pinned, self.pinned[self._uploaded:v].astype(np.int32), self._uploaded)
+        A.upload_rows(self.adj_offset, offset)
+        A.upload_rows(self.vertex_mass, self.mass[:v])
+        A.upload_rows(self.vertex_gravity, self.gravity_scale[:v])
+        A.upload_rows(self.vertex_pinned, self.pinned[new:v].astype(np.int32), new)
         for name, (_, rest_values) in self._inherited().items():
-            if first:
-                A.upload(getattr(self, name), rest_values[self.origin[:v]])
-            else:
-                A.upload_rows(getattr(self, name), rest_values[self.origin[self._uploaded:v]], self._uploaded)
+            A.upload_rows(getattr(self, name), rest_values[self.origin[new:v]], new)
         self._uploaded = v
         self.version += 1
 

@@ -79,8 +79,7 @@ class Fracturing:
         # third) where any body can break.
         self.splitter: NodeSplitter | None = None
         if any(f is not None for f in model.body_fracture):
-            self.splitter = NodeSplitter(topology.tets, topology.vertex_count, model.vertex_capacity,
-                                         cut=self.cohesive.cut if self.cohesive.any else None)
+            self.splitter = self._new_splitter()
         self.rng = np.random.default_rng([int(model.seed), 104729])
         fractures = model.body_fracture
         self.jitter = np.array([math.radians(f.direction_jitter if f is not None else 0.0) for f in fractures])
@@ -208,7 +207,7 @@ class Fracturing:
             return 0
         cap = self.model.vertex_capacity
         if self.splitter is None:
-            self.splitter = NodeSplitter(topo.tets, topo.vertex_count, cap, cut=co.cut if co.any else None)
+            self.splitter = self._new_splitter()
         splitter = self.splitter
         start = splitter.vertex_count
         x, vel = np.zeros((cap, 3)), np.zeros((cap, 3))
@@ -254,6 +253,10 @@ class Fracturing:
             converted += small
             self._apply(start, x, vel, time, new_faces, table)
         return created + converted
+
+    def _new_splitter(self) -> NodeSplitter:
+        topo, co = self.topology, self.cohesive
+        return NodeSplitter(topo.tets, topo.vertex_count, self.model.vertex_capacity, cut=co.cut if co.any else None)
 
     def _fragment_labels(self, table=None) -> np.ndarray:
         """Per alive tet; tets across a cohesive face that still holds belong to one fragment."""

@@ -45,7 +45,6 @@ class FaceTable:
     boundary (faces no other tet shares) and the face-connected components."""
 
     def __init__(self, tets: np.ndarray):
-        self.tets = tets
         self.faces = tets[:, TET_FACES].reshape(-1, 3)
         if len(tets) == 0 or tets.max() < 1 << 21:
             keys = face_keys(self.faces)      # one int64 per face: sorting them is ~10x faster than rows
