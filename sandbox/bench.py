@@ -51,21 +51,26 @@ def bench_fracture(elements: int = 16384, arch: str = "cpu", seconds: float = 1.
     ti.sync()
     detect_ms = 1e3 * (time.perf_counter() - start) / n
     # Weak brittle wall: the top 10% of the nodes by stress fail in the first pass. The first wall
-    # compiles the kernels a pass needs (debris upload, energies); the second one is timed.
-    for attempt in range(2):
+    # compiles the kernels a pass needs (debris upload, energies); the next three are timed (the median
+    # is the figure: one pass is a few tens of ms, where this shared machine's noise is several).
+    split_ms = []
+    for attempt in range(4):
         weak = Simulation(_wall_scene(elements, fracture=Fracture(model=FractureModel.BRITTLE)), arch=arch)
         weak.stepper.step(weak.state, 50)
         weak.fracture.detect()
         severity, _ = weak.fracture.severities()
         weak.model.tet_strength[:] = np.quantile(severity[severity > 0], 0.9) * 2.9e6
         weak.fracture._refresh()
+        ti.sync()
         start = time.perf_counter()
         created = weak.fracture.process(weak.time)
-        split_ms = 1e3 * (time.perf_counter() - start)
+        ti.sync()
+        split_ms.append(1e3 * (time.perf_counter() - start))
     return {"elements": breakable["elements"], "step_ms": breakable["ms_per_step"],
             "step_unbreakable_ms": plain, "screen_overhead": breakable["ms_per_step"] / plain - 1.0,
             "detect_ms": detect_ms, "detect_fraction_of_step": detect_ms / breakable["ms_per_step"],
-            "split_pass_ms": split_ms, "split_pass_new_vertices": created}
+            "split_pass_ms": float(np.median(split_ms[1:])), "split_pass_runs_ms": split_ms[1:],
+            "split_pass_new_vertices": created}
 
 
 def bench_cohesive(elements: int = 16384, arch: str = "cpu", seconds: float = 1.0, share: float = 0.01) -> dict:

@@ -511,3 +511,26 @@ def test_a_plate_keeps_its_holes_and_a_thin_bracket_its_volume(tmp_path):
     assert any("thinner than the spacing" in str(w.message) for w in caught)
     assert bracket.tet_count > 1.15 * 512
     assert bracket.volumes().sum() == pytest.approx(surfaces["thin bracket"].volume, rel=0.03)
+
+
+def test_the_fast_sorts_give_numpy_s_stable_orders_and_row_keys_keep_the_rows_order():
+    """The fracture pass's sorts (packed int64 keys) against numpy's stable argsort, lexsort and row
+    sort, on random data with many ties, and the fallback where a key and its index cannot share 63 bits.
+    Exact equality: a different order would renumber vertices and change a run."""
+    from sandbox.mesh.tetmesh import row_keys, sort_rows3, stable_order, triangle_size
+
+    rng = np.random.default_rng(3)
+    for n, limit in [(1, 1), (1000, 7), (50_000, 4096), (3000, 1 << 61)]:
+        keys = rng.integers(0, limit, n)
+        assert np.array_equal(stable_order(keys, limit), np.argsort(keys, kind="stable"))
+    rows = rng.integers(0, 40, (20_000, 3)).astype(np.int32)
+    assert np.array_equal(sort_rows3(rows), np.sort(rows, axis=1))
+    for big in (False, True):
+        cols = [rows[:, j].astype(np.int64) + (1 << 40 if big else 0) for j in range(3)]    # big: the rank path
+        keys, limit = row_keys(*cols)
+        assert keys.min() >= 0 and keys.max() < limit
+        assert np.array_equal(stable_order(keys, limit), np.lexsort((cols[2], cols[1], cols[0])))
+        same = keys[:, None] == keys[None, :200]
+        assert np.array_equal(same, np.all(rows[:, None, :] == rows[None, :200, :], axis=2))
+    tri = rng.normal(size=(501, 3, 3))
+    assert triangle_size(tri) == pytest.approx(np.median(np.ptp(tri, axis=1).max(axis=1)), rel=1e-15)

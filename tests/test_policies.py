@@ -122,3 +122,29 @@ def test_momentum_in_contact(precision, policy):
     p0, p1 = np.array(m0["linear_momentum"]), np.array(m1["linear_momentum"])
     assert np.allclose(p1, p0, rtol=0, atol=relative(precision, 1e-9) * np.abs(p0).max())
     assert sim.snapshot()["vertex_vel"].mean(axis=0)[1] > 0.5      # the block was pushed
+
+
+def test_device_copies_write_and_read_exactly_the_rows_asked(precision):
+    """arrays.upload / upload_rows / upload_at / read / read_rows (serialized kernels on the CPU) for
+    scalar, vector, integer and matrix arrays: each row where it was sent, the rest as filled or left."""
+    from sandbox.fem import arrays as A
+
+    rng = np.random.default_rng(1)
+    for dtype, shape in [(None, ()), (A.vec3, (3,)), (A.ti.i32, ()), (A.ivec4, (4,)), (A.mat3, (3, 3))]:
+        arr = A.new(dtype, 50)
+        integer = dtype in (A.ti.i32, A.ivec4)
+        data = rng.integers(-9, 9, (20,) + shape) if integer else rng.normal(size=(20,) + shape)
+        A.upload(arr, data, fill=7)
+        expect = np.full((50,) + shape, 7.0)
+        expect[:20] = data
+        assert np.allclose(A.read(arr), expect, rtol=relative(precision, 1e-15))
+        assert np.allclose(A.read(arr, 12), expect[:12], rtol=relative(precision, 1e-15))
+        if shape in ((), (3,), (4,)):
+            A.upload_rows(arr, data[:5], 30)
+            rows = np.array([44, 2, 17])
+            A.upload_at(arr, rows, data[5:8])
+            expect[30:35] = data[:5]
+            expect[rows] = data[5:8]
+            assert np.allclose(A.read(arr), expect, rtol=relative(precision, 1e-15))
+            if shape and not integer:
+                assert np.allclose(A.read_rows(arr, 40), expect[:40], rtol=relative(precision, 1e-15))

@@ -25,7 +25,7 @@ def particle_count(debris, *, tet_mass: float, rest_volume: float) -> int:
     density = tet_mass / rest_volume
     particle_mass = tet_mass * (1.0 - debris.dust_ratio**debris.m)
     mean = density * mean_particle_volume(r_max=r_max, r_dust=debris.dust_ratio * r_max, m=debris.m)
-    return int(np.clip(round(particle_mass / mean), 1, debris.max_per_element))
+    return int(min(max(round(particle_mass / mean), 1), debris.max_per_element))
 
 
 def debris_from_tet(debris, *, tet_mass: float, rest_volume: float, x: np.ndarray, v: np.ndarray,
@@ -39,7 +39,7 @@ def debris_from_tet(debris, *, tet_mass: float, rest_volume: float, x: np.ndarra
     r_max = (3.0 * rest_volume / (4.0 * math.pi)) ** (1.0 / 3.0)
     r_dust = debris.dust_ratio * r_max
     n = particle_count(debris, tet_mass=tet_mass, rest_volume=rest_volume) if count is None else count
-    v_mean = v.mean(axis=0)
+    v_mean = v.sum(axis=0) / 4.0                         # = v.mean(axis=0), bitwise, at a third of the cost
     momentum = tet_mass * v_mean                         # (m / 4) sum_k v_k
     if n == 0:
         return Pieces(np.zeros((0, 3)), np.zeros((0, 3)), np.zeros(0), np.zeros(0), tet_mass, momentum)
@@ -51,8 +51,8 @@ def debris_from_tet(debris, *, tet_mass: float, rest_volume: float, x: np.ndarra
     pos = bary @ x
     vel = bary @ v
     if debris.spread > 0.0 and strain_energy > 0.0 and n > 1:
-        out = pos - pos.mean(axis=0)
-        out /= np.maximum(np.linalg.norm(out, axis=1, keepdims=True), 1e-30)
+        out = pos - pos.sum(axis=0) / n
+        out /= np.maximum(np.sqrt((out * out).sum(axis=1, keepdims=True)), 1e-30)
         out -= (mass[:, None] * out).sum(axis=0) / mass.sum()   # no net momentum
         energy = 0.5 * np.sum(mass * np.sum(out * out, axis=1))
         if energy > 0.0:

@@ -189,12 +189,16 @@ def settle_particles(n: ti.i32, dt: float, gravity: vec3, pos: V3, vel: V3, mass
 
 
 @ti.kernel
-def write_particles(start: ti.i32, count: ti.i32, new_pos: V3, new_vel: V3, new_radius: F1, new_mass: F1,
-                    pos: V3, vel: V3, radius: F1, mass: F1, rest: I1):
-    for k in range(count):
+def write_particles(start: ti.i32, new_pos: ti.types.ndarray(), new_vel: ti.types.ndarray(),
+                    new_radius: ti.types.ndarray(), new_mass: ti.types.ndarray(), pos: V3, vel: V3, radius: F1,
+                    mass: F1, rest: I1, serial: ti.template()):
+    """New particles from host arrays (n, 3), (n, 3), (n,), (n,) into rows start ... start + n - 1
+    (`serial` on the CPU: a parallel loop's launch costs more than the copy)."""
+    ti.loop_config(serialize=serial)
+    for k in range(new_radius.shape[0]):
         rest[start + k] = 0
-        pos[start + k] = new_pos[k]
-        vel[start + k] = new_vel[k]
+        pos[start + k] = vec3(new_pos[k, 0], new_pos[k, 1], new_pos[k, 2])
+        vel[start + k] = vec3(new_vel[k, 0], new_vel[k, 1], new_vel[k, 2])
         radius[start + k] = new_radius[k]
         mass[start + k] = new_mass[k]
 

@@ -78,15 +78,15 @@ class ParticleSystem:
                           "(raise Scene(particle_budget=...))", RuntimeWarning, stacklevel=4)
             self._warned = True
 
-    def set_faces(self, rest_corners: np.ndarray) -> None:
-        """Size the surface hash from the boundary triangles' rest corners (F, 3, 3). The cell is 1.5x the
-        median triangle, so a particle tests only the triangles near it (a cell sized for the largest
-        triangle plus the margins held hundreds on coarse meshes); the contact thickness is half of it."""
-        if not len(rest_corners):
+    def set_faces(self, size: float | None) -> None:
+        """Size the surface hash from the boundary triangles' median size [m] (mesh.tetmesh.triangle_size;
+        None: no triangles). The cell is 1.5x the median triangle, so a particle tests only the triangles
+        near it (a cell sized for the largest triangle plus the margins held hundreds on coarse meshes);
+        the contact thickness is half of it."""
+        if size is None:
             return
-        extent = np.ptp(rest_corners, axis=1).max(axis=1)
-        self.face_cell = float(1.5 * np.median(extent))
-        self.face_thickness = float(0.5 * np.median(extent))
+        self.face_cell = 1.5 * size
+        self.face_thickness = 0.5 * size
 
     def add(self, pos, vel, radius, mass, color) -> None:
         from . import particles
@@ -96,9 +96,9 @@ class ParticleSystem:
             return
         if n > self.room():
             raise BadInput("particle budget exceeded")  # callers check room() first
-        new = [A.from_numpy(dtype, data) for data, dtype in ((pos, A.vec3), (vel, A.vec3), (radius, None),
-                                                               (mass, None))]
-        particles.write_particles(self.count, n, *new, self.pos, self.vel, self.radius, self.mass, self.rest)
+        new = [np.ascontiguousarray(data, dtype=A.np_real()) for data in (pos, vel, radius, mass)]
+        particles.write_particles(self.count, *new, self.pos, self.vel, self.radius, self.mass, self.rest,
+                                  not runtime.current().is_gpu)
         self.count += n
         self.host_radius = np.concatenate([self.host_radius, radius])
         self.host_mass = np.concatenate([self.host_mass, mass])

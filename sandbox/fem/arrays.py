@@ -41,13 +41,33 @@ def new(dtype, shape, fill=None):
     return arr
 
 
+def _width(arr) -> int | None:
+    """Columns of a one-dimensional scalar (0) or vector ndarray's rows of i32 or floats; None for any
+    other (matrices, other dimensions and types go through Taichi's own copies)."""
+    shape = tuple(getattr(arr, "element_shape", ()))
+    if len(arr.shape) != 1 or arr.dtype not in (ti.i32, ti.f32, ti.f64) or len(shape) > 1:
+        return None
+    return shape[0] if shape else 0
+
+
+def _serial() -> bool:
+    """Copy loops run serialized on the CPU: a parallel loop's launch costs more than the copy."""
+    return not runtime.current().is_gpu
+
+
 def upload(arr, data, fill=0) -> None:
     """Write `data` into the first rows of `arr`, the rest set to `fill`: one host-to-device copy."""
     data = np.asarray(data)
     full = np.full(tuple(arr.shape) + tuple(getattr(arr, "element_shape", ())), fill, dtype=_np_type(arr))
     with np.errstate(over="ignore"):      # in f32, values past its range (1e300 "never") become inf
         full[: len(data)] = data
-    arr.from_numpy(full)
+    width = _width(arr)
+    if width is None:
+        arr.from_numpy(full)
+    else:
+        from .kernels import write_rows
+
+        write_rows(0, full, arr, width, _serial())
 
 
 def upload_rows(arr, data, start: int = 0) -> None:
@@ -58,7 +78,18 @@ def upload_rows(arr, data, start: int = 0) -> None:
     with np.errstate(over="ignore"):      # as in `upload`: in f32, 1e300 ("never") becomes inf
         data = np.ascontiguousarray(data, dtype=_np_type(arr))
     if len(data):
-        write_rows(int(start), data, arr, 0 if data.ndim == 1 else data.shape[1])
+        write_rows(int(start), data, arr, 0 if data.ndim == 1 else data.shape[1], _serial())
+
+
+def upload_at(arr, rows: np.ndarray, data) -> None:
+    """Write data[i] into row rows[i] of `arr` (scattered rows; the others as they are)."""
+    from .kernels import write_at
+
+    with np.errstate(over="ignore"):
+        data = np.ascontiguousarray(data, dtype=_np_type(arr))
+    if len(data):
+        write_at(np.ascontiguousarray(rows, dtype=np.int32), data, arr, 0 if data.ndim == 1 else data.shape[1],
+                 _serial())
 
 
 def from_numpy(dtype, data, capacity: int | None = None, fill=0):
@@ -75,13 +106,20 @@ def read_rows(arr, n: int) -> np.ndarray:
 
     out = np.empty((n, arr.n), dtype=np_real())
     if n:
-        kernels.read_rows(n, arr, out, arr.n)
+        kernels.read_rows(n, arr, out, arr.n, _serial())
     return out.astype(np.float64, copy=False)
 
 
 def read(arr, n: int | None = None) -> np.ndarray:
     """The first n rows (all by default) of any ndarray, float arrays as float64."""
-    data = arr.to_numpy()
-    if n is not None:
-        data = data[:n]
+    from . import kernels
+
+    width = _width(arr)
+    if width is None:
+        data = arr.to_numpy()[:n]
+    else:
+        n = arr.shape[0] if n is None else min(int(n), arr.shape[0])
+        data = np.empty((n, width) if width else n, dtype=_np_type(arr))
+        if n:
+            kernels.read_rows(n, arr, data, width, _serial())
     return data.astype(np.float64) if data.dtype.kind == "f" else data

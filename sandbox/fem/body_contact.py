@@ -204,16 +204,15 @@ class BodyContact:
         self.cand_face = A.new(ti.i32, 1, fill=0)
 
     def set_surfaces(self, faces: np.ndarray, face_label: np.ndarray, vertex_label: np.ndarray,
-                     rest_corners: np.ndarray) -> None:
+                     size: float | None) -> None:
         """The boundary triangles (F, 3), the piece of each, the piece of every vertex (-1: none) and the
-        triangles' rest corners (F, 3, 3) for the length scales."""
+        triangles' median size at rest [m] (mesh.tetmesh.triangle_size) for the length scales."""
         self.faces = faces
         self.face_label = face_label
         self.vertex_label = vertex_label
         self.boundary = np.unique(faces) if len(faces) else np.zeros(0, np.int64)
         self.active = self.enabled and len(faces) > 0 and len(np.unique(face_label)) > 1
         if len(faces):
-            size = float(np.median(np.ptp(rest_corners, axis=1).max(axis=1)))
             self.thickness = THICKNESS * size
             self.margin = MARGIN * size
         self.stale = True

@@ -343,17 +343,40 @@ def compute_stress_energy(tet_count: ti.i32, x: V3, tet: I4, Dm_inv: M3, rest_vo
 
 
 @ti.kernel
-def read_rows(n: ti.i32, src: ti.types.ndarray(), dst: ti.types.ndarray(), width: ti.template()):
-    """The first n rows of the vector ndarray src into the host array dst (n, width) (arrays.read_rows:
-    no full-buffer copy)."""
+def read_rows(n: ti.i32, src: ti.types.ndarray(), dst: ti.types.ndarray(), width: ti.template(),
+              serial: ti.template()):
+    """The first n rows of src, scalar (width 0) or vector, into the host array dst (n,) or (n, width)
+    (arrays.read and read_rows: no full-buffer copy). `serial` on the CPU: a parallel loop's launch
+    costs ~0.1 ms more here than the copy of a few thousand rows."""
+    ti.loop_config(serialize=serial)
     for i in range(n):
-        for j in ti.static(range(width)):
-            dst[i, j] = src[i][j]
+        if ti.static(width == 0):
+            dst[i] = src[i]
+        else:
+            for j in ti.static(range(width)):
+                dst[i, j] = src[i][j]
 
 
 @ti.kernel
-def write_rows(start: ti.i32, src: ti.types.ndarray(), dst: ti.types.ndarray(), width: ti.template()):
-    """Rows of the host array src (n,) or (n, width) into dst[start:start + n] (arrays.upload_rows)."""
+def write_at(rows: ti.types.ndarray(), src: ti.types.ndarray(), dst: ti.types.ndarray(), width: ti.template(),
+             serial: ti.template()):
+    """Rows of the host array src (n,) or (n, width) into dst[rows[i]] (arrays.upload_at); `serial` as
+    in read_rows."""
+    ti.loop_config(serialize=serial)
+    for i in range(src.shape[0]):
+        if ti.static(width == 0):
+            dst[rows[i]] = src[i]
+        else:
+            for j in ti.static(range(width)):
+                dst[rows[i]][j] = src[i, j]
+
+
+@ti.kernel
+def write_rows(start: ti.i32, src: ti.types.ndarray(), dst: ti.types.ndarray(), width: ti.template(),
+               serial: ti.template()):
+    """Rows of the host array src (n,) or (n, width) into dst[start:start + n] (arrays.upload and
+    upload_rows); `serial` as in read_rows."""
+    ti.loop_config(serialize=serial)
     for i in range(src.shape[0]):
         if ti.static(width == 0):
             dst[start + i] = src[i]

@@ -56,12 +56,13 @@ class Topology:
         for name, (dtype, _) in self._inherited().items():
             setattr(self, name, A.new(dtype, cap, fill=0))
         self.face = A.new(A.ivec3, 4 * e)
-        self.face_offset = A.new(A.ti.i32, cap + 1)
+        self.face_offset = A.new(A.ti.i32, cap + 1, fill=0)
         self.face_adj = A.new(A.ti.i32, 12 * e)
         self.faces = np.zeros((0, 3), np.int32)               # (F, 3) host copy of the boundary triangles
         self.face_owner = np.zeros(0, np.int32)               # (F,) alive-tet index owning each
         self._uploaded = 0                                    # vertices whose inherited rows are on the device
         self._alive_uploaded = None                           # the alive mask the rest volumes were sent for
+        self._tets_uploaded = None                            # the tet rows on the device
         self.update_faces()
         self.upload()
 
@@ -85,7 +86,12 @@ class Topology:
         rows that can have changed. The kernels read vertex rows below vertex_count, and a vertex's
         pinning and inherited values never change once it exists, so those go up for new vertices only."""
         m, v, new = self.model, self.vertex_count, self._uploaded
-        A.upload(self.tet, self.tets)
+        if self._tets_uploaded is None:
+            A.upload(self.tet, self.tets)
+        else:
+            changed = np.flatnonzero(np.any(self.tets != self._tets_uploaded, axis=1))
+            A.upload_at(self.tet, changed, self.tets[changed])
+        self._tets_uploaded = self.tets.copy()
         if self._alive_uploaded is None or not np.array_equal(self._alive_uploaded, self.alive):
             A.upload(self.tet_rest_volume, np.where(self.alive, m.tet_rest_volume, 0.0))
             self._alive_uploaded = self.alive.copy()
@@ -115,10 +121,11 @@ class Topology:
             self.faces, self.face_owner = (table if table is not None else FaceTable(alive)).boundary()
         else:
             self.faces, self.face_owner = np.zeros((0, 3), np.int32), np.zeros(0, np.int32)
-        A.upload(self.face, self.faces)
-        offset, slot = vertex_corner_csr(self.faces, self.model.vertex_capacity)   # slots 3 f + k
-        A.upload(self.face_offset, offset)
-        A.upload(self.face_adj, slot // 3)
+        # The kernels read the rows below the face and vertex counts only.
+        A.upload_rows(self.face, self.faces)
+        offset, slot = vertex_corner_csr(self.faces, self.vertex_count)   # slots 3 f + k
+        A.upload_rows(self.face_offset, offset)
+        A.upload_rows(self.face_adj, slot // 3)
 
     def relump(self) -> None:
         """Vertex masses from the alive tets (a converted tet's mass has gone to debris)."""

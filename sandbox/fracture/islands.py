@@ -10,6 +10,9 @@ def fragment_labels(tets: np.ndarray, joined: np.ndarray | None = None, table=No
     """Fragment id per tet: connected components over shared faces (and the tet pairs `joined`, e.g.
     across cohesive faces that still hold), numbered by first tet. `table`: the tets' FaceTable."""
     labels = face_components(tets, joined, table)
+    seen = np.maximum.accumulate(labels)
+    if len(labels) and labels[0] == 0 and np.all(labels[1:] <= seen[:-1] + 1):
+        return labels.astype(np.int32)      # already numbered by first tet (as scipy numbers them)
     _, first = np.unique(labels, return_index=True)
     rank = np.empty(len(first), dtype=np.int64)
     rank[np.argsort(np.argsort(first))] = np.arange(len(first))

@@ -18,7 +18,7 @@ import numpy as np
 from ..debris.convert import crushed_tet, debris_from_tet, kinetic
 from ..fem import arrays as A
 from ..materials import srgb_to_linear
-from ..mesh.tetmesh import FaceTable
+from ..mesh.tetmesh import FaceTable, triangle_size
 from .criteria import Criterion
 from .cohesive import ACTIVE, CohesiveFaces
 from .islands import CrackCounter, fragment_labels
@@ -47,7 +47,7 @@ class Screen:
         self.flag.fill(0)
 
     def raised(self) -> bool:
-        return bool(self.flag.to_numpy()[0])
+        return bool(self.flag[0])      # one element: ~10 us, where to_numpy costs ~0.15 ms
 
 
 class Fracturing:
@@ -108,6 +108,7 @@ class Fracturing:
         self.node_criterion = A.new(A.ti.i32, cap, fill=0)
         self.node_strength = A.new(None, cap, fill=1e300)
         self.floor = np.zeros(cap)                       # severity floor of nodes that failed unsplit
+        self._tet_energy = None                          # per tet [J], read once in a pass (process)
         self.node_floor = A.from_numpy(None, self.floor)
         self.vertex_body = np.repeat(np.arange(len(model.bodies)),
                                      [b.vertex_stop - b.vertex_start for b in model.bodies])
@@ -134,7 +135,8 @@ class Fracturing:
         strength = np.full(v, np.inf)
         np.minimum.at(strength, tets[alive].ravel(), np.repeat(model.tet_strength[alive], 4))
         self.node_strength_host = strength
-        threshold = strength[tets].min(axis=1)
+        s = strength[tets]
+        threshold = np.minimum(np.minimum(s[:, 0], s[:, 1]), np.minimum(s[:, 2], s[:, 3]))
         co = self.cohesive
         if co.any:
             # Cohesive tets: their weakest intact face, or half the compressive strength (Mohr-Coulomb
@@ -189,6 +191,7 @@ class Fracturing:
         """Crush, split and clean up; returns the number of vertices created plus tets converted."""
         failing_count = self.detect()
         topo, co = self.topology, self.cohesive
+        self._tet_energy = None     # read once a pass, if a tet converts (splits move no vertex)
         crushed = np.zeros(0, dtype=np.int64)
         bound = None
         if np.isfinite(self.crush).any() or self.mohr_coulomb.any():
@@ -290,7 +293,9 @@ class Fracturing:
         tets = [int(t) for t in tets if topo.alive[t] and self.debris[model.tet_body[t]] is not None]
         if not tets:
             return 0
-        energy = self.stress_energy()[1]
+        if self._tet_energy is None:
+            self._tet_energy = self.stress_energy()[1]
+        energy = self._tet_energy
         ps = self.particles
         converted = []
         batch = []      # one upload for the whole pass: a launch per tet would dominate
@@ -341,12 +346,12 @@ class Fracturing:
         """The topology's boundary triangles to debris (against body surfaces) and to contact between
         pieces (each triangle and vertex labelled with its fragment)."""
         topo = self.topology
-        rest_corners = self.model.rest_pos[topo.origin][topo.faces]
-        self.particles.set_faces(rest_corners)
+        size = triangle_size(self.model.rest_pos[topo.origin[topo.faces]]) if len(topo.faces) else None
+        self.particles.set_faces(size)
         if self.contact is not None:
             vertex_label = np.full(topo.vertex_count, -1, dtype=np.int32)
             vertex_label[topo.alive_tets.ravel()] = np.repeat(self.labels, 4)
-            self.contact.set_surfaces(topo.faces, self.labels[topo.face_owner], vertex_label, rest_corners)
+            self.contact.set_surfaces(topo.faces, self.labels[topo.face_owner], vertex_label, size)
 
     def _jittered(self, n: np.ndarray, max_angle: float) -> np.ndarray:
         if max_angle <= 0.0:

@@ -10,7 +10,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from ..mesh.tetmesh import vertex_corner_csr
+from ..mesh.tetmesh import row_keys, sort_rows3, stable_order, vertex_corner_csr
 
 OTHER = np.array([[1, 2, 3], [0, 2, 3], [0, 1, 3], [0, 1, 2]])    # the corners of a tet but the k-th
 
@@ -41,9 +41,9 @@ class NodeSplitter:
         return j
 
     def _move(self, tets: list[int], old: int, new: int) -> None:
-        for t in tets:
-            row = self.tets[t]
-            row[row == old] = new
+        rows = self.tets[tets]
+        rows[rows == old] = new
+        self.tets[tets] = rows
         moved = set(tets)
         self.incident[old] = [t for t in self.incident[old] if t not in moved]
         self.incident[new].extend(tets)
@@ -54,8 +54,8 @@ class NodeSplitter:
         tets = self.incident[i]
         if len(tets) < 2:
             return None
-        centroid = positions[self.tets[tets]].mean(axis=1)
-        side = (centroid - positions[i]) @ np.asarray(normal) > 0.0
+        # Each tet's centroid against the plane: sum of its corners - 4 x_i (a mean costs more).
+        side = (positions[self.tets[tets]].sum(axis=1) - 4.0 * positions[i]) @ np.asarray(normal) > 0.0
         if side.all() or not side.any():
             return None
         j = self._new_vertex(i)
@@ -84,17 +84,20 @@ class NodeSplitter:
         from scipy.sparse import coo_matrix
         from scipy.sparse.csgraph import connected_components
 
-        tet, k = np.nonzero(np.isin(self.tets, todo) & ~self.removed[:, None])     # the corners at todo
+        mark = np.zeros(self.vertex_count, dtype=bool)
+        mark[todo] = True
+        tet, k = np.nonzero(mark[self.tets] & ~self.removed[:, None])     # the corners at todo
         if not len(tet):
             return
         vertex = self.tets[tet, k].astype(np.int64)
-        others = np.sort(self.tets[tet[:, None], OTHER[k]], axis=1).astype(np.int64)    # (C, 3)
+        others = sort_rows3(self.tets[tet[:, None], OTHER[k]])    # (C, 3)
         # Two corners at the same vertex join when their tets share an edge opposite it (so a face).
-        edges = np.concatenate([others[:, [0, 1]], others[:, [0, 2]], others[:, [1, 2]]])
+        o0, o1, o2 = others[:, 0], others[:, 1], others[:, 2]
         corner = np.tile(np.arange(len(tet)), 3)
-        at = np.tile(vertex, 3)
-        order = np.lexsort((edges[:, 1], edges[:, 0], at))
-        same = (at[order][1:] == at[order][:-1]) & np.all(edges[order][1:] == edges[order][:-1], axis=1)
+        key, limit = row_keys(np.tile(vertex, 3), np.concatenate([o0, o0, o1]), np.concatenate([o1, o2, o2]))
+        order = stable_order(key, limit)        # by (vertex, edge)
+        ordered = key[order]
+        same = ordered[1:] == ordered[:-1]
         a, b = corner[order][:-1][same], corner[order][1:][same]
         if self.cut is not None and len(a):
             keep = ~self.cut(tet[a], tet[b])
@@ -105,12 +108,12 @@ class NodeSplitter:
         size = np.bincount(group)
         low = np.full(len(size), np.iinfo(np.int64).max)
         np.minimum.at(low, group, tet)
-        first = np.unique(group, return_index=True)[1]           # a corner of each group
-        g_vertex = vertex[first]
+        g_vertex = np.empty(len(size), dtype=np.int64)
+        g_vertex[group] = vertex                                 # a group's corners share their vertex
         rank = np.lexsort((low, -size, g_vertex))                # groups by vertex, then largest, then lowest tet
         ordered = g_vertex[rank]
         moves = rank[np.concatenate([[False], ordered[1:] == ordered[:-1]])]   # not the first of its vertex
-        by_group = np.argsort(group, kind="stable")
+        by_group = stable_order(group, len(size))
         bounds = np.concatenate([[0], np.cumsum(size)])
         for g in moves.tolist():        # in vertex order: new vertices are numbered deterministically
             j = self._new_vertex(int(g_vertex[g]))

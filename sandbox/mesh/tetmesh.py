@@ -11,6 +11,34 @@ from ..errors import MeshError  # noqa: F401  (raised here; part of the mesh API
 TET_FACES = np.array([[0, 2, 1], [0, 1, 3], [0, 3, 2], [1, 2, 3]], dtype=np.int64)
 
 
+def sort_rows3(rows: np.ndarray) -> np.ndarray:
+    """np.sort(rows, axis=1) for (N, 3) integer rows, as int64 (min, middle, max: a tenth of the time)."""
+    a, b, c = rows[:, 0], rows[:, 1], rows[:, 2]
+    lo, hi = np.minimum(np.minimum(a, b), c), np.maximum(np.maximum(a, b), c)
+    out = np.empty((len(rows), 3), dtype=np.int64)
+    out[:, 0], out[:, 1], out[:, 2] = lo, a + b + c - lo - hi, hi
+    return out
+
+
+def triangle_size(corners: np.ndarray) -> float:
+    """The median over triangles (F, 3, 3) of each one's largest coordinate extent [m]."""
+    hi = np.maximum(np.maximum(corners[:, 0], corners[:, 1]), corners[:, 2])
+    lo = np.minimum(np.minimum(corners[:, 0], corners[:, 1]), corners[:, 2])
+    d = hi - lo
+    return float(np.median(np.maximum(np.maximum(d[:, 0], d[:, 1]), d[:, 2])))
+
+
+def stable_order(keys: np.ndarray, limit: int) -> np.ndarray:
+    """np.argsort(keys, kind="stable") for integer keys in [0, limit): each key packed with its index
+    into one int64 and sorted, when they fit in 63 bits (numpy's sort of int64 is ~10x faster than
+    its stable argsort, a merge sort)."""
+    n = len(keys)
+    shift = max(n - 1, 1).bit_length()
+    if limit > 1 << (63 - shift):
+        return np.argsort(keys, kind="stable")
+    packed = (keys.astype(np.int64) << shift) | np.arange(n, dtype=np.int64)
+    packed.sort()
+    return packed & ((1 << shift) - 1)
 
 
 def tet_signed_volumes(vertices: np.ndarray, tets: np.ndarray) -> np.ndarray:
@@ -29,11 +57,21 @@ def tet_quality(vertices: np.ndarray, tets: np.ndarray) -> np.ndarray:
     return 12.0 * np.cbrt(3.0 * vol) ** 2 / np.where(l2 > 0, l2, np.inf) * np.sign(vol)
 
 
+def row_keys(a: np.ndarray, b: np.ndarray, c: np.ndarray) -> tuple[np.ndarray, int]:
+    """One int64 per row (a, b, c) of non-negative integer columns, in the rows' lexicographic order,
+    and a bound on them: the digits in base max + 1 where they fit, else the rank among distinct rows."""
+    a, b, c = (np.asarray(col, dtype=np.int64) for col in (a, b, c))
+    base = max(int(a.max()), int(b.max()), int(c.max())) + 1 if len(a) else 1
+    if base ** 3 < 1 << 62:
+        return (a * base + b) * base + c, base ** 3
+    return np.unique(np.column_stack([a, b, c]), axis=0, return_inverse=True)[1].ravel(), len(a)
+
+
 def vertex_corner_csr(tets: np.ndarray, vertex_capacity: int) -> tuple[np.ndarray, np.ndarray]:
     """CSR adjacency vertex -> flat corner slots (4 e + k) of the tets that use it, in slot order
     (the per-vertex force gather sums in this fixed order: deterministic). For triangles, slots 3 f + k."""
     flat = tets.ravel().astype(np.int64)
-    order = np.argsort(flat, kind="stable").astype(np.int32)
+    order = stable_order(flat, vertex_capacity).astype(np.int32)
     counts = np.bincount(flat, minlength=vertex_capacity)
     offset = np.zeros(vertex_capacity + 1, dtype=np.int32)
     np.cumsum(counts, out=offset[1:])
@@ -46,11 +84,10 @@ class FaceTable:
 
     def __init__(self, tets: np.ndarray):
         self.faces = tets[:, TET_FACES].reshape(-1, 3)
-        if len(tets) == 0 or tets.max() < 1 << 21:
-            keys = face_keys(self.faces)      # one int64 per face: sorting them is ~10x faster than rows
-        else:
-            keys = np.unique(np.sort(self.faces, axis=1), axis=0, return_inverse=True)[1].ravel()
-        self.order = np.argsort(keys, kind="stable")
+        # One int64 per face (sorting them is ~10x faster than rows).
+        f = sort_rows3(self.faces)
+        keys, limit = row_keys(f[:, 0], f[:, 1], f[:, 2])
+        self.order = stable_order(keys, limit)
         ordered = keys[self.order]
         self.same = ordered[1:] == ordered[:-1]      # sorted neighbours that are one face of two tets
 
@@ -165,7 +202,7 @@ class TetMesh:
 
 def face_keys(faces: np.ndarray) -> np.ndarray:
     """An order-independent int64 key per triangle (vertex indices below 2^21)."""
-    f = np.sort(faces.astype(np.int64), axis=1)
+    f = sort_rows3(faces)
     return (f[:, 0] << 42) | (f[:, 1] << 21) | f[:, 2]
 
 
