@@ -303,17 +303,21 @@ def test_the_surface_hash_lists_a_large_triangle_in_every_cell_it_reaches(cpu):
     face.from_numpy(np.array([[0, 1, 2]], dtype=np.int32))
     count, start, fill = (ti.ndarray(ti.i32, table) for _ in range(3))
     small = ti.ndarray(ti.i32, 8)
+    plane = ti.ndarray(ti.math.vec4, 1)
     lo, hi = np.floor((tri.min(0) - margin) / cell).astype(int), np.floor((tri.max(0) + margin) / cell).astype(int)
     cells = [(i, j, l) for i in range(lo[0], hi[0] + 1) for j in range(lo[1], hi[1] + 1) for l in range(lo[2], hi[2] + 1)]
-    needed = k.build_face_hash(1, table, cell, margin, x, face, count, start, fill, small)
+    needed = k.build_face_hash(1, table, cell, margin, x, face, count, start, fill, small, plane)
     assert needed == len(cells) > 8                 # what it would need, though only 8 fitted
     entries = ti.ndarray(ti.i32, needed)
-    assert k.build_face_hash(1, table, cell, margin, x, face, count, start, fill, entries) == needed
+    assert k.build_face_hash(1, table, cell, margin, x, face, count, start, fill, entries, plane) == needed
     c = count.to_numpy()
     assert all(c[_host_hash(cc, table)] >= 1 for cc in cells)
     assert (entries.to_numpy() == 0).all()
+    n = np.cross(tri[1] - tri[0], tri[2] - tri[0])
+    n /= np.linalg.norm(n)
+    assert np.allclose(plane.to_numpy()[0], [*n, n @ tri[0]], rtol=0, atol=1e-14)   # the triangle's plane
     x.from_numpy(tri * [2.0, 1.0, 1.0])
-    assert k.build_face_hash(1, table, cell, margin, x, face, count, start, fill, entries) == 0
+    assert k.build_face_hash(1, table, cell, margin, x, face, count, start, fill, entries, plane) == 0
 
 
 def test_a_crushed_tet_pays_for_its_new_surface_or_comes_out_coarser():

@@ -222,11 +222,16 @@ def valid_span(a, b):
 
 @ti.kernel
 def build_face_hash(face_count: ti.i32, table_size: ti.i32, cell: float, margin: float, x: V3, face: I3,
-                    cell_count: I1, cell_start: I1, cell_fill: I1, entries: I1) -> ti.i32:
-    """Insert each body boundary triangle into the hash cells its bounding box (+ margin) overlaps.
+                    cell_count: I1, cell_start: I1, cell_fill: I1, entries: I1, plane: V4) -> ti.i32:
+    """Insert each body boundary triangle into the hash cells its bounding box (+ margin) overlaps, and
+    note its plane (unit normal, offset n . a; 0 if degenerate) for collide_with_surfaces' first test.
     Returns the entries needed; those beyond `entries` are dropped (the caller grows it and rebuilds)."""
     for c in range(table_size):
         cell_count[c] = 0
+    for f in range(face_count):
+        t = face[f]
+        _, n, _ = contact.triangle_plane(x[t[0]], x[t[0]], x[t[1]], x[t[2]])
+        plane[f] = ti.Vector([n[0], n[1], n[2], n.dot(x[t[0]])])
     for f in range(face_count):
         a, b = face_cells(x, face[f], margin, cell)
         if valid_span(a, b):
@@ -248,7 +253,7 @@ def build_face_hash(face_count: ti.i32, table_size: ti.i32, cell: float, margin:
 def collide_with_surfaces(serial: ti.template(), n: ti.i32, table_size: ti.i32, cell: float, thickness: float,
                           restitution: float, friction: float, pos: V3, vel: V3, radius: F1, mass: F1, x: V3, v: V3,
                           vertex_mass: F1, pinned: I1, face: I3, cell_count: I1, cell_start: I1, entries: I1,
-                          hit_face: I1, hit_impulse: V3, hit_weight: V3, ledger: V3):
+                          plane: V4, hit_face: I1, hit_impulse: V3, hit_weight: V3, ledger: V3):
     """Particles against body surfaces: a particle closer than its radius to the front of a boundary
     triangle (or up to `thickness` behind it) is moved out to touching, and the approaching normal
     velocity is exchanged with the triangle's corners by their barycentric weights (momentum exact;
@@ -268,12 +273,20 @@ def collide_with_surfaces(serial: ti.template(), n: ti.i32, table_size: ti.i32, 
         best_n = vec3(0.0)
         for s in range(cell_start[h], ti.min(cell_start[h] + cell_count[h], entries.shape[0])):
             f = entries[s]
-            t = face[f]
-            d, nrm, w = contact.triangle_projection(p, x[t[0]], x[t[1]], x[t[2]])
-            gap = d - r
-            # Edges belong to both sides (the 1e-6 slack).
-            if gap < 0.0 and d > -thickness and gap < best_gap and w.min() >= -1e-6:
-                best, best_gap, best_b, best_n = f, gap, w, nrm
+            # Most candidates are out of reach of their plane: a test on the plane noted this step (with
+            # a nanometre for its rounding), then the exact one from the corners for the others.
+            q = plane[f]
+            near = p[0] * q[0] + p[1] * q[1] + p[2] * q[2] - q[3]
+            if near - r < best_gap + 1e-9 and near > -thickness - 1e-9:
+                t = face[f]
+                a, b, c = x[t[0]], x[t[1]], x[t[2]]
+                d, nrm, area2 = contact.triangle_plane(p, a, b, c)
+                gap = d - r
+                # Edges belong to both sides (the 1e-6 slack).
+                if gap < 0.0 and d > -thickness and gap < best_gap:
+                    w = contact.triangle_weights(p, d, nrm, area2, a, b, c)
+                    if w.min() >= -1e-6:
+                        best, best_gap, best_b, best_n = f, gap, w, nrm
         if best >= 0:
             t = face[best]
             pos[i] = p - best_gap * best_n

@@ -60,6 +60,7 @@ class ParticleSystem:
         self.face_table = _table(faces)
         self.face_cell_count, self.face_cell_start = A.new(i32, self.face_table), A.new(i32, self.face_table)
         self.face_cell_fill, self.face_entries = A.new(i32, self.face_table), A.new(i32, 8 * faces)
+        self.face_plane = A.new(A.vec4, faces)                       # each boundary triangle's plane (n, n . a)
         self.face_cell = 1.0            # [m] the surface hash's cell, from the median triangle (set_faces)
         self.face_thickness = 0.0       # [m] deepest a particle may be behind a surface and still be pushed out
         self.host_radius = np.zeros(0)
@@ -118,15 +119,16 @@ class ParticleSystem:
         from . import particles as k
 
         n = self.count
+        table = min(self.table_size, _table(n))    # for the particles there are: it is cleared and scanned each step
         cell = 2.0 * float(self.host_radius.max())
         impactors = impactors if impactors is not None else self._no_impactors()
         wake = 2 if not self.sleep else int(self.steps % k.WAKE_EVERY == 0)
         self.steps += 1
         k.integrate_particles(n, dt, A.vec3(*gravity), int(drag), self.pos, self.vel, self.radius, self.mass,
                               self.ledger, self.rest, self.start, wake)
-        k.build_hash(n, self.table_size, cell, self.pos, self.cell_count, self.cell_start, self.cell_fill,
+        k.build_hash(n, table, cell, self.pos, self.cell_count, self.cell_start, self.cell_fill,
                      self.sorted_index, self.sorted_cell, self.sorted_point, self.radius)
-        k.collide_particles(n, self.table_size, cell, RESTITUTION, self.pos, self.vel, self.radius, self.mass,
+        k.collide_particles(n, table, cell, RESTITUTION, self.pos, self.vel, self.radius, self.mass,
                             self.cell_start, self.sorted_index, self.sorted_cell, self.sorted_point, self.dpos,
                             self.dvel, self.rest, wake)
         k.apply_corrections(self.serial, n, self.pos, self.vel, self.radius, self.mass, RESTITUTION, FRICTION,
@@ -139,14 +141,14 @@ class ParticleSystem:
             cell_b = max(self.face_cell, cell, margin)
             args = (topology.face_count, self.face_table, cell_b, margin, state.x, topology.face,
                     self.face_cell_count, self.face_cell_start, self.face_cell_fill)
-            needed = k.build_face_hash(*args, self.face_entries)
+            needed = k.build_face_hash(*args, self.face_entries, self.face_plane)
             if needed > self.face_entries.shape[0]:
                 self.face_entries = A.new(A.ti.i32, int(1.25 * needed) + 16)
-                k.build_face_hash(*args, self.face_entries)
+                k.build_face_hash(*args, self.face_entries, self.face_plane)
             k.collide_with_surfaces(self.serial, n, self.face_table, cell_b, self.face_thickness, RESTITUTION,
                                     FRICTION, self.pos, self.vel, self.radius, self.mass, state.x, state.v,
                                     topology.vertex_mass, topology.vertex_pinned, topology.face,
-                                    self.face_cell_count, self.face_cell_start, self.face_entries,
+                                    self.face_cell_count, self.face_cell_start, self.face_entries, self.face_plane,
                                     self.hit_face, self.hit_impulse, self.hit_weight, self.ledger)
         if ground is not None:
             # Ground last: nothing ends below it, whatever pushed the particle.

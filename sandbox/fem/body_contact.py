@@ -167,11 +167,19 @@ def compute_contact_forces(serial: ti.template(), count: ti.i32, dt: float, thic
 
 
 def _rows_in(a: np.ndarray, b: np.ndarray) -> np.ndarray:
-    """For each row of the int64 (N, 2) array a: is it a row of b?"""
+    """For each row (vertex, face key) of the int64 (N, 2) array a: is it a row of b? The face keys are
+    ranked among both arrays' and packed with the vertex into one int64 (np.isin of a structured view
+    sorts by a generic compare, ten times slower)."""
     if not len(a) or not len(b):
         return np.zeros(len(a), dtype=bool)
-    view = np.dtype([("v", np.int64), ("f", np.int64)])
-    return np.isin(np.ascontiguousarray(a).view(view).ravel(), np.ascontiguousarray(b).view(view).ravel())
+    keys, rank = np.unique(np.concatenate([a[:, 1], b[:, 1]]), return_inverse=True)
+    shift = max(len(keys) - 1, 1).bit_length()
+    vertex = np.concatenate([a[:, 0], b[:, 0]])
+    if int(vertex.max()).bit_length() + shift > 62:
+        view = np.dtype([("v", np.int64), ("f", np.int64)])
+        return np.isin(np.ascontiguousarray(a).view(view).ravel(), np.ascontiguousarray(b).view(view).ravel())
+    packed = (vertex << shift) | rank.ravel()
+    return np.isin(packed[: len(a)], packed[len(a):])
 
 
 class BodyContact:
@@ -198,6 +206,7 @@ class BodyContact:
         self.margin = 0.0
         self.rebuilds = 0
         self.listed = np.zeros((0, 2), dtype=np.int64)   # (vertex, face key) of the pairs listed now
+        self.state_vertices = np.zeros(0, dtype=np.int64)  # the listed vertices: the only ones with a history
         self.cv_vertex = A.new(ti.i32, 1, fill=0)
         self.cv_normal = A.new(vec3, 1, fill=0.0)
         self.cv_offset = A.new(ti.i32, 2, fill=0)
@@ -262,15 +271,11 @@ class BodyContact:
         offset = np.zeros(len(listed) + 1, dtype=np.int32)
         np.cumsum(counts, out=offset[1:])
         self._upload(verts[listed].astype(np.int32), vertex_normal[verts[listed]], offset, jf.astype(np.int32))
-        # A vertex no longer listed forgets its penetration history.
-        state = self.depth_state.to_numpy()
-        keep_state = np.zeros(len(state), dtype=bool)
-        keep_state[verts[listed]] = True
-        state[~keep_state] = 0.0
-        self.depth_state.from_numpy(state)
-        slip = self.slip.to_numpy()
-        slip[~keep_state] = 0.0
-        self.slip.from_numpy(slip)
+        # A vertex no longer listed forgets its penetration history (only listed vertices write one).
+        dropped = np.setdiff1d(self.state_vertices, verts[listed])
+        A.upload_at(self.depth_state, dropped, np.zeros((len(dropped), 2)))
+        A.upload_at(self.slip, dropped, np.zeros((len(dropped), 3)))
+        self.state_vertices = verts[listed]
         speed = max(np.sqrt((v[verts] ** 2).sum(axis=1)).max(initial=0.0), speed_bound)
         return self.margin / max(2.0 * speed, 1e-12)
 

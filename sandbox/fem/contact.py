@@ -86,19 +86,33 @@ def triangle_projection(p, a, b, c):
     """Point p against triangle abc: its signed distance d along the unit normal n (right-handed in
     a, b, c) and the barycentric coordinates w of its projection. A degenerate triangle gives d = 0 and
     w = -1, which no inside test accepts."""
+    d, n, area2 = triangle_plane(p, a, b, c)
+    return d, n, triangle_weights(p, d, n, area2, a, b, c)
+
+
+@ti.func
+def triangle_plane(p, a, b, c):
+    """triangle_projection's first half: (d, n, twice the area); d = 0 and n = 0 if degenerate."""
     normal = (b - a).cross(c - a)
     area2 = normal.norm()
     n = vec3(0.0)
     d = 0.0
-    w = vec3(-1.0)
     if area2 > 1e-30:
         n = normal / area2
         d = (p - a).dot(n)
+    return d, n, area2
+
+
+@ti.func
+def triangle_weights(p, d, n, area2, a, b, c):
+    """triangle_projection's second half: the barycentric weights of p's projection (-1 if degenerate)."""
+    w = vec3(-1.0)
+    if area2 > 1e-30:
         q = p - d * n
         wb = (q - a).cross(c - a).dot(n) / area2
         wc = (b - a).cross(q - a).dot(n) / area2
         w = vec3(1.0 - wb - wc, wb, wc)
-    return d, n, w
+    return w
 
 
 @ti.func
