@@ -287,7 +287,8 @@ class BodyContact:
             self.cv_normal = A.new(vec3, 2 * len(vertex))
         if len(face) > self.cand_face.shape[0]:
             self.cand_face = A.new(ti.i32, 2 * len(face))
-        A.upload(self.cv_vertex, vertex)
-        A.upload(self.cv_offset, offset)
-        A.upload(self.cv_normal, normal)
-        A.upload(self.cand_face, face)
+        # The kernels read the first count (+ 1) and pairs rows only.
+        A.upload_rows(self.cv_vertex, vertex)
+        A.upload_rows(self.cv_offset, offset)
+        A.upload_rows(self.cv_normal, normal)
+        A.upload_rows(self.cand_face, face)

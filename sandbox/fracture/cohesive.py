@@ -175,6 +175,11 @@ class CohesiveFaces:
     def activate(self, tet_sigma: np.ndarray, x: np.ndarray, tets: np.ndarray, alive: np.ndarray) -> np.ndarray:
         """Intact faces whose effective traction reached sigma_c: marked active and returned (ids)."""
         cand = np.flatnonzero((self.state == INTACT) & alive[self.tet0] & alive[self.tet1])
+        # The effective traction (beta >= 1) is at most |sigma n| <= |sigma|_2 <= |sigma|_F of the mean
+        # stress, itself at most the mean of the two tets' |sigma|_F: only the faces that bound lets
+        # through are evaluated (1e-9: rounding), which is most of the cost where few are loaded.
+        norm = np.sqrt(np.einsum("eij,eij->e", tet_sigma, tet_sigma))
+        cand = cand[0.5 * (norm[self.tet0[cand]] + norm[self.tet1[cand]]) * (1.0 + 1e-9) >= self.sigma_c[cand]]
         if not len(cand):
             return cand
         sigma = 0.5 * (tet_sigma[self.tet0[cand]] + tet_sigma[self.tet1[cand]])
@@ -259,10 +264,11 @@ class CohesiveFaces:
         side1 = np.take_along_axis(row1, np.argmax(match, axis=2), axis=1)
         ids = np.concatenate([side0, side1], axis=1)
         self._limit_stiffness(f, ids, mass, dt)
-        A.upload(self.vertex, ids.astype(np.int32))
-        A.upload(self.param, np.stack([self.area[f] / 3.0, self.peak[f], self.delta_c[f], self.stiffness[f]],
-                                      axis=1))
-        A.upload(self.history, history)
+        # The step reads the first `count` rows only.
+        A.upload_rows(self.vertex, ids.astype(np.int32))
+        A.upload_rows(self.param, np.stack([self.area[f] / 3.0, self.peak[f], self.delta_c[f], self.stiffness[f]],
+                                           axis=1))
+        A.upload_rows(self.history, history)
 
     # ----------------------------------------------------------------------------------- energy
     def spent_per_face(self, faces: np.ndarray, dmax: np.ndarray) -> np.ndarray:
