@@ -151,14 +151,21 @@ class ImpactorSet:
         return {"pos": t[:, C.POS:C.POS + 3], "quat": t[:, C.QUAT:C.QUAT + 4], "vel": t[:, C.VEL:C.VEL + 3],
                 "omega": t[:, C.OMEGA:C.OMEGA + 3], "size": t[:, C.SIZE:C.SIZE + 3]}
 
-    def max_speed(self) -> float:
-        """Fastest speed of any point of any impactor [m/s] (|v| + |omega| x its bounding radius)."""
+    def max_speed(self, box=None, within: float = 0.0, slack: float = 0.0) -> float:
+        """Fastest speed of any point of any impactor [m/s] (|v| + |omega| x its bounding radius). With
+        `box` = (lo, hi) [m]: of those that can reach the box within `within` seconds, the box's points
+        moving up to `slack` m/s (an impactor farther away cannot touch a body in that time; 0 if none can)."""
         if self.count == 0:
             return 0.0
         t = self.table.to_numpy().astype(np.float64)[: self.count]
         reach = np.linalg.norm(t[:, C.SIZE:C.SIZE + 3], axis=1)
-        return float((np.linalg.norm(t[:, C.VEL:C.VEL + 3], axis=1)
-                      + np.linalg.norm(t[:, C.OMEGA:C.OMEGA + 3], axis=1) * reach).max())
+        speed = np.linalg.norm(t[:, C.VEL:C.VEL + 3], axis=1) + np.linalg.norm(t[:, C.OMEGA:C.OMEGA + 3], axis=1) * reach
+        if box is not None:
+            lo, hi = box
+            pos = t[:, C.POS:C.POS + 3]
+            gap = np.linalg.norm(np.maximum(np.maximum(lo - pos, pos - hi), 0.0), axis=1) - reach
+            speed = speed[gap <= (speed + slack) * within]
+        return float(speed.max(initial=0.0))
 
     def energy_momentum(self, gravity) -> tuple[float, float, np.ndarray, np.ndarray]:
         """Kinetic and gravitational energy [J], linear and angular momentum of the impactors."""

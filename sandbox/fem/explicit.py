@@ -62,9 +62,14 @@ class ExplicitStepper:
         if c.stale or self._contact_until <= state.step:
             # Rebuilt at least every chunk; within one, gravity and impactors can speed a point up.
             dt = state.dt
-            bound = float(np.linalg.norm(self.model.gravity)) * SERIAL_CHUNK * dt + self.impactors.max_speed()
             v = self.topology.vertex_count
-            window = min(c.refresh(state.positions(v), state.velocities(v), bound), SERIAL_CHUNK * dt)
+            x, vel = state.positions(v), state.velocities(v)
+            horizon = SERIAL_CHUNK * dt
+            fall = float(np.linalg.norm(self.model.gravity)) * horizon
+            # Impactors that cannot reach the bodies' box within the longest window do not bound it.
+            body = float(np.sqrt((vel * vel).sum(axis=1)).max(initial=0.0)) + fall
+            near = self.impactors.max_speed((x.min(axis=0), x.max(axis=0)), horizon, body) if v else 0.0
+            window = min(c.refresh(x, vel, fall + near), horizon)
             self._contact_until = state.step + max(1, int(window / dt + 1e-9))
         return max(1, min(n, self._contact_until - state.step))
 
