@@ -534,6 +534,109 @@ def run(elements=DEFAULT_ELEMENTS, arch: str = "cpu", json_path=None, seconds: f
     return report
 
 
+# -------------------------------------------------------------------------------- a render, by part
+RENDER_PARTS = (   # part -> (module, class, method): timed exclusively (a part inside another is its own)
+    ("step", "sandbox.fem.explicit", "ExplicitStepper", "_launch_serial"),
+    ("step", "sandbox.fem.explicit", "ExplicitStepper", "_launch_parallel"),
+    ("step", "sandbox.fem.implicit", "ImplicitStepper", "_solve"),
+    ("particles", "sandbox.debris.system", "ParticleSystem", "step"),
+    ("contact_lists", "sandbox.fem.body_contact", "BodyContact", "refresh"),
+    ("fracture_passes", "sandbox.fracture.process", "Fracturing", "process"),
+    ("frames", "sandbox.render.renderer", "Renderer", "render"),
+    ("frames", "sandbox.render.video", "VideoWriter", "write"),
+    ("kernel_compile", "taichi.lang.kernel_impl", "Kernel", "materialize"),
+)
+
+
+class _PartTimer:
+    """Wall time per part, exclusive of the timed parts called inside it."""
+
+    def __init__(self):
+        self.seconds: dict[str, float] = {}
+        self.calls: dict[str, int] = {}
+        self._stack: list[float] = []
+        self._patched = []
+
+    def wrap(self, part: str, owner, name: str) -> None:
+        import functools
+
+        original = owner.__dict__[name]
+        timer = self
+
+        @functools.wraps(original)
+        def timed(*args, **kwargs):
+            timer._stack.append(0.0)
+            start = time.perf_counter()
+            try:
+                return original(*args, **kwargs)
+            finally:
+                took = time.perf_counter() - start
+                inner = timer._stack.pop()
+                timer.seconds[part] = timer.seconds.get(part, 0.0) + took - inner
+                timer.calls[part] = timer.calls.get(part, 0) + 1
+                if timer._stack:
+                    timer._stack[-1] += took
+
+        setattr(owner, name, timed)
+        self._patched.append((owner, name, original))
+
+    def restore(self) -> None:
+        for owner, name, original in reversed(self._patched):
+            setattr(owner, name, original)
+        self._patched.clear()
+
+
+def bench_render_run(scene: str = "wall_impact", elements: int | None = None, seconds: float | None = None,
+                     arch: str = "cpu", size=(1280, 720)) -> dict:
+    """`sandbox render` of `scene` (its defaults unless given), timed end to end and by part (RENDER_PARTS:
+    the step's launches, debris particle steps, contact-list rebuilds, fracture passes, frames, Taichi's
+    kernel front end; `other`: the rest, meshing and building included). The video goes to a temporary
+    folder."""
+    import importlib
+    import tempfile
+
+    from .run import run as render
+    from .scenes import build_scene, load_scene
+    from .scene import SceneParams
+
+    module = load_scene(scene)
+    built = build_scene(module, SceneParams(elements=elements) if elements else SceneParams())
+    timer = _PartTimer()
+    for part, module_name, cls, method in RENDER_PARTS:
+        timer.wrap(part, getattr(importlib.import_module(module_name), cls), method)
+    try:
+        with tempfile.TemporaryDirectory() as folder:
+            start = time.perf_counter()
+            result = render(built, video=f"{folder}/{scene}.mp4", seconds=seconds, arch=arch, progress=False,
+                            size=size)
+            wall = time.perf_counter() - start
+    finally:
+        timer.restore()
+    sim = result.simulation
+    parts = {part: timer.seconds.get(part, 0.0) for part, *_ in RENDER_PARTS}
+    # Taichi looks every launch up through `materialize`: its count would be the launches, not compilations.
+    return {"scene": scene, "elements": sim.model.tet_count, "seconds": sim.time, "frames": result.frames,
+            "substeps": sim.steps, "wall_s": wall, "parts_s": parts,
+            "calls": {part: timer.calls.get(part, 0) for part in parts if part != "kernel_compile"},
+            "other_s": wall - sum(parts.values()), "status": result.metrics.get("status")}
+
+
+def run_render_run(json_path=None, scene: str = "wall_impact", elements: int | None = None, arch: str = "cpu",
+                   echo=print) -> dict:
+    """bench_render_run, printed as a table and written as JSON."""
+    from .run import check_output
+
+    check_output(json_path, "--json")
+    r = bench_render_run(scene, elements, arch=arch)
+    echo(f"sandbox render {r['scene']}: {r['elements']} tets, {r['seconds']:.3g} s simulated, {r['substeps']} "
+         f"substeps, {r['frames']} frames: {r['wall_s']:.1f} s")
+    for part, took in list(r["parts_s"].items()) + [("other", r["other_s"])]:
+        calls = f"{r['calls'][part]:>8}" if part in r["calls"] else f"{'':>8}"
+        echo(f"  {part:<16} {took:>8.1f} s {100 * took / r['wall_s']:>5.1f}% {calls} calls")
+    _write({"benchmark": "render_run", "machine": _machine(), **r}, json_path, echo)
+    return r
+
+
 # ------------------------------------------------------------------------------------------- meshing
 MESHING_COUNTS = (512, 2048, 8192)
 

@@ -140,6 +140,10 @@ def build_parser() -> argparse.ArgumentParser:
                        help="the meshing benchmark instead: 12 generated surfaces at 512, 2048 and 8192 tets "
                             "(and fTetWild's meshes of them, if pytetwild is installed)")
     bench.add_argument("--no-ftetwild", action="store_true", help="with --meshing: skip fTetWild (slow: 20-90 s a mesh)")
+    bench.add_argument("--render-run", nargs="?", const="wall_impact", default=None, metavar="SCENE",
+                       help="instead: `sandbox render` of SCENE (default wall_impact) at its defaults (or the first "
+                            "--elements), timed end to end and by part (step, particles, contact lists, fracture "
+                            "passes, frames, kernel compilation)")
 
     compare = sub.add_parser("compare", help="the same scene at several resolutions and strength scalings")
     compare.add_argument("scene", nargs="?", default=DEFAULT_SCENE, help=f"name under scenes/ or a path (default {DEFAULT_SCENE})")
@@ -206,6 +210,10 @@ def _main(argv=None) -> int:
 
             if args.meshing:
                 bench.run_meshing(json_path=args.json, ftetwild=not args.no_ftetwild)
+                return 0
+            if args.render_run:
+                bench.run_render_run(json_path=args.json, scene=args.render_run,
+                                     elements=args.elements[0] if args.elements else None, arch=args.arch)
                 return 0
             bench.run(elements=args.elements or bench.DEFAULT_ELEMENTS, arch=args.arch, json_path=args.json,
                       seconds=args.seconds, render=not args.no_render, fracture=not args.no_fracture,

@@ -172,3 +172,21 @@ def test_bench_meshing_writes_a_table_and_json(tmp_path, capsys, monkeypatch):
     assert rows["thin bracket"]["tets"] > 1.15 * 256 and abs(rows["thin bracket"]["volume_error"]) < 0.03
     assert all(r["stable_dt"] > 0 and r["seconds"] > 0 for r in rows.values())
     assert "thin bracket" in capsys.readouterr().out
+
+
+def test_bench_render_run_times_a_render_by_part(tmp_path, capsys):
+    """`bench --render-run`: a short wall_impact render at 64 elements. The parts are timed exclusively
+    (a part called inside another counts once), so they and `other` add up to the wall time with none
+    negative; every frame is rendered and written once; the step ran every substep of the run."""
+    from sandbox import bench
+
+    r = bench.bench_render_run("wall_impact", 64, seconds=0.1, size=(160, 90))
+    parts = r["parts_s"]
+    assert set(parts) == {"step", "particles", "contact_lists", "fracture_passes", "frames", "kernel_compile"}
+    assert all(t >= 0.0 for t in parts.values()) and r["other_s"] >= 0.0
+    assert sum(parts.values()) + r["other_s"] == pytest.approx(r["wall_s"], rel=1e-9)
+    assert r["frames"] == 4 and r["calls"]["frames"] == 2 * r["frames"]    # render + write, each frame
+    assert r["seconds"] == pytest.approx(0.1) and r["substeps"] > 0 and parts["step"] > 0.0
+    assert r["status"] == "ok"
+    assert main(["bench", "--render-run", "nosuch", "--json", str(tmp_path / "r.json")]) != 0
+    assert "unknown scene 'nosuch'" in capsys.readouterr().err
