@@ -138,6 +138,15 @@ def bent_beam(load: str) -> sb.Simulation:
         return sb.Simulation(scene)
 
 
+def energies(sim, step: float, count: int) -> list[dict]:
+    """The energy ledger (metrics()["energy"]) at step, 2 step, ... count x step [s]."""
+    out = []
+    for k in range(1, count + 1):
+        sim.advance_to(step * k)
+        out.append(sim.metrics()["energy"])
+    return out
+
+
 def test_a_slowly_bent_notched_beam_stays_stable_and_its_faces_only_spend():
     """The notched beam bent by a rigid plate (its pinned top vertices) pushed down at up to 20 mm/s.
     Its faces sit at small openings for thousands of substeps, where the purely extrinsic law's tangent
@@ -148,12 +157,9 @@ def test_a_slowly_bent_notched_beam_stays_stable_and_its_faces_only_spend():
     a face whose stiffness was lowered after it opened, as its vertices split, has its account redrawn
     on the new law), and the crack runs up the ligament."""
     sim = bent_beam("plate")
-    spent, kinetic = [0.0], []
-    for k in range(1, 13):
-        sim.advance_to(0.002 * k)
-        e = sim.metrics()["energy"]
-        spent.append(e["dissipated"]["fracture"])
-        kinetic.append(e["kinetic"])
+    ledger = energies(sim, 0.002, 12)
+    spent = [0.0] + [e["dissipated"]["fracture"] for e in ledger]
+    kinetic = [e["kinetic"] for e in ledger]
     m = sim.metrics()
     assert max(kinetic) < 0.2 * BEAM_G_F_AREA
     assert np.all(np.diff(spent) > -0.01 * BEAM_G_F_AREA)
@@ -172,12 +178,10 @@ def test_a_notched_beam_bent_by_a_roller_to_failure_books_the_roller_s_work():
     (measured 1.60; 1.44 at 4320 and 1.22 at 18000 tets: the faces under the roller break around its
     compression zone too; RILEM's 10% is not met yet, see README)."""
     sim = bent_beam("roller")
-    work, loads = [0.0], []
-    for k in range(1, 81):
-        sim.advance_to(0.0005 * k)
-        e = sim.metrics()["energy"]
-        work.append(e["work"]["impactors"])
-        loads.append((work[-1] - work[-2]) / (push(0.0005 * k) - push(0.0005 * (k - 1))))
+    ledger = energies(sim, 0.0005, 80)
+    e = ledger[-1]
+    work = [0.0] + [x["work"]["impactors"] for x in ledger]
+    loads = [(work[k] - work[k - 1]) / (push(0.0005 * k) - push(0.0005 * (k - 1))) for k in range(1, 81)]
     w = work[-1]
     assert abs(e["balance"]) < 0.05 * w
     assert max(loads[-4:]) < 0.05 * max(loads)

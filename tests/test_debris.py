@@ -316,6 +316,10 @@ def test_the_surface_hash_lists_a_large_triangle_in_every_cell_it_reaches(cpu):
     n = np.cross(tri[1] - tri[0], tri[2] - tri[0])
     n /= np.linalg.norm(n)
     assert np.allclose(plane.to_numpy()[0], [*n, n @ tri[0]], rtol=0, atol=1e-14)   # the triangle's plane
+    lifted = tri + [0.3, -0.2, 0.25]                                                # one off the origin
+    x.from_numpy(lifted)
+    k.build_face_hash(1, table, cell, margin, x, face, count, start, fill, entries, plane)
+    assert np.allclose(plane.to_numpy()[0], [*n, n @ lifted[0]], rtol=0, atol=1e-14)
     x.from_numpy(tri * [2.0, 1.0, 1.0])
     assert k.build_face_hash(1, table, cell, margin, x, face, count, start, fill, entries, plane) == 0
 

@@ -99,7 +99,7 @@ class ParticleSystem:
             raise BadInput("particle budget exceeded")  # callers check room() first
         new = [np.ascontiguousarray(data, dtype=A.np_real()) for data in (pos, vel, radius, mass)]
         particles.write_particles(self.count, *new, self.pos, self.vel, self.radius, self.mass, self.rest,
-                                  not runtime.current().is_gpu)
+                                  self.serial)
         self.count += n
         self.host_radius = np.concatenate([self.host_radius, radius])
         self.host_mass = np.concatenate([self.host_mass, mass])

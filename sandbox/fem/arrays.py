@@ -50,7 +50,7 @@ def _width(arr) -> int | None:
     return shape[0] if shape else 0
 
 
-def _serial() -> bool:
+def serial_copies() -> bool:
     """Copy loops run serialized on the CPU: a parallel loop's launch costs more than the copy."""
     return not runtime.current().is_gpu
 
@@ -61,35 +61,27 @@ def upload(arr, data, fill=0) -> None:
     full = np.full(tuple(arr.shape) + tuple(getattr(arr, "element_shape", ())), fill, dtype=_np_type(arr))
     with np.errstate(over="ignore"):      # in f32, values past its range (1e300 "never") become inf
         full[: len(data)] = data
-    width = _width(arr)
-    if width is None:
+    if _width(arr) is None:
         arr.from_numpy(full)
     else:
-        from .kernels import write_rows
-
-        write_rows(0, full, arr, width, _serial())
+        upload_rows(arr, full)
 
 
 def upload_rows(arr, data, start: int = 0) -> None:
     """Write `data` into rows [start, start + len(data)) of `arr`, leaving the other rows as they are:
     one small copy where `upload` would copy (and first fill) the whole capacity."""
+    upload_at(arr, np.arange(start, start + len(data), dtype=np.int32), data)
+
+
+def upload_at(arr, rows: np.ndarray, data) -> None:
+    """Write data[i] into row rows[i] of `arr` (scattered rows; the others as they are)."""
     from .kernels import write_rows
 
     with np.errstate(over="ignore"):      # as in `upload`: in f32, 1e300 ("never") becomes inf
         data = np.ascontiguousarray(data, dtype=_np_type(arr))
     if len(data):
-        write_rows(int(start), data, arr, 0 if data.ndim == 1 else data.shape[1], _serial())
-
-
-def upload_at(arr, rows: np.ndarray, data) -> None:
-    """Write data[i] into row rows[i] of `arr` (scattered rows; the others as they are)."""
-    from .kernels import write_at
-
-    with np.errstate(over="ignore"):
-        data = np.ascontiguousarray(data, dtype=_np_type(arr))
-    if len(data):
-        write_at(np.ascontiguousarray(rows, dtype=np.int32), data, arr, 0 if data.ndim == 1 else data.shape[1],
-                 _serial())
+        write_rows(np.ascontiguousarray(rows, dtype=np.int32), data, arr, 0 if data.ndim == 1 else data.shape[1],
+                   serial_copies())
 
 
 def from_numpy(dtype, data, capacity: int | None = None, fill=0):
@@ -106,7 +98,7 @@ def read_rows(arr, n: int) -> np.ndarray:
 
     out = np.empty((n, arr.n), dtype=np_real())
     if n:
-        kernels.read_rows(n, arr, out, arr.n, _serial())
+        kernels.read_rows(n, arr, out, arr.n, serial_copies())
     return out.astype(np.float64, copy=False)
 
 
@@ -121,5 +113,5 @@ def read(arr, n: int | None = None) -> np.ndarray:
         n = arr.shape[0] if n is None else min(int(n), arr.shape[0])
         data = np.empty((n, width) if width else n, dtype=_np_type(arr))
         if n:
-            kernels.read_rows(n, arr, data, width, _serial())
+            kernels.read_rows(n, arr, data, width, serial_copies())
     return data.astype(np.float64) if data.dtype.kind == "f" else data

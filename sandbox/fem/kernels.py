@@ -358,10 +358,10 @@ def read_rows(n: ti.i32, src: ti.types.ndarray(), dst: ti.types.ndarray(), width
 
 
 @ti.kernel
-def write_at(rows: ti.types.ndarray(), src: ti.types.ndarray(), dst: ti.types.ndarray(), width: ti.template(),
-             serial: ti.template()):
-    """Rows of the host array src (n,) or (n, width) into dst[rows[i]] (arrays.upload_at); `serial` as
-    in read_rows."""
+def write_rows(rows: ti.types.ndarray(), src: ti.types.ndarray(), dst: ti.types.ndarray(), width: ti.template(),
+               serial: ti.template()):
+    """Rows of the host array src (n,) or (n, width) into dst[rows[i]] (arrays.upload, upload_rows,
+    upload_at); `serial` as in read_rows."""
     ti.loop_config(serialize=serial)
     for i in range(src.shape[0]):
         if ti.static(width == 0):
@@ -369,18 +369,4 @@ def write_at(rows: ti.types.ndarray(), src: ti.types.ndarray(), dst: ti.types.nd
         else:
             for j in ti.static(range(width)):
                 dst[rows[i]][j] = src[i, j]
-
-
-@ti.kernel
-def write_rows(start: ti.i32, src: ti.types.ndarray(), dst: ti.types.ndarray(), width: ti.template(),
-               serial: ti.template()):
-    """Rows of the host array src (n,) or (n, width) into dst[start:start + n] (arrays.upload and
-    upload_rows); `serial` as in read_rows."""
-    ti.loop_config(serialize=serial)
-    for i in range(src.shape[0]):
-        if ti.static(width == 0):
-            dst[start + i] = src[i]
-        else:
-            for j in ti.static(range(width)):
-                dst[start + i][j] = src[i, j]
 

@@ -108,7 +108,6 @@ class Fracturing:
         self.node_criterion = A.new(A.ti.i32, cap, fill=0)
         self.node_strength = A.new(None, cap, fill=1e300)
         self.floor = np.zeros(cap)                       # severity floor of nodes that failed unsplit
-        self._tet_energy = None                          # per tet [J], read once in a pass (process)
         self.node_floor = A.from_numpy(None, self.floor)
         self.vertex_body = np.repeat(np.arange(len(model.bodies)),
                                      [b.vertex_stop - b.vertex_start for b in model.bodies])
@@ -191,7 +190,6 @@ class Fracturing:
         """Crush, split and clean up; returns the number of vertices created plus tets converted."""
         failing_count = self.detect()
         topo, co = self.topology, self.cohesive
-        self._tet_energy = None     # read once a pass, if a tet converts (splits move no vertex)
         crushed = np.zeros(0, dtype=np.int64)
         bound = None
         if np.isfinite(self.crush).any() or self.mohr_coulomb.any():
@@ -293,9 +291,7 @@ class Fracturing:
         tets = [int(t) for t in tets if topo.alive[t] and self.debris[model.tet_body[t]] is not None]
         if not tets:
             return 0
-        if self._tet_energy is None:
-            self._tet_energy = self.stress_energy()[1]
-        energy = self._tet_energy
+        energy = self.stress_energy()[1]      # Simulation._readout: computed once per state
         ps = self.particles
         converted = []
         batch = []      # one upload for the whole pass: a launch per tet would dominate

@@ -30,8 +30,8 @@ def triangle_size(corners: np.ndarray) -> float:
 
 def stable_order(keys: np.ndarray, limit: int) -> np.ndarray:
     """np.argsort(keys, kind="stable") for integer keys in [0, limit): each key packed with its index
-    into one int64 and sorted, when they fit in 63 bits (numpy's sort of int64 is ~10x faster than
-    its stable argsort, a merge sort)."""
+    into one int64 and sorted, when they fit in 63 bits (numpy's sort of int64 is up to 10x faster
+    than its stable argsort, a merge sort: on random keys; on keys partly in order, a little)."""
     n = len(keys)
     shift = max(n - 1, 1).bit_length()
     if limit > 1 << (63 - shift):
