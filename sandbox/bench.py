@@ -133,6 +133,7 @@ def bench_step(elements: int, policy: str, arch: str, seconds: float = 1.0) -> d
         "elements": sim.model.tet_count,
         "vertices": sim.model.vertex_count,
         "policy": sim.stepper.policy,
+        "workers": sim.stepper.workers if sim.stepper.policy != "parallel" else None,
         "dt": sim.dt,
         "dt_before": previous_dt(sim.model),
         "substeps_per_simulated_s": 1.0 / sim.dt,
@@ -448,12 +449,13 @@ def run(elements=DEFAULT_ELEMENTS, arch: str = "cpu", json_path=None, seconds: f
     check_output(json_path, "--json")
     rt = runtime.ensure(arch)
     results, references = [], []
-    echo(f"explicit step, concrete wall, arch={rt.actual}, precision={rt.precision}")
+    echo(f"explicit step, concrete wall, arch={rt.actual}, precision={rt.precision}"
+         + ("" if rt.is_gpu else f", {rt.threads} CPU thread(s)"))
     echo(f"{'tets':>8} {'policy':>9} {'dt [s]':>10} {'ms/step':>9} {'M el-steps/s':>13} {'sim s / wall s':>15} "
          f"{'dt before':>10}")
     for n in elements:
-        for policy in ("serial", "parallel"):
-            if rt.is_gpu and policy == "serial":
+        for policy in ("serial", "threads", "parallel"):
+            if rt.is_gpu and policy != "parallel":
                 continue
             r = bench_step(n, policy, arch, seconds)
             results.append(r)
@@ -470,6 +472,7 @@ def run(elements=DEFAULT_ELEMENTS, arch: str = "cpu", json_path=None, seconds: f
         "benchmark": "explicit_step",
         "arch": rt.actual,
         "precision": rt.precision,
+        "threads": rt.threads,
         "machine": _machine(),
         "results": results,
         "numpy_reference": references,    # bench.NumpyReference: the same step in NumPy, same meshes
@@ -536,7 +539,7 @@ def run(elements=DEFAULT_ELEMENTS, arch: str = "cpu", json_path=None, seconds: f
 
 # -------------------------------------------------------------------------------- a render, by part
 RENDER_PARTS = (   # part -> (module, class, method): timed exclusively (a part inside another is its own)
-    ("step", "sandbox.fem.explicit", "ExplicitStepper", "_launch_serial"),
+    ("step", "sandbox.fem.explicit", "ExplicitStepper", "_launch_threads"),
     ("step", "sandbox.fem.explicit", "ExplicitStepper", "_launch_parallel"),
     ("step", "sandbox.fem.implicit", "ImplicitStepper", "_solve"),
     ("particles", "sandbox.debris.system", "ParticleSystem", "step"),

@@ -20,6 +20,8 @@ from dataclasses import dataclass, replace
 from pathlib import Path
 
 import numpy as np
+
+from . import runtime
 from .errors import BadInput
 from .simulation import FRAGMENT_SIEVE
 
@@ -62,6 +64,7 @@ class RunSpec:
     params: tuple = ()             # (name, value text) scene parameters (--param)
     arch: str = "cpu"
     integrator: str = "explicit"   # Simulation's integrator
+    threads: int | None = None     # CPU threads of the run (its share of the cores the runs share)
 
     @property
     def key(self) -> str:
@@ -128,6 +131,8 @@ def run_one(spec: RunSpec) -> dict:
         from .scene import SceneParams, with_pieces
         from .scenes import build_scene, load_scene
 
+        if spec.threads is not None and spec.arch == "cpu":
+            runtime.ensure(spec.arch, threads=spec.threads)
         params = SceneParams(elements=spec.elements, seed=spec.seed, values=dict(spec.params))
         scene = with_scaling(build_scene(load_scene(spec.scene), params), spec.scaling, spec.fracture)
         if spec.pieces is not None:
@@ -163,7 +168,8 @@ def _row(record: dict) -> dict:
         "first_fracture_time": m.get("first_fracture_time"), "debris_particles": m.get("debris_particles"),
         "mass_error": m.get("mass_error"), "fracture_energy": spent.get("fracture"),
         "crushing_energy": spent.get("crushing"), "damping_energy": spent.get("damping"),
-        "wall_s": round(record["wall_s"], 2), "error": record.get("error", ""),
+        "wall_s": round(record["wall_s"], 2), "threads": (m.get("provenance") or {}).get("threads"),
+        "error": record.get("error", ""),
     }
 
 
@@ -448,8 +454,12 @@ def compare(scene: str, elements=(64, 256, 1024, 4096, 16384), scalings=SCALINGS
                        folder=True)
     jobs = jobs or os.cpu_count() or 1
     settings = _settings(module, params or {})
-    specs = [RunSpec(scene, int(n), f, s, int(seed), seconds, tuple(size), fps, str(out), p, setting, arch, i)
-             for n in elements for f, s, i in runs for seed in seeds for p in pieces for setting in settings]
+    # Each local worker takes its share of the cores (the step's threads spin while they wait for each
+    # other, so more threads than cores would slow every run); a cluster's workers are one thread each.
+    threads = 1 if cluster else max(1, runtime.default_threads() // jobs)
+    specs = [RunSpec(scene, int(n), f, s, int(seed), seconds, tuple(size), fps, str(out), p, setting, arch, i,
+                     threads) for n in elements for f, s, i in runs for seed in seeds for p in pieces
+             for setting in settings]
     axis = "" if pieces == (None,) else f" x pieces {', '.join(map(str, pieces))}"
     axis += "".join(f" x {k} {', '.join(map(str, v))}" for k, v in (params or {}).items())
     echo(f"compare {name}: {len(specs)} runs ({', '.join(map(str, elements))} elements x "
@@ -505,7 +515,7 @@ def compare(scene: str, elements=(64, 256, 1024, 4096, 16384), scalings=SCALINGS
     plots = plot(ordered, rows, out, law_m) if ok_runs else []    # nothing to plot when every run failed
     verdicts = [verdict(rows, variant_name(*run), " ".join(f"{k}={v}" for k, v in setting))
                 for run in runs for setting in settings]
-    report = {"scene": name, "seconds": seconds, "fps": fps, "size": list(size), "jobs": jobs,
+    report = {"scene": name, "seconds": seconds, "fps": fps, "size": list(size), "jobs": jobs, "threads_per_run": threads,
               "runs_ok": ok_runs, "runs_not_ok": len(ordered) - ok_runs,
               "wall_s": time.perf_counter() - start, "tiled_video": str(tiled) if tiled_frames else None,
               "tiled_frames": tiled_frames, "plots": [str(p) for p in plots], "verdicts": verdicts,

@@ -69,15 +69,16 @@ def _param_value(value):
 
 def provenance(sim: Simulation) -> dict:
     """Where a result came from: sandbox's version and git commit (in a checkout; `dirty` if it has
-    uncommitted changes), Taichi's version, the arch and precision actually used, the command line and
-    the scene file with its SHA-256."""
+    uncommitted changes), Taichi's version, the arch, precision, CPU threads and launch policy actually
+    used, the command line and the scene file with its SHA-256."""
     import hashlib
     import subprocess
 
     from . import __version__
 
     out = {"sandbox": __version__, "git_commit": None, "git_dirty": None, "taichi": None,
-           "arch": sim.runtime.actual, "precision": sim.runtime.precision, "command": list(sys.argv),
+           "arch": sim.runtime.actual, "precision": sim.runtime.precision, "threads": sim.runtime.threads,
+           "policy": sim.stepper.policy, "command": list(sys.argv),
            "scene_file": getattr(sim.scene, "source", None) or None, "scene_sha256": None}
     try:
         import taichi

@@ -91,7 +91,7 @@ class Simulation:
 
     `cfl` is the share of the stable step's bound taken (<= 1; fem/frequency.py; cohesive bodies take at
     most COHESIVE_CFL = 0.67 of theirs, fem/model.py); `policy` picks the kernel launch strategy
-    (auto | serial | parallel). `precision` is f64 or f32 (default: f64 on the CPU, f32 on a GPU).
+    (auto | serial | threads | parallel). `precision` is f64 or f32 (default: f64 on the CPU, f32 on a GPU).
     `spare_impactors` reserves room for impactors added while running (`add_impactor`).
     `integrator`: "explicit" (symplectic Euler at the stable step: stress waves, the default),
     "implicit" (backward Euler at `implicit_dt`, fem/implicit.py: unconditionally stable, dissipative;
@@ -173,7 +173,7 @@ class Simulation:
         if integrator == "hybrid":
             self._switch(implicit=False)
         # Detection does ~10x a step's work per tet: parallel pays off on far smaller meshes.
-        self.fracture.serial = self.stepper.policy == "serial" and model.tet_count < 4000
+        self.fracture.serial = self.stepper.policy != "parallel" and model.tet_count < 4000
         self.steps = 0                     # substeps taken, pseudo-time (settle) included
         self._target = 0.0                 # the time advance() was last asked to reach [s]
         self._cache_key, self._cache = None, None

@@ -5,6 +5,7 @@ import json
 import cv2
 import pytest
 
+from sandbox import runtime
 from sandbox.compare import compare
 from sandbox.errors import BadInput
 
@@ -18,6 +19,10 @@ def test_a_small_compare_writes_every_output_and_reports_a_failed_run(tmp_path):
                      echo=lines.append)
     runs = report["runs"]
     assert len(runs) == 9 and (report["runs_ok"], report["runs_not_ok"]) == (6, 3)
+    # Two workers share the cores: each run steps on its share of the threads.
+    share = max(1, runtime.default_threads() // 2)
+    assert report["threads_per_run"] == share
+    assert all(r["threads"] == share for r in runs if r["status"] == "ok")
     assert "6 of 9 runs ok; 3 failed, unstable or interrupted (see their status above)" in lines
     assert {r["variant"] for r in runs} == {"cohesive/none", "brittle/none", "brittle/crack_band"}
     failed = [r for r in runs if r["status"] == "failed"]

@@ -146,16 +146,19 @@ def test_stiff_concrete_wall_is_stable(cpu):
 
 
 def test_simulations_of_different_sizes_share_compiled_kernels(cpu):
-    """State lives in ndarrays: a resolution sweep compiles each kernel once, whatever the size."""
+    """State lives in ndarrays: a resolution sweep compiles each kernel once, whatever the size (the step
+    once per number of worker threads it runs on: one below THREADS_FROM tets)."""
     from sandbox.fem import kernels
 
+    workers = set()
     for n in (64, 300, 1000, 3000):
         sim = sb.Simulation(box_scene(elements=n))
         sim.advance(2 * sim.dt)
         sim.metrics()
+        workers.add(sim.stepper.workers)
         del sim
-    for k in (kernels.step_serial, kernels.compute_stress_energy):
-        assert len(k._primal.compiled_kernels) == 1
+    assert len(kernels.step_threads._primal.compiled_kernels) == len(workers)
+    assert len(kernels.compute_stress_energy._primal.compiled_kernels) == 1
 
 
 def test_unstable_run_stops_with_a_diagnosis(cpu):

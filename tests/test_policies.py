@@ -1,9 +1,12 @@
-"""The physics checks that depend on how the step is launched and in which precision, run over both
-launch policies (serial: one fused launch per chunk; parallel: kernels per substep, the GPU's path) and
-both precisions (f64, the CPU default; f32, the GPU default), on the CPU.
+"""The physics checks that depend on how the step is launched and in which precision, run over the
+launch policies (serial and threads: one launch per chunk of substeps, on one CPU thread or on all;
+parallel: kernels per substep, the GPU's path) and both precisions (f64, the CPU default; f32, the GPU default), on the CPU.
 
 Tolerances: f64 as in the single-policy tests; f32 carries about 7 significant digits, so a quantity
 that is a difference of nearly equal numbers (a 1e-5 m sag of 1 m coordinates) is compared at 1e-2."""
+import dataclasses
+import math
+
 import numpy as np
 import pytest
 
@@ -24,7 +27,7 @@ def precision(request):
     runtime.ensure("cpu", "f64")
 
 
-@pytest.fixture(params=["serial", "parallel"])
+@pytest.fixture(params=["serial", "threads", "parallel"])
 def policy(request):
     return request.param
 
@@ -60,8 +63,10 @@ def test_free_fall(precision, policy):
     end = sim.snapshot()["vertex_pos"].mean(axis=0)
     n, dt = sim.steps, sim.dt
     # Symplectic Euler: x_n = v0 n dt - g dt^2 n (n + 1) / 2 exactly, up to rounding. f32 rounds each of
-    # the n position updates to half an ulp of |z| (5 m): a random walk of sqrt(n) such steps, 8x that.
-    rounding = 1e-12 * 5.0 if precision == "f64" else 8 * np.sqrt(n) * 0.5 * np.spacing(np.float32(5.3))
+    # the n position updates to half an ulp of |z| (5 m); the increments change slowly, so the roundings
+    # do not cancel as a random walk would (one compilation's came to 0.21 of all n in one direction):
+    # the bound is n of them.
+    rounding = 1e-12 * 5.0 if precision == "f64" else n * 0.5 * np.spacing(np.float32(5.3))
     assert abs(end[0] - start[0] - n * dt) <= max(rounding, 1e-12)
     assert abs(end[2] - start[2] - (2.0 * n * dt - 0.5 * G * dt**2 * n * (n + 1))) <= rounding
 
@@ -148,3 +153,68 @@ def test_device_copies_write_and_read_exactly_the_rows_asked(precision):
             assert np.allclose(A.read(arr), expect, rtol=relative(precision, 1e-15))
             if shape and not integer:
                 assert np.allclose(A.read_rows(arr, 40), expect[:40], rtol=relative(precision, 1e-15))
+
+
+
+def feature_scene() -> sb.Scene:
+    """Everything the step does at once: a weak column on a shaken support (cohesive cracks, a moving
+    support), a block dropped onto it (body contact), a steel ball hitting it (an impactor) and a soil
+    ground (the impedance boundary), with gravity."""
+    scene = sb.Scene(name="features", duration=1.0)
+    scene.add_ground(material=sb.materials.SOIL)
+    weak = dataclasses.replace(sb.materials.CONCRETE, tensile_strength=3e5)
+    scene.add_body(sb.shapes.Box(size=(0.2, 0.2, 0.6), center=(0.0, 0.0, 0.3)), material=weak, elements=300,
+                   pinned=lambda p: p[:, 2] < 1e-6, support_motion=lambda t: (0.002 * math.sin(300.0 * t), 0.0, 0.0))
+    scene.add_body(sb.shapes.Box(size=(0.15, 0.15, 0.1), center=(0.0, 0.0, 0.652)), material=weak, elements=120,
+                   velocity=(0.0, 0.0, -3.0), fracture=None)
+    scene.add_body(sb.shapes.Box(size=(0.1, 0.1, 0.1), center=(0.4, 0.0, 0.051)), material=weak, elements=64,
+                   velocity=(0.0, 0.0, -1.0), fracture=None)
+    scene.add_impactor(sb.shapes.Sphere(radius=0.05), material=sb.materials.STEEL, position=(0.0, -0.16, 0.45),
+                       velocity=(0.0, 40.0, 0.0))
+    return scene
+
+
+def test_threads_give_the_serial_result_bit_for_bit(precision):
+    """The threads policy (here on more workers than this machine has threads) computes every substep
+    with the same operations as the serial one, whichever worker takes a chunk: the state and every
+    metric are equal to the last bit, through cracks, body contact, an impactor, a moving support and
+    an impedance ground."""
+    runs = {}
+    for policy, workers in (("serial", 1), ("threads", 3)):
+        sim = sb.Simulation(feature_scene(), policy=policy)
+        sim.stepper.workers = workers
+        sim.advance(0.003)
+        runs[policy] = (sim.snapshot(), sim.metrics(), sim)
+    (serial, serial_metrics, _), (threads, threads_metrics, sim) = runs["serial"], runs["threads"]
+    # Each feature was exercised, or the comparison would say little.
+    assert sim.stepper.contact.count > 0 and sim.fracture.cohesive.count > 0
+    energy = threads_metrics["energy"]["dissipated"]
+    assert energy["ground"] > 0 and energy["contact"] > 0
+    assert np.abs(threads["vertex_vel"][:, 1]).max() > 1.0          # the ball's push
+    for key in ("vertex_pos", "vertex_vel", "tets", "fragment_id", "particle_pos"):
+        assert np.array_equal(serial[key], threads[key]), key
+    assert serial_metrics == threads_metrics
+
+
+def test_threads_come_from_the_runtime_and_one_thread_steps_serially(monkeypatch):
+    """SANDBOX_THREADS sets the runtime's CPU threads (a bad value names it and what is valid); on one
+    thread the auto policy steps serially, on more it runs the threads policy on at most that many."""
+    for bad in ("0", "two", "-1"):
+        monkeypatch.setenv("SANDBOX_THREADS", bad)
+        with pytest.raises(sb.BadInput, match="SANDBOX_THREADS must be a whole number of at least 1"):
+            runtime.default_threads()
+    monkeypatch.setenv("SANDBOX_THREADS", "3")
+    assert runtime.default_threads() == 3
+    with pytest.raises(sb.BadInput, match="threads must be a whole number of at least 1"):
+        runtime.ensure("cpu", threads=0)
+    scene = box_scene(size=(0.2, 0.2, 1.0), elements=1000)
+    before = runtime.ensure("cpu", "f64").threads
+    try:
+        assert runtime.ensure("cpu", threads=1).threads == 1
+        sim = sb.Simulation(scene)
+        assert (sim.stepper.policy, sim.stepper.workers) == ("serial", 1)
+        assert runtime.ensure("cpu", threads=2).threads == 2
+        sim = sb.Simulation(scene)
+        assert (sim.stepper.policy, sim.stepper.workers) == ("threads", 2)
+    finally:
+        runtime.ensure("cpu", "f64", threads=before)

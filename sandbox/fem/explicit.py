@@ -1,10 +1,13 @@
 """Explicit symplectic Euler stepper: one thin launcher per kernel of kernels.py, each owning its
 argument list once, fed from the bundles (model, topology, state, contact, impactors, supports, screen).
 
-Policy by mesh size (measured by `sandbox bench`): meshes below SERIAL_BELOW run many whole substeps in one
-serial kernel launch (launch and thread-pool wake-up cost dominate); large meshes run parallel kernels
-per substep. Either way the result does not depend on how substeps are grouped into launches: checks,
-paths and the contact lists' windows all count substeps from the run's start.
+Policies (measured by `sandbox bench`): on the CPU, many whole substeps run in one launch of
+`kernels.step_threads`, on every CPU thread ("threads") or on one ("serial", and meshes below
+THREADS_FROM tets): a launch, and the thread pool's wake-up, cost more than a small mesh's substep, so
+the workers meet at spin barriers inside the launch instead of at launches. Both give the same result
+bit for bit, on any number of threads. A GPU runs a few parallel kernels per substep ("parallel"). Either
+way the result does not depend on how substeps are grouped into launches: checks, paths and the contact
+lists' windows all count substeps from the run's start.
 """
 from __future__ import annotations
 
@@ -13,12 +16,18 @@ import numpy as np
 from ..errors import BadInput
 from . import arrays as A
 from . import body_contact, kernels
+from .kernels import STEP_ITERATIONS
 
-SERIAL_BELOW = 40000       # tets; below this one fused serial launch beats two parallel ones (sandbox bench)
-SERIAL_CHUNK = A.PATH_SLOTS  # substeps per serial launch (so Ctrl-C is seen between launches); paths fit
-STEP_ITERATIONS = 8        # most Newton iterations of the rotation per substep (warm-started: one or two)
+THREADS_FROM = 128         # tets; smaller meshes step faster on one thread (sandbox bench: 60 tets 0.9x, 252 1.2x)
+TETS_PER_WORKER = 1024     # a worker more per this many tets beyond two (at most one per CPU thread)
+SERIAL_CHUNK = A.PATH_SLOTS  # substeps per launch (so Ctrl-C is seen between launches); paths fit
 EXACT_ITERATIONS = 64      # for stress, energy and force read-outs: converged rotation
-POLICIES = ("auto", "serial", "parallel")
+POLICIES = ("auto", "serial", "threads", "parallel")
+
+
+def cpu_threads() -> int:
+    """The CPU threads Taichi runs parallel loops on."""
+    return int(A.ti.lang.impl.current_cfg().cpu_max_num_threads)
 
 
 class ExplicitStepper:
@@ -26,9 +35,17 @@ class ExplicitStepper:
                  policy: str = "auto", is_gpu: bool = False):
         if policy not in POLICIES:
             raise BadInput(f"policy must be one of {', '.join(POLICIES)}, got {policy!r}")
+        if policy == "threads" and is_gpu:
+            raise BadInput("policy 'threads' runs on the CPU only (a GPU runs the 'parallel' policy)")
+        threads = 1 if is_gpu else cpu_threads()
         if policy == "auto":
-            policy = "serial" if (model.tet_count < SERIAL_BELOW and not is_gpu) else "parallel"
+            policy = "parallel" if is_gpu else "threads" if threads > 1 and model.tet_count >= THREADS_FROM else "serial"
         self.policy = policy
+        # step_threads: its workers (one per thread, fewer on small meshes), its counters and its scalars
+        self.workers = 1 if policy == "serial" else max(1, min(threads, max(2, model.tet_count // TETS_PER_WORKER)))
+        self.sync = A.new(A.ti.i32, kernels.THREAD_SYNC + model.vertex_capacity)
+        self.params = A.new(None, len(kernels.THREAD_PARAMS))
+        self._params = None
         self.serial_sums = not is_gpu          # order-dependent sums serialized on the CPU
         self.model, self.tets, self.topology = model, tets, topology
         self.impactors, self.supports, self.contact, self.screen = impactors, supports, contact, screen
@@ -84,23 +101,29 @@ class ExplicitStepper:
         while done < substeps:
             n = self._window(state, min(SERIAL_CHUNK, substeps - done))
             self._prepare_paths(state, n)
-            k = self._launch_serial(state, n) if self.policy == "serial" else self._launch_parallel(state, n)
+            k = self._launch_parallel(state, n) if self.policy == "parallel" else self._launch_threads(state, n)
             done += abs(k)
             state.step += abs(k)
             if k < 0:
                 return done, True
         return done, False
 
-    def _launch_serial(self, state, n: int) -> int:
+    def _launch_threads(self, state, n: int) -> int:
+        """n substeps in one launch of step_threads on self.workers threads (one: the serial policy); stops
+        after a check that finds the flag up (negated count)."""
         m, t, c, im, sc, co = self.tets, self.topology, self.contact, self.impactors, self.screen, self.cohesive
         gh, gf, gr, has, gz, gk = self.ground
-        return kernels.step_serial(
-            n, state.step, self.check_every, m.tet_count, t.vertex_count, state.dt, self.gravity, gh, gf, gr, has,
-            gz, gk, state.x, state.v, t.tet, m.Dm_inv, t.tet_rest_volume, m.lame, m.damping, state.rotation,
-            STEP_ITERATIONS, t.vertex_mass, t.vertex_gravity, t.vertex_pinned, t.adj_offset, t.adj_corner, self.corner_force,
+        params = (state.dt, *self.gravity, c.thickness, gh, gf, gr, has, gz, gk, STEP_ITERATIONS)
+        if params != self._params:
+            A.upload(self.params, np.array(params, dtype=np.float64))
+            self._params = params
+        return kernels.step_threads(
+            self.workers, self.sync, self.start_v, self.params, n, state.step, self.check_every, m.tet_count,
+            t.vertex_count, state.x, state.v, t.tet, m.Dm_inv, t.tet_rest_volume, m.lame, m.damping, state.rotation,
+            t.vertex_mass, t.vertex_gravity, t.vertex_pinned, t.adj_offset, t.adj_corner, self.corner_force,
             m.criterion, sc.threshold, sc.flag, im.count, im.table, im.impulse, im.path, t.vertex_contact, c.count,
-            c.thickness, c.cv_vertex, c.cv_normal, c.cv_offset, c.cand_face, t.face, t.vertex_omega, c.depth_state,
-            c.slip, c.contact_force, t.vertex_support, t.vertex_rest, self.supports.path, t.face_offset, t.face_adj,
+            c.cv_vertex, c.cv_normal, c.cv_offset, c.cand_face, t.face, t.vertex_omega, c.depth_state, c.slip,
+            c.contact_force, t.vertex_support, t.vertex_rest, self.supports.path, t.face_offset, t.face_adj,
             self.footprint, self.damping_work, self.damping_stress, co.count, co.vertex, co.param, co.history,
             self.cohesive_force, self.ledger, self.support_impulse)
 

@@ -8,6 +8,7 @@ vertex -> corner adjacency) or run serialized on the CPU (`serial`), so a run is
 import taichi as ti
 
 from . import body_contact, contact, interface
+from .arrays import PATH_SLOTS
 from .tetmath import (corner_forces_of, corotated_strain_stress, deformation, extract_rotation, local_stress,
                       quat_to_matrix, tet_equivalent_stress)
 
@@ -28,6 +29,7 @@ I3 = ti.types.ndarray(dtype=ti.types.vector(3, ti.i32), ndim=1)
 I6 = ti.types.ndarray(dtype=ti.types.vector(6, ti.i32), ndim=1)
 V4 = ti.types.ndarray(dtype=ti.math.vec4, ndim=1)
 
+STEP_ITERATIONS = 8        # most Newton iterations of the rotation per substep (warm-started: one or two)
 # The step's rotation update stops after a Newton correction below this [rad]: the error left is of
 # the order of its square (1e-8 rad), the stress error that times the strain; read-outs converge fully.
 STEP_ACCEPT = 1e-4
@@ -274,54 +276,149 @@ def integrate_impactors(imp_count: ti.i32, dt: float, gravity: vec3, has_ground:
                                    ground_restitution, path, step)
 
 
+# step_threads' scratch (PATH_SLOTS substeps at most): per substep and phase a claim and a done counter,
+# then one flag mark per substep and the result.
+THREAD_PHASES = 3
+THREAD_SYNC = (2 * THREAD_PHASES + 1) * PATH_SLOTS + 1
+THREAD_PARAMS = ("dt", "gravity x", "gravity y", "gravity z", "contact thickness", "ground height", "ground friction",
+                 "ground restitution", "has ground", "ground impedance", "ground stiffness", "rotation iterations")
+WORKER_SLOTS = 512      # loop indices per worker: Taichi's CPU loop hands out blocks of at least 512
+
+
+@ti.func
+def wait_for(done: ti.template(), k, total):
+    """Spin until phase k's `total` work items are done (each was claimed by a worker busy with it)."""
+    while ti.atomic_add(done[k], 0) < total:
+        pass
+
+
 @ti.kernel
-def step_serial(substeps: ti.i32, first_step: ti.i32, check_every: ti.i32, tet_count: ti.i32, vertex_count: ti.i32,
-                dt: float, gravity: vec3, ground_height: float, ground_friction: float, ground_restitution: float,
-                has_ground: ti.i32, ground_impedance: float, ground_stiffness: float, x: V3, v: V3, tet: I4, Dm_inv: M3, rest_volume: F1, lame: L2, damping: L2,
-                rotation: Q4, iterations: ti.i32, mass: F1, gravity_scale: F1, pinned: I1, adj_offset: I1,
-                adj_corner: I1, corner_force: V3, criterion: I1, screen: F1, flag: I1, imp_count: ti.i32, imp: T2,
-                acc: T2, path: P2, vertex_contact: L2, contact_count: ti.i32, thickness: float, cv_vertex: I1,
-                cv_normal: V3, cv_offset: I1, cand_face: I1, face: I3, vertex_omega: F1, depth_state: L2, slip: V3,
-                contact_force: V3, support: I1, rest: V3, motion: P2, face_offset: I1, face_adj: I1,
-                footprint: F1, damping_work: F1, damping_stress: M3, cohesive_count: ti.i32, cohesive_vertex: I6, cohesive_param: V4,
-                cohesive_history: V4, cohesive_force: V3, ledger: V4, support_impulse: V3) -> ti.i32:
-    """Up to `substeps` whole substeps in one serial launch (small meshes are dominated by launch
-    cost). Stops early once the fracture flag is up at a check: a substep count (from the run's start,
-    `first_step` + done) that is a multiple of `check_every`, so where a check falls does not depend
-    on how substeps are grouped into launches. Returns the substeps done, negated when it stopped."""
-    done = 0
-    stop = 0
-    while done < substeps and stop == 0:
-        for e in range(tet_count):
-            tet_corner_forces(e, dt, x, v, tet, Dm_inv, rest_volume, lame, damping, rotation, iterations, corner_force,
-                              criterion, screen, flag, damping_work, damping_stress, True)
-        for c in range(cohesive_count):
-            interface.face_force(c, x, cohesive_vertex, cohesive_param, cohesive_history, cohesive_force, flag)
-        for c in range(contact_count):
-            body_contact.vertex_contact_force(c, dt, thickness, cv_vertex, cv_normal, cv_offset, cand_face, face, x,
-                                              v, mass, pinned, vertex_contact, vertex_omega, depth_state, slip,
-                                              contact_force)
-        if ground_impedance > 0.0:
-            for i in range(vertex_count):
-                footprint[i] = contact.ground_footprint(i, x, face, face_offset, face_adj)
-        for i in range(vertex_count):
-            v0, fc, fq = v[i], contact_force[i], cohesive_force[i]
-            vertex_update(i, dt, gravity, ground_height, ground_friction, ground_restitution, has_ground,
-                          ground_impedance, ground_stiffness, x, v, mass, gravity_scale, pinned, adj_offset,
-                          adj_corner, corner_force, contact_force, support, rest, motion, footprint, cohesive_force,
-                          ledger, support_impulse, done, 1)
-            vertex_impactor_contact(i, dt, v0, fc, fq, x, v, mass, pinned, imp_count, imp, acc, vertex_contact,
-                                    ledger)
-        for k in range(imp_count):
-            contact.integrate_impactor(imp, acc, k, dt, gravity, has_ground, ground_height, ground_friction,
-                                       ground_restitution, path, done)
-        done += 1
-        if flag[0] != 0 and (first_step + done) % check_every == 0:
-            stop = 1
-    result = done
-    if stop != 0:
-        result = -done
-    return result
+def step_threads(workers: ti.template(), sync: I1, start_v: V3, params: F1, substeps: ti.i32, first_step: ti.i32,
+                 check_every: ti.i32, tet_count: ti.i32, vertex_count: ti.i32, x: V3, v: V3, tet: I4, Dm_inv: M3,
+                 rest_volume: F1, lame: L2, damping: L2, rotation: Q4, mass: F1, gravity_scale: F1, pinned: I1,
+                 adj_offset: I1, adj_corner: I1, corner_force: V3, criterion: I1, screen: F1, flag: I1,
+                 imp_count: ti.i32, imp: T2, acc: T2, path: P2, vertex_contact: L2, contact_count: ti.i32,
+                 cv_vertex: I1, cv_normal: V3, cv_offset: I1, cand_face: I1, face: I3, vertex_omega: F1,
+                 depth_state: L2, slip: V3, contact_force: V3, support: I1, rest: V3, motion: P2, face_offset: I1,
+                 face_adj: I1, footprint: F1, damping_work: F1, damping_stress: M3, cohesive_count: ti.i32,
+                 cohesive_vertex: I6, cohesive_param: V4, cohesive_history: V4, cohesive_force: V3, ledger: V4,
+                 support_impulse: V3) -> ti.i32:
+    """Up to `substeps` whole substeps in one launch, on `workers` CPU threads (small meshes are dominated
+    by launch cost, and Taichi's thread pool takes about 0.05 ms to start a parallel loop here). Stops early
+    once the fracture flag is up at a check: a substep count (from the run's start, `first_step` + done)
+    that is a multiple of `check_every`, so where a check falls does not depend on how substeps are grouped
+    into launches. Returns the substeps done, negated when it stopped.
+
+    Each substep has up to three phases: (A) the tets' forces in chunks of `chunk` tets, the cohesive
+    faces and the body contacts (each one serial item, as their sums are order-dependent) and the
+    ground footprints; (B) the vertex update in chunks (item 0 notes the fracture flag, which only (A)
+    raises); (C, with impactors) the impactor contacts in vertex order and the impactors' own step.
+    A worker claims a phase's items by an atomic counter and, once none is left, spins until every
+    claimed item is done before the next phase. It only ever waits for items another worker is busy
+    with, so it never deadlocks, whatever threads Taichi runs the workers on (one thread runs all the
+    items itself). Which worker does an item does not change what it computes, so the result is the same
+    bit for bit on any number of workers (one: the serial policy).
+    params: THREAD_PARAMS (a launch takes at most 64 argument elements: the scalars go in one array).
+    sync: the counters (THREAD_SYNC), then per vertex whether it touches an impactor."""
+    ti.loop_config(serialize=True)
+    for k in range(THREAD_SYNC):
+        sync[k] = 0
+    for slot in range(workers * WORKER_SLOTS):
+        if slot % WORKER_SLOTS == 0:
+            dt, gravity, thickness = params[0], vec3(params[1], params[2], params[3]), params[4]
+            ground_height, ground_friction, ground_restitution = params[5], params[6], params[7]
+            has_ground, ground_impedance, ground_stiffness = ti.cast(params[8], ti.i32), params[9], params[10]
+            iterations = ti.cast(params[11], ti.i32)     # a run-time bound: LLVM would unroll a constant one
+            chunk = ti.min(ti.max(tet_count // 32, 32), 256)
+            if ti.static(workers == 1):
+                chunk = ti.max(tet_count, vertex_count, 1)
+            done_at = THREAD_PHASES * PATH_SLOTS         # sync[done_at + phase]: items done
+            marks = 2 * THREAD_PHASES * PATH_SLOTS       # sync[marks + s]: the flag after substep s
+            touched = THREAD_SYNC                        # sync[touched + i]: vertex i touches an impactor
+            tchunks = (tet_count + chunk - 1) // chunk
+            vchunks = (vertex_count + chunk - 1) // chunk
+            fchunks = vchunks if ground_impedance > 0.0 else 0
+            s = 0
+            stop = 0
+            while s < substeps and stop == 0:
+                # (A) forces: the two serial items first, so that they do not end the phase alone.
+                k = THREAD_PHASES * s
+                total = 2 + fchunks + tchunks
+                c = ti.atomic_add(sync[k], 1)
+                while c < total:
+                    if c == 0:
+                        for f in range(cohesive_count):
+                            interface.face_force(f, x, cohesive_vertex, cohesive_param, cohesive_history,
+                                                 cohesive_force, flag)
+                    elif c == 1:
+                        for q in range(contact_count):
+                            body_contact.vertex_contact_force(q, dt, thickness, cv_vertex, cv_normal, cv_offset,
+                                                              cand_face, face, x, v, mass, pinned, vertex_contact,
+                                                              vertex_omega, depth_state, slip, contact_force)
+                    elif c < 2 + fchunks:
+                        for i in range((c - 2) * chunk, ti.min((c - 1) * chunk, vertex_count)):
+                            footprint[i] = contact.ground_footprint(i, x, face, face_offset, face_adj)
+                    else:
+                        first = (c - 2 - fchunks) * chunk
+                        for e in range(first, ti.min(first + chunk, tet_count)):
+                            tet_corner_forces(e, dt, x, v, tet, Dm_inv, rest_volume, lame, damping, rotation,
+                                              iterations, corner_force, criterion, screen, flag, damping_work,
+                                              damping_stress, True)
+                    ti.atomic_add(sync[done_at + k], 1)
+                    c = ti.atomic_add(sync[k], 1)
+                wait_for(sync, done_at + k, total)
+                # (B) vertices. With impactors, a vertex that touches one keeps its start velocity and forces
+                # for (C), which clears them.
+                k += 1
+                total = 1 + vchunks
+                c = ti.atomic_add(sync[k], 1)
+                while c < total:
+                    if c == 0:
+                        sync[marks + s] = flag[0]
+                    else:
+                        for i in range((c - 1) * chunk, ti.min(c * chunk, vertex_count)):
+                            v0 = v[i]
+                            vertex_update(i, dt, gravity, ground_height, ground_friction, ground_restitution,
+                                          has_ground, ground_impedance, ground_stiffness, x, v, mass, gravity_scale,
+                                          pinned, adj_offset, adj_corner, corner_force, contact_force, support, rest,
+                                          motion, footprint, cohesive_force, ledger, support_impulse, s,
+                                          1 if imp_count == 0 else 0)
+                            if imp_count > 0:
+                                hit = 0
+                                if mass[i] > 0.0:
+                                    for m in range(imp_count):
+                                        if contact.touches(imp, m, x[i], 0.0):
+                                            hit = 1
+                                sync[touched + i] = hit
+                                if hit != 0:
+                                    start_v[i] = v0
+                                else:
+                                    contact_force[i] = vec3(0.0)
+                                    cohesive_force[i] = vec3(0.0)
+                    ti.atomic_add(sync[done_at + k], 1)
+                    c = ti.atomic_add(sync[k], 1)
+                wait_for(sync, done_at + k, total)
+                # (C) impactors: one item, in vertex order (their impulses sum into the impactors).
+                if imp_count > 0:
+                    k += 1
+                    c = ti.atomic_add(sync[k], 1)
+                    if c == 0:
+                        for i in range(vertex_count):
+                            if sync[touched + i] != 0:
+                                vertex_impactor_contact(i, dt, start_v[i], contact_force[i], cohesive_force[i], x, v,
+                                                        mass, pinned, imp_count, imp, acc, vertex_contact, ledger)
+                                contact_force[i] = vec3(0.0)
+                                cohesive_force[i] = vec3(0.0)
+                        for m in range(imp_count):
+                            contact.integrate_impactor(imp, acc, m, dt, gravity, has_ground, ground_height,
+                                                       ground_friction, ground_restitution, path, s)
+                        ti.atomic_add(sync[done_at + k], 1)
+                    wait_for(sync, done_at + k, 1)
+                s += 1
+                if sync[marks + s - 1] != 0 and (first_step + s) % check_every == 0:
+                    stop = 1
+            sync[THREAD_SYNC - 1] = -s if stop != 0 else s
+    return sync[THREAD_SYNC - 1]
 
 
 @ti.kernel
