@@ -422,3 +422,28 @@ def test_a_sleeper_whose_support_goes_falls(cpu):
     ps.advance(0.1, (0, 0, -9.81), None, False)
     drop = before[:, 2] - ps.positions()[:, 2]
     assert drop.min() > 0.5 * 9.81 * 0.09 ** 2 * 0.9 and ps.sleeping() == 0
+
+
+def test_a_body_creeping_into_a_sleeping_particle_wakes_it_and_pushes_it_along(cpu):
+    """A sleeper that a body's surface pushes wakes up, however slowly the body comes (1 cm/s here, below
+    SLEEP_SPEED): else it would go back to where it slept every step, inside the body. The whole body is
+    pinned and moved by its support at 1 cm/s for 1.5 s; the particle ahead of it, asleep on the ground
+    5 mm from its face, must be pushed at least 5 mm of the 10 mm the face travels past it."""
+    from sandbox.debris.particles import SLEEP_STEPS
+
+    scene = sb.Scene(name="creep", duration=2.0)
+    scene.add_ground()
+    scene.add_body(sb.shapes.Box(size=(0.2, 0.2, 0.2), center=(0, 0, 0.1)), material=sb.materials.CONCRETE,
+                   elements=64, pinned=lambda p: np.ones(len(p), dtype=bool), fracture=None,
+                   support_motion=lambda t: (0.01 * t, 0.0, 0.0))
+    sim = sb.Simulation(scene)
+    sim.particles.sleep = True
+    r = 0.01
+    sim.particles.add(np.array([[0.115, 0.0, r]]), np.zeros((1, 3)), np.array([r]),
+                      np.array([2400 * 4 / 3 * np.pi * r**3]), np.ones((1, 3)))
+    sim.advance(0.2)
+    assert sim.particles.rest.to_numpy()[0] >= SLEEP_STEPS          # asleep before the face arrives
+    sim.advance(1.3)
+    x = sim.snapshot()["particle_pos"][0, 0]
+    face = 0.1 + 0.01 * 1.5
+    assert x > 0.115 + 0.005 and x - r >= face - 1e-3               # pushed ahead of the face, not inside it

@@ -106,11 +106,15 @@ def collide_particles(n: ti.i32, table_size: ti.i32, cell_size: float, restituti
                       dpos: V3, dvel: V3, rest: I1, wake: ti.i32):
     for i in range(n):
         xi, vi, ri, mi = pos[i], vel[i], radius[i], mass[i]
-        base = cell_of(xi, cell_size)
+        # A partner overlaps only within ri + r_max (cell_size = 2 r_max): the cells that box touches, two
+        # per axis for most particles (27 around the particle's own cell would be 3.4 times as many).
+        reach = ri + 0.5 * cell_size
+        lo = cell_of(xi - reach, cell_size)
+        hi = cell_of(xi + reach, cell_size)
         dx = vec3(0.0)
         dv = vec3(0.0)
-        for a in ti.static(range(27)):
-            here = base + ti.Vector([a // 9 - 1, (a // 3) % 3 - 1, a % 3 - 1])
+        for a, b, c in ti.ndrange((lo[0], hi[0] + 1), (lo[1], hi[1] + 1), (lo[2], hi[2] + 1)):
+            here = ti.Vector([a, b, c])
             h = cell_hash(here, table_size)
             for k in range(cell_start[h], cell_start[h + 1]):
                 # Only the particles of this very cell: two neighbour cells may share a bucket, and a
@@ -249,47 +253,63 @@ def build_face_hash(face_count: ti.i32, table_size: ti.i32, cell: float, margin:
     return cell_start[table_size - 1] + cell_count[table_size - 1]
 
 
+@ti.func
+def nearest_surface(p, r, table_size, cell, thickness, x: ti.template(), face: ti.template(),
+                    cell_count: ti.template(), cell_start: ti.template(), entries: ti.template(), plane: ti.template()):
+    """The boundary triangle a particle at p of radius r penetrates most (closer than r in front of it, or
+    up to `thickness` behind it): (face or -1, gap < 0, barycentric weights, normal)."""
+    h = cell_hash(cell_of(p, cell), table_size)
+    best = -1
+    best_gap = 0.0
+    best_b = vec3(0.0)
+    best_n = vec3(0.0)
+    for s in range(cell_start[h], ti.min(cell_start[h] + cell_count[h], entries.shape[0])):
+        f = entries[s]
+        # Most candidates are out of reach of their plane: a test on the plane noted this step (with
+        # a nanometre for its rounding), then the exact one from the corners for the others.
+        q = plane[f]
+        near = p[0] * q[0] + p[1] * q[1] + p[2] * q[2] - q[3]
+        if near - r < best_gap + 1e-9 and near > -thickness - 1e-9:
+            t = face[f]
+            a, b, c = x[t[0]], x[t[1]], x[t[2]]
+            d, nrm, area2 = contact.triangle_plane(p, a, b, c)
+            gap = d - r
+            # Edges belong to both sides (the 1e-6 slack).
+            if gap < 0.0 and d > -thickness and gap < best_gap:
+                w = contact.triangle_weights(p, d, nrm, area2, a, b, c)
+                if w.min() >= -1e-6:
+                    best, best_gap, best_b, best_n = f, gap, w, nrm
+    return best, best_gap, best_b, best_n
+
+
 @ti.kernel
 def collide_with_surfaces(serial: ti.template(), n: ti.i32, table_size: ti.i32, cell: float, thickness: float,
                           restitution: float, friction: float, pos: V3, vel: V3, radius: F1, mass: F1, x: V3, v: V3,
                           vertex_mass: F1, pinned: I1, face: I3, cell_count: I1, cell_start: I1, entries: I1,
-                          plane: V4, hit_face: I1, hit_impulse: V3, hit_weight: V3, ledger: V3):
+                          plane: V4, hit_face: I1, hit_gap: F1, hit_impulse: V3, hit_weight: V3, ledger: V3):
     """Particles against body surfaces: a particle closer than its radius to the front of a boundary
     triangle (or up to `thickness` behind it) is moved out to touching, and the approaching normal
     velocity is exchanged with the triangle's corners by their barycentric weights (momentum exact;
-    only the particle is moved, so the body gains no energy from the projection). On the CPU (`serial`)
-    the particles are resolved one after another in index order (Gauss-Seidel: each sees the surface
-    velocity the ones before it left); on a GPU each sees the velocity before the pass and the
-    reactions are summed after it. The kinetic energy the pair loses goes to the particle's ledger[i][1]."""
+    only the particle is moved, so the body gains no energy from the projection). Each particle's
+    triangle is found in parallel (from positions only). On the CPU (`serial`) the particles are then
+    resolved one after another in index order (Gauss-Seidel: each sees the surface velocity the ones
+    before it left); on a GPU each sees the velocity before the pass and the reactions are summed
+    after it. hit_face[i]: the triangle that pushed particle i this step, or -1. The kinetic energy the
+    pair loses goes to the particle's ledger[i][1]. hit_gap, hit_impulse, hit_weight: scratch."""
+    for i in range(n):
+        best, gap, b, nrm = nearest_surface(pos[i], radius[i], table_size, cell, thickness, x, face, cell_count,
+                                            cell_start, entries, plane)
+        hit_face[i] = best
+        hit_gap[i] = gap
+        hit_weight[i] = b
+        hit_impulse[i] = nrm
     ti.loop_config(serialize=serial)
     for i in range(n):
-        hit_face[i] = -1
-        p = pos[i]
-        r = radius[i]
-        h = cell_hash(cell_of(p, cell), table_size)
-        best = -1
-        best_gap = 0.0
-        best_b = vec3(0.0)
-        best_n = vec3(0.0)
-        for s in range(cell_start[h], ti.min(cell_start[h] + cell_count[h], entries.shape[0])):
-            f = entries[s]
-            # Most candidates are out of reach of their plane: a test on the plane noted this step (with
-            # a nanometre for its rounding), then the exact one from the corners for the others.
-            q = plane[f]
-            near = p[0] * q[0] + p[1] * q[1] + p[2] * q[2] - q[3]
-            if near - r < best_gap + 1e-9 and near > -thickness - 1e-9:
-                t = face[f]
-                a, b, c = x[t[0]], x[t[1]], x[t[2]]
-                d, nrm, area2 = contact.triangle_plane(p, a, b, c)
-                gap = d - r
-                # Edges belong to both sides (the 1e-6 slack).
-                if gap < 0.0 and d > -thickness and gap < best_gap:
-                    w = contact.triangle_weights(p, d, nrm, area2, a, b, c)
-                    if w.min() >= -1e-6:
-                        best, best_gap, best_b, best_n = f, gap, w, nrm
+        best = hit_face[i]
         if best >= 0:
+            best_gap, best_b, best_n = hit_gap[i], hit_weight[i], hit_impulse[i]
             t = face[best]
-            pos[i] = p - best_gap * best_n
+            pos[i] -= best_gap * best_n
             wp = 1.0 / mass[i]
             wt = vec3(0.0)
             for k in ti.static(range(3)):
@@ -298,6 +318,7 @@ def collide_with_surfaces(serial: ti.template(), n: ti.i32, table_size: ti.i32, 
             surface_v = best_b[0] * v[t[0]] + best_b[1] * v[t[1]] + best_b[2] * v[t[2]]
             rel = vel[i] - surface_v
             vn = rel.dot(best_n)
+            hit_face[i] = -1
             if vn < 0.0:
                 w = wp + (best_b * best_b * wt).sum()
                 jn = -(1.0 + restitution) * vn / w
@@ -305,6 +326,7 @@ def collide_with_surfaces(serial: ti.template(), n: ti.i32, table_size: ti.i32, 
                 before = vel[i].dot(vel[i])
                 vel[i] += wp * P
                 ledger[i][1] += 0.5 * mass[i] * (before - vel[i].dot(vel[i]))
+                hit_face[i] = best
                 if ti.static(serial):
                     for k in ti.static(range(3)):
                         if wt[k] > 0.0:
@@ -312,7 +334,6 @@ def collide_with_surfaces(serial: ti.template(), n: ti.i32, table_size: ti.i32, 
                             ledger[i][1] += 0.5 * vertex_mass[t[k]] * (v[t[k]].dot(v[t[k]]) - vk.dot(vk))
                             v[t[k]] = vk
                 else:
-                    hit_face[i] = best
                     hit_impulse[i] = P
                     hit_weight[i] = best_b * wt
     if ti.static(not serial):
