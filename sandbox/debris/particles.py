@@ -286,7 +286,8 @@ def nearest_surface(p, r, table_size, cell, thickness, x: ti.template(), face: t
 def collide_with_surfaces(serial: ti.template(), n: ti.i32, table_size: ti.i32, cell: float, thickness: float,
                           restitution: float, friction: float, pos: V3, vel: V3, radius: F1, mass: F1, x: V3, v: V3,
                           vertex_mass: F1, pinned: I1, face: I3, cell_count: I1, cell_start: I1, entries: I1,
-                          plane: V4, hit_face: I1, hit_gap: F1, hit_impulse: V3, hit_weight: V3, ledger: V3):
+                          plane: V4, hit_face: I1, hit_gap: F1, hit_normal: V3, hit_impulse: V3, hit_weight: V3,
+                          ledger: V3):
     """Particles against body surfaces: a particle closer than its radius to the front of a boundary
     triangle (or up to `thickness` behind it) is moved out to touching, and the approaching normal
     velocity is exchanged with the triangle's corners by their barycentric weights (momentum exact;
@@ -295,19 +296,20 @@ def collide_with_surfaces(serial: ti.template(), n: ti.i32, table_size: ti.i32, 
     resolved one after another in index order (Gauss-Seidel: each sees the surface velocity the ones
     before it left); on a GPU each sees the velocity before the pass and the reactions are summed
     after it. hit_face[i]: the triangle that pushed particle i this step, or -1. The kinetic energy the
-    pair loses goes to the particle's ledger[i][1]. hit_gap, hit_impulse, hit_weight: scratch."""
+    pair loses goes to the particle's ledger[i][1]. hit_gap, hit_normal, hit_weight (the triangle's
+    barycentric weights, then on a GPU times its corners' inverse masses) and hit_impulse: scratch."""
     for i in range(n):
         best, gap, b, nrm = nearest_surface(pos[i], radius[i], table_size, cell, thickness, x, face, cell_count,
                                             cell_start, entries, plane)
         hit_face[i] = best
         hit_gap[i] = gap
         hit_weight[i] = b
-        hit_impulse[i] = nrm
+        hit_normal[i] = nrm
     ti.loop_config(serialize=serial)
     for i in range(n):
         best = hit_face[i]
         if best >= 0:
-            best_gap, best_b, best_n = hit_gap[i], hit_weight[i], hit_impulse[i]
+            best_gap, best_b, best_n = hit_gap[i], hit_weight[i], hit_normal[i]
             t = face[best]
             pos[i] -= best_gap * best_n
             wp = 1.0 / mass[i]

@@ -5,7 +5,7 @@ Device arrays (P = the particle budget):
     ledger (P,) vec3 [J]: kinetic energy taken out by air drag, contacts and the ground, so far
     rest (P,) i32: steps in a row each has been slower than particles.SLEEP_SPEED (asleep from SLEEP_STEPS);
     start (P,) vec3: positions at the step's start
-    dpos, dvel, touched, hit_face, hit_gap, hit_impulse, hit_weight: per-step scratch of the collision passes
+    dpos, dvel, touched, hit_face, hit_gap, hit_normal, hit_impulse, hit_weight: per-step scratch of the collision passes
     cell_count, cell_start, cell_fill, sorted_index, sorted_cell, sorted_point: the particle hash (cells of
     the largest diameter; each listed particle with its cell, position and radius)
     face_cell_count, face_cell_start, face_cell_fill, face_entries: the hash of the bodies' boundary
@@ -46,7 +46,7 @@ class ParticleSystem:
         self.dpos, self.dvel = A.new(vec3, cap), A.new(vec3, cap)
         self.touched, self.hit_face = A.new(i32, cap), A.new(i32, cap)
         self.hit_impulse, self.hit_weight = A.new(vec3, cap), A.new(vec3, cap)
-        self.hit_gap = A.new(None, cap)
+        self.hit_gap, self.hit_normal = A.new(None, cap), A.new(vec3, cap)
         self.ledger = A.new(vec3, cap, fill=0.0)   # (drag, contact, ground) [J] each particle took out so far
         self.rest = A.new(i32, cap, fill=0)         # steps in a row slower than SLEEP_SPEED (asleep from SLEEP_STEPS)
         self.start = A.new(vec3, cap)               # positions at the step's start (a sleeper goes back there)
@@ -150,7 +150,8 @@ class ParticleSystem:
                                     FRICTION, self.pos, self.vel, self.radius, self.mass, state.x, state.v,
                                     topology.vertex_mass, topology.vertex_pinned, topology.face,
                                     self.face_cell_count, self.face_cell_start, self.face_entries, self.face_plane,
-                                    self.hit_face, self.hit_gap, self.hit_impulse, self.hit_weight, self.ledger)
+                                    self.hit_face, self.hit_gap, self.hit_normal, self.hit_impulse, self.hit_weight,
+                                    self.ledger)
         if ground is not None:
             # Ground last: nothing ends below it, whatever pushed the particle.
             k.ground_particles(n, ground.height, ground.friction, ground.restitution, self.pos, self.vel,

@@ -13,6 +13,7 @@ from __future__ import annotations
 
 import numpy as np
 
+from .. import runtime
 from ..errors import BadInput
 from . import arrays as A
 from . import body_contact, kernels
@@ -25,11 +26,6 @@ EXACT_ITERATIONS = 64      # for stress, energy and force read-outs: converged r
 POLICIES = ("auto", "serial", "threads", "parallel")
 
 
-def cpu_threads() -> int:
-    """The CPU threads Taichi runs parallel loops on."""
-    return int(A.ti.lang.impl.current_cfg().cpu_max_num_threads)
-
-
 class ExplicitStepper:
     def __init__(self, model, tets, topology, impactors, supports, contact, screen, cohesive, *,
                  policy: str = "auto", is_gpu: bool = False):
@@ -37,13 +33,13 @@ class ExplicitStepper:
             raise BadInput(f"policy must be one of {', '.join(POLICIES)}, got {policy!r}")
         if policy == "threads" and is_gpu:
             raise BadInput("policy 'threads' runs on the CPU only (a GPU runs the 'parallel' policy)")
-        threads = 1 if is_gpu else cpu_threads()
+        threads = 1 if is_gpu else runtime.current().threads     # Taichi's thread pool (runtime.ensure)
         if policy == "auto":
             policy = "parallel" if is_gpu else "threads" if threads > 1 and model.tet_count >= THREADS_FROM else "serial"
         self.policy = policy
         # step_threads: its workers (one per thread, fewer on small meshes), its counters and its scalars
         self.workers = 1 if policy == "serial" else max(1, min(threads, max(2, model.tet_count // TETS_PER_WORKER)))
-        self.sync = A.new(A.ti.i32, kernels.THREAD_SYNC + model.vertex_capacity)
+        self.sync = A.new(A.ti.i32, kernels.THREAD_SYNC)
         self.params = A.new(None, len(kernels.THREAD_PARAMS))
         self._params = None
         self.serial_sums = not is_gpu          # order-dependent sums serialized on the CPU
@@ -118,7 +114,7 @@ class ExplicitStepper:
             A.upload(self.params, np.array(params, dtype=np.float64))
             self._params = params
         return kernels.step_threads(
-            self.workers, self.sync, self.start_v, self.params, n, state.step, self.check_every, m.tet_count,
+            self.workers, self.sync, self.touched, self.start_v, self.params, n, state.step, self.check_every, m.tet_count,
             t.vertex_count, state.x, state.v, t.tet, m.Dm_inv, t.tet_rest_volume, m.lame, m.damping, state.rotation,
             t.vertex_mass, t.vertex_gravity, t.vertex_pinned, t.adj_offset, t.adj_corner, self.corner_force,
             m.criterion, sc.threshold, sc.flag, im.count, im.table, im.impulse, im.path, t.vertex_contact, c.count,

@@ -173,6 +173,16 @@ def vertex_update(i, dt, gravity, ground_height, ground_friction, ground_restitu
 
 
 @ti.func
+def touches_any(imp: ti.template(), imp_count, p):
+    """Whether the point p is inside one of the impactors (the vertices the impactor contacts must visit)."""
+    hit = 0
+    for k in range(imp_count):
+        if contact.touches(imp, k, p, 0.0):
+            hit = 1
+    return hit
+
+
+@ti.func
 def vertex_impactor_contact(i, dt, v0, fc, fq, x: ti.template(), v: ti.template(), mass: ti.template(),
                             pinned: ti.template(), imp_count, imp: ti.template(), acc: ti.template(),
                             vertex_contact: ti.template(), ledger: ti.template()):
@@ -252,11 +262,7 @@ def collide_vertices_impactors(serial: ti.template(), vertex_count: ti.i32, dt: 
     on the CPU (`serial`) the vertices that touch one (found first in parallel) are resolved in index
     order."""
     for i in range(vertex_count):
-        hit = 0
-        for k in range(imp_count):
-            if contact.touches(imp, k, x[i], 0.0):
-                hit = 1
-        touched[i] = hit
+        touched[i] = touches_any(imp, imp_count, x[i])
     ti.loop_config(serialize=serial)
     for i in range(vertex_count):
         if touched[i] != 0:
@@ -293,8 +299,9 @@ def wait_for(done: ti.template(), k, total):
 
 
 @ti.kernel
-def step_threads(workers: ti.template(), sync: I1, start_v: V3, params: F1, substeps: ti.i32, first_step: ti.i32,
-                 check_every: ti.i32, tet_count: ti.i32, vertex_count: ti.i32, x: V3, v: V3, tet: I4, Dm_inv: M3,
+def step_threads(workers: ti.template(), sync: I1, touched: I1, start_v: V3, params: F1, substeps: ti.i32,
+                 first_step: ti.i32, check_every: ti.i32, tet_count: ti.i32, vertex_count: ti.i32, x: V3, v: V3,
+                 tet: I4, Dm_inv: M3,
                  rest_volume: F1, lame: L2, damping: L2, rotation: Q4, mass: F1, gravity_scale: F1, pinned: I1,
                  adj_offset: I1, adj_corner: I1, corner_force: V3, criterion: I1, screen: F1, flag: I1,
                  imp_count: ti.i32, imp: T2, acc: T2, path: P2, vertex_contact: L2, contact_count: ti.i32,
@@ -319,7 +326,7 @@ def step_threads(workers: ti.template(), sync: I1, start_v: V3, params: F1, subs
     items itself). Which worker does an item does not change what it computes, so the result is the same
     bit for bit on any number of workers (one: the serial policy).
     params: THREAD_PARAMS (a launch takes at most 64 argument elements: the scalars go in one array).
-    sync: the counters (THREAD_SYNC), then per vertex whether it touches an impactor."""
+    sync: the counters (THREAD_SYNC); touched: per vertex, whether it touches an impactor (scratch)."""
     ti.loop_config(serialize=True)
     for k in range(THREAD_SYNC):
         sync[k] = 0
@@ -334,7 +341,6 @@ def step_threads(workers: ti.template(), sync: I1, start_v: V3, params: F1, subs
                 chunk = ti.max(tet_count, vertex_count, 1)
             done_at = THREAD_PHASES * PATH_SLOTS         # sync[done_at + phase]: items done
             marks = 2 * THREAD_PHASES * PATH_SLOTS       # sync[marks + s]: the flag after substep s
-            touched = THREAD_SYNC                        # sync[touched + i]: vertex i touches an impactor
             tchunks = (tet_count + chunk - 1) // chunk
             vchunks = (vertex_count + chunk - 1) // chunk
             fchunks = vchunks if ground_impedance > 0.0 else 0
@@ -384,12 +390,8 @@ def step_threads(workers: ti.template(), sync: I1, start_v: V3, params: F1, subs
                                           motion, footprint, cohesive_force, ledger, support_impulse, s,
                                           1 if imp_count == 0 else 0)
                             if imp_count > 0:
-                                hit = 0
-                                if mass[i] > 0.0:
-                                    for m in range(imp_count):
-                                        if contact.touches(imp, m, x[i], 0.0):
-                                            hit = 1
-                                sync[touched + i] = hit
+                                hit = touches_any(imp, imp_count, x[i]) if mass[i] > 0.0 else 0
+                                touched[i] = hit
                                 if hit != 0:
                                     start_v[i] = v0
                                 else:
@@ -404,7 +406,7 @@ def step_threads(workers: ti.template(), sync: I1, start_v: V3, params: F1, subs
                     c = ti.atomic_add(sync[k], 1)
                     if c == 0:
                         for i in range(vertex_count):
-                            if sync[touched + i] != 0:
+                            if touched[i] != 0:
                                 vertex_impactor_contact(i, dt, start_v[i], contact_force[i], cohesive_force[i], x, v,
                                                         mass, pinned, imp_count, imp, acc, vertex_contact, ledger)
                                 contact_force[i] = vec3(0.0)
