@@ -328,9 +328,11 @@ def bench_contact(elements: int = 16384, arch: str = "cpu", seconds: float = 1.0
             "steps_per_rebuild": steps_per_rebuild}
 
 
-def bench_render(elements: int = 16384, particles: int = 100_000, size=(1280, 720), frames: int = 3,
+def bench_render(elements: int = 16384, particles: int = 100_000, size=(1280, 720), frames: int = 5,
                  arch: str = "cpu", seed: int = 0) -> dict:
-    """Milliseconds per frame for a body of `elements` tets plus `particles` spheres, by stage."""
+    """Milliseconds per frame for a body of `elements` tets plus `particles` spheres, by stage (the
+    median of `frames`): as recorded (2x2 samples, a 2048^2 shadow map, H.264 encoding) and as the play
+    window draws it (one sample, 512^2, no encoding)."""
     import tempfile
 
     import numpy as np
@@ -343,26 +345,33 @@ def bench_render(elements: int = 16384, particles: int = 100_000, size=(1280, 72
     sim = Simulation(_wall_scene(elements), arch=arch)
     drawer = SceneDrawer(sim)
     width, height = size
-    renderer = Renderer(width, height)
     view = drawer.view(width, height)
     rng = np.random.default_rng(seed)
     frame = drawer.frame(sim.snapshot())
     frame.sphere_center = rng.uniform([-1.5, -1.5, 0.0], [1.5, -0.3, 1.0], size=(particles, 3))
     frame.sphere_radius = rng.uniform(0.004, 0.02, size=particles)
     frame.sphere_color = np.tile([0.5, 0.48, 0.45], (particles, 1))
-    renderer.render(frame, view)   # compile
-    raster = shade = encode = 0.0
-    with tempfile.TemporaryDirectory() as tmp, VideoWriter(Path(tmp) / "bench.mp4", 30, size) as writer:
-        for _ in range(frames):
-            image = renderer.render(frame, view)
-            raster += renderer.timing["rasterize_ms"]
-            shade += renderer.timing["shade_ms"]
-            t = time.perf_counter()
-            writer.write(image)
-            encode += 1e3 * (time.perf_counter() - t)
-    return {"elements": sim.model.tet_count, "triangles": len(frame.corners), "particles": particles,
-            "size": list(size), "rasterize_ms": raster / frames, "shade_ms": shade / frames,
-            "encode_ms": encode / frames, "total_ms": (raster + shade + encode) / frames}
+    stages = ("shadow_ms", "visibility_ms", "shade_ms")
+    out = {"elements": sim.model.tet_count, "triangles": len(frame.corners), "particles": particles,
+           "size": list(size)}
+    for label, samples, shadow in (("", 2, 2048), ("one_sample_", 1, 512)):
+        renderer = Renderer(width, height, supersample=samples, shadow_resolution=shadow)
+        renderer.render(frame, view)   # compile
+        times = {k: [] for k in stages + ("encode_ms",)}
+        with tempfile.TemporaryDirectory() as tmp, VideoWriter(Path(tmp) / "bench.mp4", 30, size) as writer:
+            for _ in range(frames):
+                image = renderer.render(frame, view)
+                for k in stages:
+                    times[k].append(renderer.timing[k])
+                t = time.perf_counter()
+                if not label:
+                    writer.write(image)
+                times["encode_ms"].append(1e3 * (time.perf_counter() - t))
+        total = np.sum([times[k] for k in stages + ("encode_ms",)], axis=0)
+        out.update({label + k: float(np.median(v)) for k, v in times.items() if k != "encode_ms" or not label})
+        out[label + "rasterize_ms"] = float(np.median(np.add(times["shadow_ms"], times["visibility_ms"])))
+        out[label + "total_ms"] = float(np.median(total))
+    return out
 
 
 def bench_pieces(elements: int = 256, pieces: int = 4000, size=(1280, 720), seconds: float = 1.0,
@@ -515,8 +524,11 @@ def run(elements=DEFAULT_ELEMENTS, arch: str = "cpu", json_path=None, seconds: f
         r = bench_render(arch=arch)
         report["render"] = r
         echo(f"render {r['size'][0]}x{r['size'][1]}, {r['elements']} tets ({r['triangles']} triangles) + "
-             f"{r['particles']} particles: rasterize {r['rasterize_ms']:.1f} ms, shade {r['shade_ms']:.1f} ms, "
-             f"encode {r['encode_ms']:.1f} ms, total {r['total_ms']:.1f} ms/frame")
+             f"{r['particles']} particles, 2x2 samples: shadow {r['shadow_ms']:.1f} ms, visibility "
+             f"{r['visibility_ms']:.1f} ms, shade {r['shade_ms']:.1f} ms, encode {r['encode_ms']:.1f} ms, total "
+             f"{r['total_ms']:.1f} ms/frame; 1 sample (play): shadow {r['one_sample_shadow_ms']:.1f} ms, "
+             f"visibility {r['one_sample_visibility_ms']:.1f} ms, shade {r['one_sample_shade_ms']:.1f} ms, total "
+             f"{r['one_sample_total_ms']:.1f} ms")
         r = bench_pieces(arch=arch, seconds=seconds)
         report["pieces"] = r
         echo(f"render pieces {r['size'][0]}x{r['size'][1]}, {r['elements']} tets: plain {r['plain_ms']:.0f} ms "

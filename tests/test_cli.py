@@ -191,3 +191,20 @@ def test_bench_render_run_times_a_render_by_part(tmp_path, capsys):
     assert r["status"] == "ok"
     assert main(["bench", "--render-run", "nosuch", "--json", str(tmp_path / "r.json")]) != 0
     assert "unknown scene 'nosuch'" in capsys.readouterr().err
+
+
+def test_bench_render_gives_each_stage_and_both_settings():
+    """The renderer's benchmark at a small size: shadow, visibility and shade per frame, as recorded (2x2
+    samples, with encoding) and as the play window draws (one sample); each total is its stages' sum
+    (within 20%: each figure is a median over the frames)."""
+    from sandbox import bench
+
+    r = bench.bench_render(elements=64, particles=500, size=(160, 90), frames=2)
+    for p in ("", "one_sample_"):
+        stages = [r[p + k] for k in ("shadow_ms", "visibility_ms", "shade_ms")]
+        assert all(t > 0.0 for t in stages)
+        assert r[p + "rasterize_ms"] == pytest.approx(stages[0] + stages[1], rel=0.2)
+    assert r["encode_ms"] > 0.0 and "one_sample_encode_ms" not in r
+    assert r["total_ms"] == pytest.approx(r["shadow_ms"] + r["visibility_ms"] + r["shade_ms"] + r["encode_ms"],
+                                          rel=0.2)
+    assert r["one_sample_total_ms"] < r["total_ms"]

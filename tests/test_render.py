@@ -66,12 +66,17 @@ def test_sphere_intersecting_a_box_is_clipped_per_pixel(cpu):
 
 def sample_ids(renderer):
     """The primitive id per sample of the last render (-1: nothing), read from the packed buffer."""
-    words = renderer.samples.to_numpy()
+    return sample_ids_of(renderer.samples.to_numpy())
+
+
+def sample_ids_of(words):
     return np.where(words >= 0, words & 0x7FFFFFFF, -1)
 
 
-def brute_force_sphere_ids(spheres, view, width, height):
-    """Per sample, the nearest sphere hit by the sample's ray (t > near), tested against every sphere."""
+def brute_force_sphere_ids(spheres, view, width, height, latest_wins=False, depth=False):
+    """Per sample, the nearest sphere hit by the sample's ray (t > near), tested against every sphere
+    (`latest_wins`: at equal t the one given later, as the renderer's packed ids decide), and where
+    rounding decides; with `depth`, the hit's t too."""
     py, px = np.mgrid[0:height, 0:width]
     sx = 2.0 * (px + 0.5) / width - 1.0
     sy = 1.0 - 2.0 * (py + 0.5) / height
@@ -85,9 +90,9 @@ def brute_force_sphere_ids(spheres, view, width, height):
         disc = b * b - a * cc
         grazing |= np.abs(disc) < 1e-9 * b * b
         t = (-b - np.sqrt(np.maximum(disc, 0.0))) / a
-        hit = (disc >= 0.0) & (t > view.near) & (t < best_t)
+        hit = (disc >= 0.0) & (t > view.near) & ((t <= best_t) if latest_wins else (t < best_t))
         best_t, best = np.where(hit, t, best_t), np.where(hit, i, best)
-    return best, grazing
+    return (best, grazing, best_t) if depth else (best, grazing)
 
 
 def test_sphere_coverage_matches_a_per_pixel_ray_test(cpu):
@@ -104,6 +109,109 @@ def test_sphere_coverage_matches_a_per_pixel_ray_test(cpu):
     assert (expected >= 0).sum() > 0.1 * ids.size and len(np.unique(expected)) == len(spheres) + 1   # all seen
     wrong = (ids != expected) & ~grazing
     assert wrong.sum() == 0, f"{wrong.sum()} samples differ, e.g. at {np.argwhere(wrong)[:5].tolist()}"
+
+
+def debris_cloud(n=3000, seed=3, low=(-2.4, -0.6, -0.3), high=(2.4, 0.6, 2.3)):
+    """A dense cloud of small spheres in front of the camera, overlapping each other many times over
+    (so that most are hidden and the tile passes cull them), with some given twice (equal depth)."""
+    rng = np.random.default_rng(seed)
+    centers = rng.uniform(low, high, size=(n, 3))
+    radii = rng.uniform(0.03, 0.12, size=n)
+    centers[-20:], radii[-20:] = centers[:20], radii[:20]
+    return [(tuple(c), float(r)) for c, r in zip(centers, radii)]
+
+
+def test_a_dense_cloud_of_spheres_is_drawn_as_a_ray_test_sees_it(cpu):
+    """Spheres go through tiles, nearest first, and a sphere wholly behind the farthest sample of the
+    subtiles its box meets is skipped whole: on a cloud where each sample is covered many times, every
+    sample must still show what a ray test against every sphere finds (at equal depth, the larger id),
+    against the depth of a box in the cloud drawn before the spheres (which culls too). Only grazing
+    rays, and samples where sphere and box are within rounding of each other, may differ."""
+    from sandbox.render import raster
+
+    spheres = debris_cloud()
+    box = box_triangles((0.3, -0.45, 1.0), (0.8, 0.4, 0.8))      # its front face among the front spheres
+    faces = len(box[0])
+    renderer = Renderer(W, H)
+    renderer.render(frame(box, [], ground=None), VIEW)
+    box_words = renderer.samples.to_numpy()
+    renderer.render(frame(box, spheres, ground=None), VIEW)
+    ids = sample_ids(renderer)
+    expected, grazing, t = brute_force_sphere_ids([(np.array(c), r) for c, r in spheres], VIEW, W * 2, H * 2,
+                                                  latest_wins=True, depth=True)
+    with np.errstate(divide="ignore"):
+        sphere_key = np.where(expected >= 0, np.minimum(VIEW.near / t, 1.0) * raster.KEY_SCALE, -1).astype(np.int64)
+    box_key = np.where(box_words >= 0, box_words >> 32, -1)
+    want = np.where(sphere_key > box_key, expected + faces, sample_ids_of(box_words))
+    unsure = grazing | (np.abs(sphere_key - box_key) <= 2)
+    assert (ids >= faces).mean() > 0.4 and len(np.unique(ids[ids >= faces])) > 300    # a dense cloud
+    assert ((ids >= 0) & (ids < faces)).mean() > 0.01                                # the box shows
+    wrong = (ids != want) & ~unsure
+    assert wrong.sum() == 0, f"{wrong.sum()} samples differ, e.g. at {np.argwhere(wrong)[:5].tolist()}"
+
+
+def test_the_sphere_shadows_are_the_highest_point_per_texel(cpu):
+    """The shadow map's spheres, tiled and culled like the camera's: each texel holds the height of
+    the highest sphere over its centre (to the key's rounding), as a direct evaluation finds."""
+    from sandbox.render import raster
+
+    spheres = debris_cloud(low=(-0.8, -0.8, 0.3), high=(0.8, 0.8, 1.5))    # from the light: solid
+    renderer = Renderer(W, H, shadow_resolution=256)
+    f = frame(None, spheres, ground=None)
+    renderer.render(f, VIEW)
+    got = renderer.shadow.to_numpy().astype(np.int64)
+    L, right, up, origin, extent, lo, span = (np.asarray(v, dtype=float) if i < 4 else float(v)
+                                              for i, v in enumerate(renderer._light_frame(f)))
+    res = got.shape[0]
+    ty, tx = np.mgrid[0:res, 0:res] + 0.5
+    best = np.zeros((res, res))
+    for c, r in zip(f.sphere_center, f.sphere_radius):
+        q = np.array([(c - origin) @ right, (c - origin) @ up]) / extent * res
+        rt = r / extent * res
+        d2 = (tx - q[0]) ** 2 + (ty - q[1]) ** 2
+        h = np.clip((c @ L - lo) / span + np.sqrt(np.maximum(rt * rt - d2, 0.0)) / res * extent / span, 0, 1)
+        best = np.where(d2 <= rt * rt, np.maximum(best, h), best)
+    expected = (best * raster.KEY_SCALE).astype(np.int64)
+    covered = expected > 0
+    assert covered.mean() > 0.2
+    both = covered & (got > 0)
+    assert np.abs(got - expected)[both].max() <= 2             # the key's last units: rounding
+    assert ((got > 0) != covered).mean() < 0.002                # coverage differs only on disc rims
+
+
+def test_the_image_is_the_same_on_any_number_of_workers(cpu):
+    """The tile and row passes are claimed by workers as they come free; which worker draws a tile or
+    shades a row must not change the image (1 worker, every thread, or a plain parallel loop as on a
+    GPU)."""
+    f = frame(box_triangles((0, 0.5, 1), (2, 1, 1.6)), debris_cloud(600))
+    images = []
+    for workers in (1, 2, 0):
+        renderer = Renderer(W, H)
+        renderer.workers = workers
+        images.append(renderer.render(f, VIEW))
+    assert images[0].std() > 10
+    assert all(np.array_equal(images[0], image) for image in images[1:])
+
+
+def test_multisampling_shades_a_pixel_once_per_primitive_it_sees(cpu):
+    """At 2x2 samples a pixel whose four samples see one primitive is shaded once along the ray
+    through their centroid, the pixel's centre: exactly the one-sample image there. Where a pixel's
+    samples see different things (silhouettes), its colour is their blend, so edges stay smooth."""
+    f = frame(box_triangles((0, 0.5, 1), (2, 1, 1.6)), [((0, -0.2, 1.0), 0.35), ((0.9, -0.5, 0.7), 0.2)],
+              ground=None)
+    one = Renderer(W, H, supersample=1).render(f, VIEW)
+    four = Renderer(W, H, supersample=2)
+    image = four.render(f, VIEW)
+    ids = sample_ids(four)
+    same = ((ids[0::2, 0::2] == ids[1::2, 0::2]) & (ids[0::2, 0::2] == ids[0::2, 1::2])
+            & (ids[0::2, 0::2] == ids[1::2, 1::2]))
+    assert 0.5 < same.mean() < 0.999
+    assert np.array_equal(image[same & (ids[0::2, 0::2] >= 0)], one[same & (ids[0::2, 0::2] >= 0)])
+    # A silhouette pixel of the near sphere against the box: between the two colours.
+    mixed = ~same & (ids[0::2, 0::2] >= 0)
+    sphere_blue, box_red = image[..., 2].astype(int), image[..., 0].astype(int)
+    blends = mixed & (sphere_blue > 40) & (box_red > 40)
+    assert blends.sum() > 20
 
 
 def test_equal_depth_goes_to_the_larger_id_whatever_the_thread_order(cpu):

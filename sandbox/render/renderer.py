@@ -1,7 +1,7 @@
 """Renderer: a frame description (triangles, spheres, camera) -> an RGB image, in Taichi kernels.
 
 Stages per frame: shadow map from the key light, one visibility pass (triangles then spheres, depth
-and id packed per sample), shading at 2x2 supersampling, downsampling. Arrays grow as needed and are reused between frames.
+and id packed per sample), shading once per primitive a pixel's samples see (multisampling), encoding. Arrays grow as needed and are reused between frames.
 """
 from __future__ import annotations
 
@@ -41,7 +41,6 @@ class Renderer:
         self.width, self.height, self.ss = width, height, supersample
         hs, ws = height * supersample, width * supersample
         self.samples = ti.ndarray(ti.i64, (hs, ws))     # raster.pack: depth key << 32 | primitive id
-        self.image = ti.ndarray(ti.math.vec3, hs * ws if supersample > 1 else 1)   # 1 sample: encoded directly
         self.out = np.zeros((height, width, 3), dtype=np.uint8)   # written by the kernel in place (CPU: no copy)
         self.shadow = ti.ndarray(ti.i32, (shadow_resolution, shadow_resolution))
         from .shading import SRGB_LUT, srgb_table
@@ -50,6 +49,18 @@ class Renderer:
         self.srgb.from_numpy(srgb_table())
         self._capacity = {}
         self._arrays = {}
+        from .raster import SUBTILES, TILE
+
+        from .. import runtime
+
+        rt = runtime.current()
+        self.workers = 0 if rt.is_gpu else rt.threads     # the tile loops' (raster.rasterize_spheres)
+        self._claim = ti.ndarray(ti.i32, 1)
+        self._bins = {}      # per pass: tiles across, tile counts, tile starts, subtile floors
+        for name, (h, w) in (("camera", (hs, ws)), ("shadow", (shadow_resolution, shadow_resolution))):
+            tx, ty = -(-w // TILE), -(-h // TILE)
+            self._bins[name] = (tx, ti.ndarray(ti.i32, tx * ty), ti.ndarray(ti.i32, tx * ty),
+                                ti.ndarray(ti.i64, tx * ty * SUBTILES))
         self.timing = {}
 
     def _upload(self, name: str, data: np.ndarray, dtype):
@@ -63,6 +74,30 @@ class Renderer:
             self._arrays[name] = A.new(dtype, cap)
         A.upload(self._arrays[name], data)
         return self._arrays[name]
+
+    def _scratch(self, name: str, n: int, dtype):
+        """A reusable device array of at least n rows (grown by doubling), contents undefined."""
+        from ..fem import arrays as A
+
+        if self._capacity.get(name, 0) < n:
+            self._capacity[name] = max(n, 2 * self._capacity.get(name, 0))
+            self._arrays[name] = A.new(dtype, self._capacity[name])
+        return self._arrays[name]
+
+    def _bin(self, name: str, count: int, box, bound):
+        """Bin `count` sample boxes to the tiles of pass `name` (raster.TILE): the arguments of its tile
+        loop (workers, the tiles across, each tile's first slot and item count, the claim counter, the
+        items, each `bound << 32 | box index`, in tile order, and the subtiles' floors, scratch)."""
+        import taichi as ti
+
+        from . import raster
+
+        tiles_x, tile_count, tile_start, floors = self._bins[name]
+        raster.count_bins(count, box, tiles_x, tile_count)
+        total = raster.scan_bins(tile_count, tile_start, self._claim)
+        items = self._scratch("bin_items", total, ti.i64)
+        raster.fill_bins(count, box, bound, tiles_x, tile_start, tile_count, items)
+        return self.workers, tiles_x, tile_start, tile_count, self._claim, items, floors
 
     def render(self, frame: Frame, view: View) -> np.ndarray:
         """The image as (height, width, 3) uint8 RGB."""
@@ -86,21 +121,33 @@ class Renderer:
         light = self._light_frame(frame)
 
         raster.clear_shadow(self.shadow)
-        raster.rasterize_shadow(F, corners, S, centers, radii, *light, self.shadow)
-        raster.clear_samples(self.samples)
-        raster.rasterize_triangles(F, corners, *cam, view.near, self.samples)
-        raster.rasterize_spheres(S, F, centers, radii, *cam, view.near, self.samples)
+        raster.rasterize_shadow(F, corners, *light, self.shadow)
+        if S:
+            box = self._scratch("sphere_box", S, ti.types.vector(4, ti.i32))
+            bound = self._scratch("sphere_bound", S, ti.i32)
+            raster.shadow_sphere_boxes(S, centers, radii, *light, self.shadow.shape[0], box, bound)
+            bins = self._bin("shadow", S, box, bound)
+            raster.rasterize_shadow_spheres(*bins, box, centers, radii, *light, self.shadow)
         ti.sync()
         t1 = time.perf_counter()
-        has_ground = frame.ground_height is not None
-        shading.shade(self.samples, F, corners, normals, colors, centers, radii, scolors, *cam,
-                      int(has_ground), float(frame.ground_height or 0.0), float(frame.grid), *light, self.shadow,
-                      self.image, self.ss == 1, self.srgb, self.out)
-        if self.ss > 1:
-            shading.downsample(self.ss, self.width * self.ss, self.image, self.srgb, self.out)
-        image = self.out.copy()
+        raster.clear_samples(self.samples)
+        raster.rasterize_triangles(F, corners, *cam, view.near, self.samples)
+        if S:
+            raster.camera_sphere_boxes(S, centers, radii, *cam, view.near, self.width * self.ss,
+                                       self.height * self.ss, box, bound)
+            bins = self._bin("camera", S, box, bound)
+            raster.rasterize_spheres(*bins, box, F, centers, radii, *cam, view.near, self.samples)
+        ti.sync()
         t2 = time.perf_counter()
-        self.timing = {"rasterize_ms": 1e3 * (t1 - t0), "shade_ms": 1e3 * (t2 - t1)}
+        has_ground = frame.ground_height is not None
+        shading.shade(self.workers, self.ss, self._claim, self.samples, F, corners, normals, colors, centers,
+                      radii, scolors, *cam, int(has_ground), float(frame.ground_height or 0.0), float(frame.grid),
+                      *light, self.shadow, self.srgb, self.out)
+        image = self.out.copy()
+        t3 = time.perf_counter()
+        # rasterize: the uploads, the shadow map and the camera's visibility pass.
+        self.timing = {"rasterize_ms": 1e3 * (t2 - t0), "shadow_ms": 1e3 * (t1 - t0),
+                       "visibility_ms": 1e3 * (t2 - t1), "shade_ms": 1e3 * (t3 - t2)}
         return image
 
     def _light_frame(self, frame: Frame):
@@ -113,16 +160,23 @@ class Renderer:
             right = np.cross(L, [1.0, 0.0, 0.0])
         right /= np.linalg.norm(right)
         up = np.cross(right, L)
-        pts = [frame.corners.reshape(-1, 3)]
+        # Each axis's range over the corners and the spheres (a sphere spans its centre -/+ its radius
+        # along any unit axis).
+        axes = np.stack([right, up, L], axis=1)
+        lows, highs = [], []
+        if len(frame.corners):
+            c = frame.corners.reshape(-1, 3) @ axes
+            lows.append(c.min(axis=0))
+            highs.append(c.max(axis=0))
         if len(frame.sphere_center):
-            r = frame.sphere_radius[:, None]
-            pts += [frame.sphere_center - r, frame.sphere_center + r]
-        pts = np.concatenate(pts) if sum(len(p) for p in pts) else np.zeros((1, 3))
-        u, v, h = pts @ right, pts @ up, pts @ L
-        extent = max(u.max() - u.min(), v.max() - v.min(), 1e-3) * 1.04
+            c = frame.sphere_center @ axes
+            lows.append((c - frame.sphere_radius[:, None]).min(axis=0))
+            highs.append((c + frame.sphere_radius[:, None]).max(axis=0))
+        low, high = (np.min(lows, axis=0), np.max(highs, axis=0)) if lows else (np.zeros(3), np.zeros(3))
+        extent = max(high[0] - low[0], high[1] - low[1], 1e-3) * 1.04
         pad = 0.02 * extent
-        origin = (u.min() - pad) * right + (v.min() - pad) * up
-        lo = float(h.min()) - pad
-        span = float(h.max() - h.min()) + 2 * pad
+        origin = (low[0] - pad) * right + (low[1] - pad) * up
+        lo = float(low[2]) - pad
+        span = float(high[2] - low[2]) + 2 * pad
         vec3 = ti.math.vec3
         return vec3(*L), vec3(*right), vec3(*up), vec3(*origin), float(extent + 2 * pad), lo, span
