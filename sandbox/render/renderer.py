@@ -33,28 +33,26 @@ class Renderer:
     def __init__(self, width: int, height: int, *, supersample: int = 2, shadow_resolution: int = 2048):
         import taichi as ti
 
+        from .. import runtime
+        from .raster import SUBTILES, TILE
+        from .shading import SRGB_LUT, srgb_table
+
         if not (all(is_integer(n) for n in (width, height))
                 and 16 <= width <= 7680 and 16 <= height <= 4320):
             raise BadInput(f"size must be two integers within 16x16 and 7680x4320, got {(width, height)!r}")
         if supersample not in (1, 2, 3, 4):
             raise BadInput(f"supersample must be 1, 2, 3 or 4, got {supersample!r}")
         self.width, self.height, self.ss = width, height, supersample
+        rt = runtime.current() or runtime.ensure()     # a Simulation made later on another arch restarts it
+        self.workers = 0 if rt.is_gpu else rt.threads     # the tile loops' (raster.rasterize_spheres)
         hs, ws = height * supersample, width * supersample
         self.samples = ti.ndarray(ti.i64, (hs, ws))     # raster.pack: depth key << 32 | primitive id
         self.out = np.zeros((height, width, 3), dtype=np.uint8)   # written by the kernel in place (CPU: no copy)
         self.shadow = ti.ndarray(ti.i32, (shadow_resolution, shadow_resolution))
-        from .shading import SRGB_LUT, srgb_table
-
         self.srgb = ti.ndarray(ti.u8, SRGB_LUT)
         self.srgb.from_numpy(srgb_table())
         self._capacity = {}
         self._arrays = {}
-        from .raster import SUBTILES, TILE
-
-        from .. import runtime
-
-        rt = runtime.current()
-        self.workers = 0 if rt.is_gpu else rt.threads     # the tile loops' (raster.rasterize_spheres)
         self._claim = ti.ndarray(ti.i32, 1)
         self._bins = {}      # per pass: tiles across, tile counts, tile starts, subtile floors
         for name, (h, w) in (("camera", (hs, ws)), ("shadow", (shadow_resolution, shadow_resolution))):

@@ -162,15 +162,20 @@ def shade_group(hit, d, albedo, face_count, corners: ti.template(), corner_norma
 
 
 @ti.func
-def sample_key(samples: ti.template(), y, x, eye, right, up, forward, th, aspect, has_ground, ground_height):
+def sample_key(samples: ti.template(), y, x, eye, right, up, forward, th, aspect, has_ground, ground_height,
+               grid):
     """What sample (y, x) sees, as a key that groups a pixel's samples for shading: the primitive's id,
-    GROUND_KEY where no primitive covers it and its ray meets the ground, -1 for the sky."""
+    GROUND_KEY where no primitive covers it and its ray meets the ground, -1 for the sky; and, on the
+    ground, the ground's colour there (ground_albedo)."""
     key = unpack_id(samples[y, x])
+    albedo = vec3(0.0)
     if key == -1:
         d = sample_ray(x + 0.5, y + 0.5, right, up, forward, th, aspect, samples.shape[1], samples.shape[0])
-        if sees_ground(d, eye, has_ground, ground_height) > 0.0:
+        t = sees_ground(d, eye, has_ground, ground_height)
+        if t > 0.0:
             key = GROUND_KEY
-    return key
+            albedo = ground_albedo(eye + t * d, t, grid)
+    return key, albedo
 
 
 @ti.func
@@ -186,8 +191,9 @@ def shade_pixel(ss: ti.template(), py, px, samples: ti.template(), face_count, c
     ground's grid lines (their colour is averaged per sample); lighting and shadow are taken at one
     point of each primitive per pixel (the shadow is filtered over 3x3 texels anyway)."""
     height, width = samples.shape[0], samples.shape[1]
-    keys = [sample_key(samples, py * ss + j // ss, px * ss + j % ss, eye, right, up, forward, th, aspect,
-                       has_ground, ground_height) for j in ti.static(range(ss * ss))]
+    seen = [sample_key(samples, py * ss + j // ss, px * ss + j % ss, eye, right, up, forward, th, aspect,
+                       has_ground, ground_height, grid) for j in ti.static(range(ss * ss))]
+    keys = [seen[j][0] for j in ti.static(range(ss * ss))]
     acc = vec3(0.0)
     for j in ti.static(range(ss * ss)):
         first = 1        # only the first sample of each group shades it
@@ -200,14 +206,10 @@ def shade_pixel(ss: ti.template(), py, px, samples: ti.template(), face_count, c
             albedo = vec3(0.0)
             for i in ti.static(range(j, ss * ss)):
                 if keys[i] == keys[j]:
-                    xi, yi = px * ss + i % ss + 0.5, py * ss + i // ss + 0.5
                     count += 1
-                    cx += xi
-                    cy += yi
-                    if keys[j] == GROUND_KEY:
-                        di = sample_ray(xi, yi, right, up, forward, th, aspect, width, height)
-                        tg = sees_ground(di, eye, has_ground, ground_height)
-                        albedo += ground_albedo(eye + tg * di, tg, grid)
+                    cx += px * ss + i % ss + 0.5
+                    cy += py * ss + i // ss + 0.5
+                    albedo += seen[i][1]
             d = sample_ray(cx / count, cy / count, right, up, forward, th, aspect, width, height)
             hit = keys[j] if keys[j] != GROUND_KEY else -1
             acc += count * shade_group(hit, d, albedo / count, face_count, corners, corner_normals,
