@@ -186,7 +186,7 @@ def test_the_image_is_the_same_on_any_number_of_workers(cpu):
     f = frame(box_triangles((0, 0.5, 1), (2, 1, 1.6)), debris_cloud(600))
     images = []
     for workers in (1, 2, 0):
-        renderer = Renderer(W, H)
+        renderer = Renderer(W, H, supersample=1)      # one sample: each variant compiles in a second
         renderer.workers = workers
         images.append(renderer.render(f, VIEW))
     assert images[0].std() > 10
@@ -212,6 +212,9 @@ def test_multisampling_shades_a_pixel_once_per_primitive_it_sees(cpu):
     sphere_blue, box_red = image[..., 2].astype(int), image[..., 0].astype(int)
     blends = mixed & (sphere_blue > 40) & (box_red > 40)
     assert blends.sum() > 20
+    # 3x3 samples, each shaded on its own: the same picture to a few levels (edges sampled finer).
+    nine = Renderer(W, H, supersample=3).render(f, VIEW)
+    assert np.abs(nine.astype(float) - image).mean() < 3.0
 
 
 def test_equal_depth_goes_to_the_larger_id_whatever_the_thread_order(cpu):

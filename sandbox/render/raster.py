@@ -256,27 +256,35 @@ def floor_over(floors: ti.template(), k, sx0, sx1, sy0, sy1):
 
 
 @ti.func
+def tile_item(items: ti.template(), slot, box: ti.template(), tx, ty):
+    """A tile's item at `slot`: the item (bound << 32 | index), the sphere's index, its box clipped to
+    the tile at (tx, ty) (x0, x1, y0, y1) and the subtiles that box meets (sx0, sx1, sy0, sy1)."""
+    item = items[slot]
+    s = ti.cast(item & 0x7FFFFFFF, ti.i32)
+    b = box[s]
+    x0, x1 = ti.max(b[0], tx), ti.min(b[1], tx + TILE - 1)
+    y0, y1 = ti.max(b[2], ty), ti.min(b[3], ty + TILE - 1)
+    return (item, s, x0, x1, y0, y1, (x0 - tx) // SUBTILE, (x1 - tx) // SUBTILE, (y0 - ty) // SUBTILE,
+            (y1 - ty) // SUBTILE)
+
+
+@ti.func
 def draw_camera_tile(k, tiles_x, tile_start: ti.template(), tile_count: ti.template(), items: ti.template(),
-                     floors: ti.template(), box: ti.template(), id_offset, center: ti.template(), radius: ti.template(), eye, right, up,
-                     forward, th, aspect, near, samples: ti.template()):
+                     floors: ti.template(), box: ti.template(), id_offset, center: ti.template(),
+                     radius: ti.template(), eye, right, up, forward, th, aspect, near, samples: ti.template()):
     """Exact per-sample ray-sphere depth of the spheres binned to tile k, packed with the sphere's id
     (id_offset + its index)."""
     height, width = samples.shape[0], samples.shape[1]
     tx, ty = (k % tiles_x) * TILE, (k // tiles_x) * TILE
     sort_tile(items, tile_start[k], tile_count[k])
     # Spheres nearest first: a sphere wholly behind the farthest sample of every subtile its box meets
-    # is skipped whole (hidden by those drawn before it), and the subtiles a sphere was drawn in are
-    # renewed.
+    # is skipped whole (hidden by those drawn before it). Every RENEW_EVERY-th sphere drawn renews the
+    # floors of the subtiles it meets; a floor not renewed is only lower than the truth (culls less).
     last = TILE // SUBTILE - 1
     renew_floors(samples, floors, k, tx, ty, 0, last, 0, last)
     drawn = 0
     for n in range(tile_count[k]):
-        item = items[tile_start[k] + n]
-        s = ti.cast(item & 0x7FFFFFFF, ti.i32)
-        b = box[s]
-        x0, x1 = ti.max(b[0], tx), ti.min(b[1], tx + TILE - 1)
-        y0, y1 = ti.max(b[2], ty), ti.min(b[3], ty + TILE - 1)
-        sx0, sx1, sy0, sy1 = (x0 - tx) // SUBTILE, (x1 - tx) // SUBTILE, (y0 - ty) // SUBTILE, (y1 - ty) // SUBTILE
+        item, s, x0, x1, y0, y1, sx0, sx1, sy0, sy1 = tile_item(items, tile_start[k] + n, box, tx, ty)
         if (item >> 32) <= (floor_over(floors, k, sx0, sx1, sy0, sy1) >> 32):
             continue
         beaten = (item >> 32) << 32      # a sample already as near as the sphere's nearest point is lost
@@ -298,7 +306,7 @@ def draw_camera_tile(k, tiles_x, tile_start: ti.template(), tile_count: ti.templ
         # per-sample test still decides.
         qa = b1 * b1 - a2 * cc
         inv_qa = 1.0 / qa if qa < 0.0 else 0.0
-        for py in range(ti.max(b[2], ty), ti.min(b[3], ty + TILE - 1) + 1):
+        for py in range(y0, y1 + 1):
             lo, hi = x0, x1
             b0 = b00 + py * bv
             a0 = a00 + (2.0 * a0v + avv * py) * py
@@ -330,16 +338,16 @@ def draw_camera_tile(k, tiles_x, tile_start: ti.template(), tile_count: ti.templ
 
 @ti.kernel
 def rasterize_spheres(workers: ti.template(), tiles_x: ti.i32, tile_start: I1, tile_count: I1, claim: I1,
-                      items: L1, floors: L1, box: B4, id_offset: ti.i32, center: V3, radius: F1, eye: vec3, right: vec3,
-                      up: vec3, forward: vec3, th: float, aspect: float, near: float, samples: L2):
+                      items: L1, floors: L1, box: B4, id_offset: ti.i32, center: V3, radius: F1, eye: vec3,
+                      right: vec3, up: vec3, forward: vec3, th: float, aspect: float, near: float, samples: L2):
     """The spheres binned to tiles (count_bins, scan_bins, fill_bins) into the samples, tile by tile:
     each tile's samples are written by one thread (no atomics) and stay in its cache. On the CPU
     (`workers` > 0) each worker claims tiles until none is left (dense tiles cost far more than empty
     ones, and Taichi's CPU loops hand out fixed ranges); on a GPU, a tile a thread."""
     if ti.static(workers == 0):
         for k in range(tile_start.shape[0]):
-            draw_camera_tile(k, tiles_x, tile_start, tile_count, items, floors, box, id_offset, center, radius, eye,
-                             right, up, forward, th, aspect, near, samples)
+            draw_camera_tile(k, tiles_x, tile_start, tile_count, items, floors, box, id_offset, center, radius,
+                             eye, right, up, forward, th, aspect, near, samples)
     else:
         for slot in range(workers * WORKER_SLOTS):
             if slot % WORKER_SLOTS == 0:
@@ -399,8 +407,9 @@ def shadow_sphere_boxes(sphere_count: ti.i32, center: V3, radius: F1, light_dir:
 
 @ti.func
 def draw_shadow_tile(k, tiles_x, tile_start: ti.template(), tile_count: ti.template(), items: ti.template(),
-                     floors: ti.template(), box: ti.template(), center: ti.template(), radius: ti.template(), light_dir, light_right,
-                     light_up, origin, extent, height_lo, height_span, shadow: ti.template()):
+                     floors: ti.template(), box: ti.template(), center: ti.template(), radius: ti.template(),
+                     light_dir, light_right, light_up, origin, extent, height_lo, height_span,
+                     shadow: ti.template()):
     """The heights along the light of the spheres binned to texel tile k."""
     res = shadow.shape[0]
     tx, ty = (k % tiles_x) * TILE, (k // tiles_x) * TILE
@@ -409,13 +418,8 @@ def draw_shadow_tile(k, tiles_x, tile_start: ti.template(), tile_count: ti.templ
     renew_floors(shadow, floors, k, tx, ty, 0, last, 0, last)
     drawn = 0
     for n in range(tile_count[k]):
-        item = items[tile_start[k] + n]
+        item, s, x0, x1, y0, y1, sx0, sx1, sy0, sy1 = tile_item(items, tile_start[k] + n, box, tx, ty)
         top = ti.cast(item >> 32, ti.i32)        # a texel already this high is lost
-        s = ti.cast(item & 0x7FFFFFFF, ti.i32)
-        b = box[s]
-        x0, x1 = ti.max(b[0], tx), ti.min(b[1], tx + TILE - 1)
-        y0, y1 = ti.max(b[2], ty), ti.min(b[3], ty + TILE - 1)
-        sx0, sx1, sy0, sy1 = (x0 - tx) // SUBTILE, (x1 - tx) // SUBTILE, (y0 - ty) // SUBTILE, (y1 - ty) // SUBTILE
         if top <= floor_over(floors, k, sx0, sx1, sy0, sy1):
             continue
         q, hq = to_light(center[s], light_right, light_up, light_dir, origin, extent, height_lo, height_span, res)
@@ -451,8 +455,9 @@ def rasterize_shadow_spheres(workers: ti.template(), tiles_x: ti.i32, tile_start
             if slot % WORKER_SLOTS == 0:
                 k = ti.atomic_add(claim[0], 1)
                 while k < tile_start.shape[0]:
-                    draw_shadow_tile(k, tiles_x, tile_start, tile_count, items, floors, box, center, radius, light_dir,
-                                     light_right, light_up, origin, extent, height_lo, height_span, shadow)
+                    draw_shadow_tile(k, tiles_x, tile_start, tile_count, items, floors, box, center, radius,
+                                     light_dir, light_right, light_up, origin, extent, height_lo, height_span,
+                                     shadow)
                     k = ti.atomic_add(claim[0], 1)
 
 

@@ -1,7 +1,8 @@
 """Renderer: a frame description (triangles, spheres, camera) -> an RGB image, in Taichi kernels.
 
 Stages per frame: shadow map from the key light, one visibility pass (triangles then spheres, depth
-and id packed per sample), shading once per primitive a pixel's samples see (multisampling), encoding. Arrays grow as needed and are reused between frames.
+and id packed per sample; the spheres binned to tiles), shading once per primitive a pixel's samples
+see (multisampling), encoding. Arrays grow as needed and are reused between frames.
 """
 from __future__ import annotations
 

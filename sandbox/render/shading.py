@@ -189,7 +189,38 @@ def shade_pixel(ss: ti.template(), py, px, samples: ti.template(), face_count, c
     the ground, or the sky) are shaded once, along the ray through their centroid, weighted by their
     count. Coverage, and so every silhouette, stays antialiased at the sample rate, and so do the
     ground's grid lines (their colour is averaged per sample); lighting and shadow are taken at one
-    point of each primitive per pixel (the shadow is filtered over 3x3 texels anyway)."""
+    point of each primitive per pixel (the shadow is filtered over 3x3 texels anyway). At 3x3 and 4x4
+    samples each sample is shaded on its own."""
+    height, width = samples.shape[0], samples.shape[1]
+    acc = vec3(0.0)
+    if ti.static(ss > 2):
+        # 3x3 and 4x4: every sample shaded on its own (unrolling the groups of 9 or 16 samples took over a
+        # minute to compile).
+        for j in range(ss * ss):
+            y, x = py * ss + j // ss, px * ss + j % ss
+            key, albedo = sample_key(samples, y, x, eye, right, up, forward, th, aspect, has_ground,
+                                     ground_height, grid)
+            acc += shade_group(key if key != GROUND_KEY else -1,
+                               sample_ray(x + 0.5, y + 0.5, right, up, forward, th, aspect, width, height),
+                               albedo, face_count, corners, corner_normals, face_color, center, radius,
+                               sphere_color, eye, has_ground, ground_height, grid, light_dir, light_right,
+                               light_up, origin, extent, height_lo, height_span, shadow)
+    else:
+        acc = shade_groups(ss, py, px, samples, face_count, corners, corner_normals, face_color, center,
+                           radius, sphere_color, eye, right, up, forward, th, aspect, has_ground, ground_height,
+                           grid, light_dir, light_right, light_up, origin, extent, height_lo, height_span,
+                           shadow)
+    encode(acc / (ss * ss), lut, out, py, px)
+
+
+@ti.func
+def shade_groups(ss: ti.template(), py, px, samples: ti.template(), face_count, corners: ti.template(),
+                 corner_normals: ti.template(), face_color: ti.template(), center: ti.template(),
+                 radius: ti.template(), sphere_color: ti.template(), eye, right, up, forward, th, aspect,
+                 has_ground, ground_height, grid, light_dir, light_right, light_up, origin, extent, height_lo,
+                 height_span, shadow: ti.template()):
+    """The summed colour of pixel (py, px)'s ss x ss samples (ss of 1 or 2), each group of samples that
+    see the same thing shaded once (shade_pixel)."""
     height, width = samples.shape[0], samples.shape[1]
     seen = [sample_key(samples, py * ss + j // ss, px * ss + j % ss, eye, right, up, forward, th, aspect,
                        has_ground, ground_height, grid) for j in ti.static(range(ss * ss))]
@@ -216,7 +247,7 @@ def shade_pixel(ss: ti.template(), py, px, samples: ti.template(), face_count, c
                                        face_color, center, radius, sphere_color, eye, has_ground,
                                        ground_height, grid, light_dir, light_right, light_up, origin,
                                        extent, height_lo, height_span, shadow)
-    encode(acc / (ss * ss), lut, out, py, px)
+    return acc
 
 
 @ti.kernel
