@@ -357,18 +357,18 @@ def bench_render(elements: int = 16384, particles: int = 100_000, size=(1280, 72
     for label, samples, shadow in (("", 2, 2048), ("one_sample_", 1, 512)):
         renderer = Renderer(width, height, supersample=samples, shadow_resolution=shadow)
         renderer.render(frame, view)   # compile
-        times = {k: [] for k in stages + ("encode_ms",)}
+        times = {k: [] for k in stages + (() if label else ("encode_ms",))}    # the play window encodes nothing
         with tempfile.TemporaryDirectory() as tmp, VideoWriter(Path(tmp) / "bench.mp4", 30, size) as writer:
             for _ in range(frames):
                 image = renderer.render(frame, view)
                 for k in stages:
                     times[k].append(renderer.timing[k])
-                t = time.perf_counter()
-                if not label:
+                if "encode_ms" in times:
+                    t = time.perf_counter()
                     writer.write(image)
-                times["encode_ms"].append(1e3 * (time.perf_counter() - t))
-        total = np.sum([times[k] for k in stages + ("encode_ms",)], axis=0)
-        out.update({label + k: float(np.median(v)) for k, v in times.items() if k != "encode_ms" or not label})
+                    times["encode_ms"].append(1e3 * (time.perf_counter() - t))
+        total = np.sum(list(times.values()), axis=0)
+        out.update({label + k: float(np.median(v)) for k, v in times.items()})
         out[label + "rasterize_ms"] = float(np.median(np.add(times["shadow_ms"], times["visibility_ms"])))
         out[label + "total_ms"] = float(np.median(total))
     return out

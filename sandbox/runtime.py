@@ -19,6 +19,10 @@ ARCHES = ("cpu", "cuda", "vulkan", "auto")
 # after them: the step, the particles and the renderer run as fast either way (README, Benchmarks).
 CFG_OPTIMIZATION = False
 PRECISIONS = ("f32", "f64")
+# Loop indices per worker of a loop whose workers claim their work (the step's threads policy, the
+# renderer's tiles and rows): Taichi's CPU loops hand out blocks of at least 512 indices, whatever
+# block_dim says, so a worker is every 512th index of a loop of 512 x workers.
+WORKER_SLOTS = 512
 
 
 @dataclass(frozen=True)

@@ -8,6 +8,7 @@ vertex -> corner adjacency) or run serialized on the CPU (`serial`), so a run is
 import taichi as ti
 
 from . import body_contact, contact, interface
+from ..runtime import WORKER_SLOTS
 from .arrays import PATH_SLOTS
 from .tetmath import (corner_forces_of, corotated_strain_stress, deformation, extract_rotation, local_stress,
                       quat_to_matrix, tet_equivalent_stress)
@@ -288,7 +289,6 @@ THREAD_PHASES = 3
 THREAD_SYNC = (2 * THREAD_PHASES + 1) * PATH_SLOTS + 1
 THREAD_PARAMS = ("dt", "gravity x", "gravity y", "gravity z", "contact thickness", "ground height", "ground friction",
                  "ground restitution", "has ground", "ground impedance", "ground stiffness", "rotation iterations")
-WORKER_SLOTS = 512      # loop indices per worker: Taichi's CPU loop hands out blocks of at least 512
 
 
 @ti.func

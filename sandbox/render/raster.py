@@ -9,6 +9,8 @@ whatever order threads run in).
 """
 import taichi as ti
 
+from ..runtime import WORKER_SLOTS
+
 vec3 = ti.math.vec3
 KEY_SCALE = 1 << 30
 
@@ -22,9 +24,6 @@ B4 = ti.types.ndarray(dtype=ti.types.vector(4, ti.i32), ndim=1)   # sample boxes
 ivec4 = ti.types.vector(4, ti.i32)
 TILE = 32           # samples (texels) per side of the tiles spheres are binned to
 SHELL_GAPS = (701, 301, 132, 57, 23, 10, 4, 1)   # Ciura's gap sequence (sort_tile)
-# Loop indices per worker of a tile loop: Taichi's CPU loops hand out blocks of at least 512 indices
-# (as fem/kernels.WORKER_SLOTS).
-WORKER_SLOTS = 512
 SUBTILE = 16        # samples per side of the parts of a tile whose farthest sample culls spheres
 SUBTILES = (TILE // SUBTILE) ** 2
 RENEW_EVERY = 4     # every 4th sphere drawn in a tile renews the floors of the subtiles it meets
@@ -137,8 +136,8 @@ def store_max(buffer: ti.template(), y, x, value):
 
 @ti.func
 def camera_sphere_box(c, r, eye, right, up, forward, th, aspect, near, width, height):
-    """The samples (x0, x1, y0, y1) that sphere (c, r) may cover; empty (x1 < x0) unless it lies wholly
-    beyond the near plane."""
+    """The samples (x0, x1, y0, y1) that sphere (c, r) may cover, empty (x1 < x0) unless it lies wholly
+    beyond the near plane, and its centre's depth z along `forward`."""
     sc, z = to_screen(c, eye, right, up, forward, th, aspect, width, height)
     box = ivec4(0, -1, 0, -1)
     if z - r > near:
@@ -149,7 +148,7 @@ def camera_sphere_box(c, r, eye, right, up, forward, th, aspect, near, width, he
                     ti.min(width - 1, ti.cast(ti.floor(sc[0] + rp), ti.i32)),
                     ti.max(0, ti.cast(ti.floor(sc[1] - rp), ti.i32)),
                     ti.min(height - 1, ti.cast(ti.floor(sc[1] + rp), ti.i32)))
-    return box
+    return box, z
 
 
 @ti.kernel
@@ -160,8 +159,8 @@ def camera_sphere_boxes(sphere_count: ti.i32, center: V3, radius: F1, eye: vec3,
     nearest point, z - r, plus two against rounding)."""
     for s in range(sphere_count):
         c, r = center[s], radius[s]
-        box[s] = camera_sphere_box(c, r, eye, right, up, forward, th, aspect, near, width, height)
-        z = (c - eye).dot(forward)
+        b, z = camera_sphere_box(c, r, eye, right, up, forward, th, aspect, near, width, height)
+        box[s] = b
         bound[s] = ti.cast(ti.min(near / ti.max(z - r, near), 1.0) * KEY_SCALE, ti.i32) + 2
 
 

@@ -63,21 +63,19 @@ class Renderer:
         self.timing = {}
 
     def _upload(self, name: str, data: np.ndarray, dtype):
-        """Copy `data` into a reusable ndarray of at least its length (grown by doubling)."""
+        """Copy `data` into the first rows of a reusable ndarray of at least its length (_scratch; the
+        kernels read only those rows, so the rest is not copied)."""
         from ..fem import arrays as A
 
-        n = max(len(data), 1)
-        if self._capacity.get(name, 0) < n:
-            cap = max(n, 2 * self._capacity.get(name, 0))
-            self._capacity[name] = cap
-            self._arrays[name] = A.new(dtype, cap)
-        A.upload(self._arrays[name], data)
-        return self._arrays[name]
+        arr = self._scratch(name, len(data), dtype)
+        A.upload_rows(arr, data)
+        return arr
 
     def _scratch(self, name: str, n: int, dtype):
         """A reusable device array of at least n rows (grown by doubling), contents undefined."""
         from ..fem import arrays as A
 
+        n = max(n, 1)        # Taichi has no empty arrays
         if self._capacity.get(name, 0) < n:
             self._capacity[name] = max(n, 2 * self._capacity.get(name, 0))
             self._arrays[name] = A.new(dtype, self._capacity[name])

@@ -4,7 +4,8 @@ Colours are linear RGB; the final downsample applies the sRGB transfer curve.
 """
 import taichi as ti
 
-from .raster import KEY_SCALE, WORKER_SLOTS, F1, I1, I2, L2, V3, ray_sphere_closest, to_light, unpack_id
+from ..runtime import WORKER_SLOTS
+from .raster import KEY_SCALE, F1, I1, I2, L2, V3, ray_sphere_closest, to_light, unpack_id
 
 vec3 = ti.math.vec3
 U1 = ti.types.ndarray(dtype=ti.u8, ndim=1)
