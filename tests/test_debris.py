@@ -447,3 +447,124 @@ def test_a_body_creeping_into_a_sleeping_particle_wakes_it_and_pushes_it_along(c
     x = sim.snapshot()["particle_pos"][0, 0]
     face = 0.1 + 0.01 * 1.5
     assert x > 0.115 + 0.005 and x - r >= face - 1e-3               # pushed ahead of the face, not inside it
+
+
+def test_tets_converted_together_are_each_exact_in_mass_momentum_place_and_spread():
+    """One batch of tets of different sizes, motions and strain energies: each tet's particles lie in
+    it, carry its mass and momentum with its dust exactly, number as the law says, and (moving rigidly)
+    get spread x its own strain energy as motion relative to it."""
+    from sandbox.debris.convert import debris_from_tets, particle_counts
+
+    rng = np.random.default_rng(4)
+    scale = np.array([1.0, 0.5, 2.0, 0.8, 1.3])
+    x = TET[None] * scale[:, None, None] + rng.normal(size=(5, 1, 3))
+    volume = scale**3 * 0.1**3 / 6
+    mass = 2400.0 * volume
+    drift = rng.normal(size=(5, 3))
+    strain = np.array([3.0, 0.0, 12.0, 0.5, 2.0])
+    debris = sb.Debris(spread=0.3)
+    for rigid in (True, False):
+        v = drift[:, None, :] + (np.zeros((5, 4, 3)) if rigid else rng.normal(size=(5, 4, 3)))
+        b = debris_from_tets(debris, tet_mass=mass, rest_volume=volume, x=x, v=v, rng=rng, strain_energy=strain)
+        np.testing.assert_array_equal(b.counts(), particle_counts(debris, tet_mass=mass, rest_volume=volume))
+        for i in range(5):
+            p = b.piece(i)
+            assert p.mass.sum() + p.dust_mass == pytest.approx(mass[i], rel=1e-13)
+            momentum = (p.mass[:, None] * p.vel).sum(axis=0) + p.dust_momentum
+            np.testing.assert_allclose(momentum, mass[i] * v[i].mean(axis=0), rtol=1e-12, atol=1e-15 * mass[i])
+            bary = np.linalg.solve((x[i, 1:] - x[i, 0]).T, (p.pos - x[i, 0]).T).T
+            assert np.all(bary >= -1e-12) and np.all(bary.sum(axis=1) <= 1 + 1e-12)
+            if rigid:
+                relative = 0.5 * np.sum(p.mass * np.sum((p.vel - drift[i]) ** 2, axis=1))
+                assert relative == pytest.approx(0.3 * strain[i], rel=1e-9, abs=1e-12)
+
+
+def test_crushed_tets_in_one_batch_each_pay_for_their_own_surface():
+    """The single-tet ladder (above) for four tets at once: each pays out of its own energy, coarser
+    as it has less, and the one with almost none stays."""
+    from sandbox.debris.convert import corner_kinetic, crushed_tets
+
+    volume = abs(np.linalg.det(TET[1:] - TET[0])) / 6.0
+    mass = np.full(4, 2400.0 * volume)
+    v = np.array([[0.0, 0.0, -1.0], [0.5, 0.0, -1.0], [0.0, 0.5, -1.0], [0.0, 0.0, 0.0]])
+    vs = np.stack([v, v, v, np.zeros((4, 3))])
+    strain = np.array([10.0, 3.0, 1.2, 1e-6])
+    pieces, paid, spent, cost = crushed_tets(sb.Debris(m=0.8), tet_mass=mass, rest_volume=np.full(4, volume),
+                                             x=np.stack([TET] * 4), v=vs, rng=np.random.default_rng(1),
+                                             strain_energy=strain, fracture_energy=140.0)
+    assert paid.tolist() == [True, True, True, False]
+    budget = strain[:3] + corner_kinetic(mass[:3], vs[:3] - vs[:3].mean(axis=1, keepdims=True))
+    assert np.all(cost <= budget * (1 + 1e-9)) and np.all(spent >= cost * (1 - 1e-9))
+    counts = pieces.counts()
+    assert counts[0] > counts[1] > counts[2] == 1
+    for i in range(3):
+        p = pieces.piece(i)
+        assert p.mass.sum() + p.dust_mass == pytest.approx(mass[i], rel=1e-12)
+        np.testing.assert_allclose((p.mass[:, None] * p.vel).sum(axis=0) + p.dust_momentum, mass[i] * v.mean(axis=0),
+                                   atol=1e-12 * mass[i])
+
+
+def test_a_crushed_tet_is_credited_only_for_faces_against_tets_that_went_before_it(cpu):
+    """At rest a cohesive tet can pay only for surface it does not make: it converts (to one particle)
+    where its free faces outweigh a sphere of its volume. B, short of that by less than the face it
+    shares with A, converts after A has, and not when A could not pay or comes after it."""
+    scene = sb.Scene(name="credit", duration=1.0, gravity=(0, 0, 0))
+    scene.add_body(sb.shapes.Box(size=(0.4, 0.2, 0.2)), material=sb.materials.CONCRETE, elements=256,
+                   debris=sb.Debris(m=0.8))
+    sim = sb.Simulation(scene)
+    fr = sim.fracture
+    co, alive = fr.cohesive, sim.topology.alive
+    sphere = 4 * np.pi * (3 * sim.model.tet_rest_volume / (4 * np.pi)) ** (2 / 3)
+    neighbour, area = co.slot_neighbour.reshape(-1, 4), co.slot_area.reshape(-1, 4)
+    free = (area * (neighbour < 0)).sum(axis=1)
+    pair = None
+    for b in np.flatnonzero(free < sphere):
+        for k in range(4):
+            a = neighbour[b, k]
+            others = [o for o in neighbour[a] if o >= 0 and o != b]
+            # A short alone, paying once its other neighbours are gone (none of them B's).
+            if a >= 0 and free[b] + area[b, k] >= sphere[b] and free[a] < sphere[a] \
+                    and area[a].sum() - area[b, k] >= sphere[a] and not set(others) & set(neighbour[b]):
+                pair = int(a), int(b), others
+                break
+        if pair:
+            break
+    assert pair, "the mesh has no such pair"
+    a, b, others = pair
+    n = sim.topology.vertex_count
+    x, vel = np.zeros((sim.model.vertex_capacity, 3)), np.zeros((sim.model.vertex_capacity, 3))
+    x[:n] = sim.state.positions(n)
+    fr.splitter = fr._new_splitter()
+    assert fr._convert(np.array([a, b]), x, vel) == 0 and alive[a] and alive[b]    # A cannot pay
+    alive[others] = False                  # now A can, with no credit from B
+    assert fr._convert(np.array([b, a]), x, vel) == 1 and alive[b] and not alive[a]
+    alive[a] = True
+    fr.splitter = fr._new_splitter()
+    assert fr._convert(np.array([a, b]), x, vel) == 2 and not alive[a] and not alive[b]
+
+
+def test_after_small_fragments_go_to_debris_the_pieces_and_surface_are_as_made_afresh(cpu, monkeypatch):
+    """A pass that turns whole small fragments into debris keeps the other fragments' labels and its
+    face table (FaceTable.take) instead of sorting again: after every pass, they equal the labels and
+    boundary made afresh from the tets left."""
+    from sandbox.fracture.islands import fragment_labels
+    from sandbox.fracture.process import Fracturing
+    from sandbox.mesh.tetmesh import FaceTable
+
+    taken = []
+    take, process = FaceTable.take, Fracturing.process
+    monkeypatch.setattr(FaceTable, "take", lambda self, keep: taken.append(1) or take(self, keep))
+
+    def checked(self, time):
+        made = process(self, time)
+        topo = self.topology
+        np.testing.assert_array_equal(self.labels, fragment_labels(topo.alive_tets))
+        faces, owner = FaceTable(topo.alive_tets).boundary()
+        np.testing.assert_array_equal(topo.faces, faces)
+        np.testing.assert_array_equal(topo.face_owner, owner)
+        return made
+
+    monkeypatch.setattr(Fracturing, "process", checked)
+    sim = sb.Simulation(crushing_scene())
+    sim.advance(0.06)
+    assert len(taken) >= 3 and sim.metrics()["fragments"] > 5

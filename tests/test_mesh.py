@@ -534,3 +534,21 @@ def test_the_fast_sorts_give_numpy_s_stable_orders_and_row_keys_keep_the_rows_or
         assert np.array_equal(same, np.all(rows[:, None, :] == rows[None, :200, :], axis=2))
     tri = rng.normal(size=(501, 3, 3))
     assert triangle_size(tri) == pytest.approx(np.median(np.ptp(tri, axis=1).max(axis=1)), rel=1e-15)
+
+
+def test_a_face_table_taken_to_some_tets_equals_the_table_made_for_them():
+    """FaceTable.take (the fracture pass, after small fragments went to debris) against a fresh sort:
+    the same faces, order, pairs and boundary."""
+    from sandbox.mesh.tetmesh import FaceTable
+
+    mesh = tetrahedralize(sb.shapes.Box(size=(0.4, 0.2, 0.2)), 512)
+    rng = np.random.default_rng(2)
+    table = FaceTable(mesh.tets)
+    for share in (0.9, 0.5, 0.1):
+        keep = rng.random(len(mesh.tets)) < share
+        taken, fresh = table.take(keep), FaceTable(mesh.tets[keep])
+        np.testing.assert_array_equal(taken.faces, fresh.faces)
+        np.testing.assert_array_equal(taken.order, fresh.order)
+        np.testing.assert_array_equal(taken.same, fresh.same)
+        for a, b in zip(taken.boundary(), fresh.boundary()):
+            np.testing.assert_array_equal(a, b)

@@ -199,11 +199,20 @@ class CohesiveFaces:
     def free_area(self, tet: int, alive: np.ndarray) -> float:
         """Rest area of tet's faces that are already free surface [m^2]: on the body's boundary, against
         a tet gone to debris, or across a broken face (whose G_f has been spent)."""
-        slots = 4 * tet + np.arange(4)
+        return float(self.free_areas(np.array([tet]), alive)[0])
+
+    def free_areas(self, tets: np.ndarray, alive: np.ndarray, gone_at: np.ndarray | None = None,
+                   rank: np.ndarray | None = None) -> np.ndarray:
+        """free_area of each of `tets`, a face against a tet that goes before it counted free as well:
+        one whose `gone_at` (per tet) is below the tet's own `rank`."""
+        slots = 4 * np.asarray(tets, dtype=np.int64)[:, None] + np.arange(4)
         neighbour, face = self.slot_neighbour[slots], self.slot_face[slots]
-        free = (neighbour < 0) | ~alive[np.maximum(neighbour, 0)] | \
-            ((face >= 0) & (self.state[np.maximum(face, 0)] == BROKEN))
-        return float(self.slot_area[slots][free].sum())
+        other = np.maximum(neighbour, 0)
+        gone = ~alive[other]
+        if gone_at is not None:
+            gone |= gone_at[other] < np.asarray(rank)[:, None]
+        free = (neighbour < 0) | gone | ((face >= 0) & (self.state[np.maximum(face, 0)] == BROKEN))
+        return (self.slot_area[slots] * free).sum(axis=1)
 
     def corners_now(self, faces: np.ndarray, tets: np.ndarray) -> np.ndarray:
         """Current vertex indices of side 0 of `faces` (F, 3)."""

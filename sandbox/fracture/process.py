@@ -7,7 +7,7 @@
 Crushing: BRITTLE keeps the talk's rule (the criterion's stress past Debris.threshold x the strength);
 COHESIVE crushes by Mohr-Coulomb, s1 / f_t - s3 / f_c >= 1 where compression dominates
 (-s3 / f_c >= s1 / f_t; tension is the cohesive faces' business), and pays for the new surface
-(debris/convert.py: crushed_tet).
+(debris/convert.py: crushed_tets).
 """
 from __future__ import annotations
 
@@ -15,7 +15,7 @@ import math
 
 import numpy as np
 
-from ..debris.convert import crushed_tet, debris_from_tet, kinetic
+from ..debris.convert import corner_kinetic, crushed_tets, debris_from_tets, dust_of, gather
 from ..fem import arrays as A
 from ..materials import srgb_to_linear
 from ..mesh.tetmesh import FaceTable, triangle_size
@@ -23,6 +23,8 @@ from .criteria import Criterion
 from .cohesive import ACTIVE, CohesiveFaces
 from .islands import CrackCounter, fragment_labels
 from .split import NodeSplitter
+
+NEVER = np.iinfo(np.int64).max    # _crush: the position of a tet that does not convert
 
 
 class Screen:
@@ -247,10 +249,18 @@ class Fracturing:
             topo.tets = splitter.tets.copy()
             table = FaceTable(topo.alive_tets)      # one face sort for the fragments and the boundary
             self.labels = self._fragment_labels(table)
+            was = topo.alive.copy()
             small = self._convert(self._small_fragments(), x, vel)
             if small:
-                table = FaceTable(topo.alive_tets)
-                self.labels = self._fragment_labels(table)   # the alive tets were renumbered
+                # The alive tets were renumbered. Where whole fragments went, the others stay as they were.
+                keep = topo.alive[was]
+                lost = np.unique(self.labels[~keep])
+                if np.isin(self.labels[keep], lost).any():
+                    table = FaceTable(topo.alive_tets)
+                    self.labels = self._fragment_labels(table)
+                else:
+                    table = table.take(keep)
+                    self.labels = np.unique(self.labels[keep], return_inverse=True)[1].astype(np.int32)
             converted += small
             self._apply(start, x, vel, time, new_faces, table)
         return created + converted
@@ -286,57 +296,100 @@ class Fracturing:
         return alive_index[small]
 
     def _convert(self, tets: np.ndarray, x: np.ndarray, vel: np.ndarray) -> int:
-        """Turn the given alive tets into debris particles and dust."""
+        """Turn the given alive tets into debris particles and dust, in the order given: a cohesive
+        tet's faces against tets converted before it count as free surface; a tet whose particles do not
+        fit in the budget goes to dust."""
         topo, model = self.topology, self.model
-        tets = [int(t) for t in tets if topo.alive[t] and self.debris[model.tet_body[t]] is not None]
-        if not tets:
+        tets = np.asarray(tets, dtype=np.int64)
+        tets = tets[topo.alive[tets]]
+        tets = tets[[self.debris[b] is not None for b in model.tet_body[tets]]]
+        if not len(tets):
             return 0
-        energy = self.stress_energy()[1]      # Simulation._readout: computed once per state
-        ps = self.particles
-        converted = []
-        batch = []      # one upload for the whole pass: a launch per tet would dominate
-        room = ps.room()
-        for t in tets:
-            body = model.tet_body[t]
-            corners = topo.tets[t]
-            mass = float(model.tet_mass[t])
-            volume = float(model.tet_rest_volume[t])
-            if self.cohesive.tet_is_cohesive[t]:
-                made = crushed_tet(self.debris[body], tet_mass=mass, rest_volume=volume, x=x[corners],
-                                   v=vel[corners], rng=self.rng, strain_energy=float(energy[t]),
-                                   fracture_energy=float(self.fracture_energy[t]),
-                                   free_surface=self.cohesive.free_area(t, topo.alive))
-                if made is None:
-                    continue                      # cannot pay for its surface: it stays
-                pieces, spent, _ = made
+        energy = self.stress_energy()[1][tets]      # Simulation._readout: computed once per state
+        corners = topo.tets[tets]
+        xs, vs = x[corners], vel[corners]
+        mass, volume = model.tet_mass[tets], model.tet_rest_volume[tets]
+        body = model.tet_body[tets]
+        cohesive = self.cohesive.tet_is_cohesive[tets]
+        parts: list = [None] * len(tets)             # (batch, index in it) per tet that converts
+        spent = np.full(len(tets), np.nan)           # nan: taken from the kinetic energy below
+        for b in np.unique(body):
+            k = np.flatnonzero((body == b) & ~cohesive)
+            if len(k):
+                made = debris_from_tets(self.debris[b], tet_mass=mass[k], rest_volume=volume[k], x=xs[k], v=vs[k],
+                                        rng=self.rng, strain_energy=energy[k])
+                for i, t in enumerate(k):
+                    parts[t] = (made, i)
+            k = np.flatnonzero((body == b) & cohesive)
+            if len(k):
+                self._crush(b, k, tets, parts, spent, mass, volume, xs, vs, energy)
+        # The particle budget, in order: a tet that does not fit goes to dust.
+        counts = {}
+        for p in parts:
+            if p is not None and id(p[0]) not in counts:
+                counts[id(p[0])] = p[0].counts()
+        count = np.array([0 if p is None else counts[id(p[0])][p[1]] for p in parts])
+        room = self.particles.room()
+        dropped = np.zeros(len(tets), dtype=bool)
+        for i in np.flatnonzero([p is not None for p in parts]):
+            if count[i] > room:
+                self.particles.note_dropped()
+                dropped[i] = True
             else:
-                pieces = debris_from_tet(self.debris[body], tet_mass=mass, rest_volume=volume, x=x[corners],
-                                         v=vel[corners], rng=self.rng, strain_energy=float(energy[t]))
-                spent = None
-            if len(pieces.radius) > room:
-                ps.note_dropped()
-                pieces = debris_from_tet(self.debris[body], tet_mass=mass, rest_volume=volume, x=x[corners],
-                                         v=vel[corners], rng=self.rng, count=0)
-                spent = None
-            if spent is None:
-                spent = kinetic(np.full(4, mass / 4.0), vel[corners]) + float(energy[t]) \
-                    - kinetic(pieces.mass, pieces.vel)
-            self.crushing_energy += spent
-            room -= len(pieces.radius)
-            tint = 1.0 + 0.08 * self.rng.uniform(-1.0, 1.0, size=(len(pieces.radius), 1))
-            batch.append((pieces, np.clip(self.debris_color[body] * tint, 0.0, 1.0)))
-            self.debris_mass += float(pieces.mass.sum())
-            self.dust_mass += pieces.dust_mass
-            self.dust_momentum += pieces.dust_momentum
-            topo.alive[t] = False
+                room -= count[i]
+        if dropped.any():
+            k = np.flatnonzero(dropped)
+            dust = dust_of(mass[k], vs[k])
+            for i, t in enumerate(k):
+                parts[t] = (dust, i)
+            spent[k] = np.nan
+        done = np.flatnonzero([p is not None for p in parts])
+        if not len(done):
+            return 0
+        pieces = gather([parts[i] for i in done])
+        loose = np.isnan(spent[done])
+        spent[done[loose]] = corner_kinetic(mass[done[loose]], vs[done[loose]]) + energy[done[loose]] \
+            - pieces.kinetic()[loose]
+        self.crushing_energy += float(spent[done].sum())
+        tint = 1.0 + 0.08 * self.rng.uniform(-1.0, 1.0, size=(len(pieces.radius), 1))
+        color = np.clip(self.debris_color[body[done][pieces.owner]] * tint, 0.0, 1.0)
+        self.debris_mass += float(pieces.mass.sum())
+        self.dust_mass += float(pieces.dust_mass.sum())
+        self.dust_momentum += pieces.dust_momentum.sum(axis=0)
+        converted = tets[done]
+        topo.alive[converted] = False
+        for t in converted.tolist():
             self.splitter.remove_tet(t)
-            converted.append(t)
-        if batch:
-            ps.add(np.concatenate([p.pos for p, _ in batch]), np.concatenate([p.vel for p, _ in batch]),
-                   np.concatenate([p.radius for p, _ in batch]), np.concatenate([p.mass for p, _ in batch]),
-                   np.concatenate([c for _, c in batch]))
+        if len(pieces.radius):
+            self.particles.add(pieces.pos, pieces.vel, pieces.radius, pieces.mass, color)
         self.converted += len(converted)
         return len(converted)
+
+    def _crush(self, b, k, tets, parts, spent, mass, volume, xs, vs, energy) -> None:
+        """crushed_tets of body b's cohesive tets at positions k of `tets`, each crediting the faces it
+        shares with the tets that convert before it; those that cannot pay stay (parts[i] None)."""
+        co, alive = self.cohesive, self.topology.alive
+        gone_at = np.full(len(alive), NEVER, dtype=np.int64)     # the position at which a tet converts
+        gone_at[tets] = np.arange(len(tets))
+        used = np.zeros(len(tets))
+        todo = k
+        while len(todo):
+            used[todo] = co.free_areas(tets[todo], alive, gone_at, todo)
+            made, paid, taken, _ = crushed_tets(self.debris[b], tet_mass=mass[todo], rest_volume=volume[todo],
+                                                x=xs[todo], v=vs[todo], rng=self.rng, strain_energy=energy[todo],
+                                                fracture_energy=self.fracture_energy[tets[todo]],
+                                                free_surface=used[todo])
+            for j, i in enumerate(todo[paid]):
+                parts[i] = (made, j)
+            spent[todo[paid]] = taken
+            if paid.all():
+                return
+            gone_at[tets[todo[~paid]]] = NEVER
+            # A tet that paid with the credit of a face against one that did not pays again without it.
+            kept = k[[parts[i] is not None for i in k]]
+            todo = kept[co.free_areas(tets[kept], alive, gone_at, kept) < used[kept]]
+            for i in todo:
+                parts[i] = None
 
     def _publish_surfaces(self) -> None:
         """The topology's boundary triangles to debris (against body surfaces) and to contact between

@@ -88,8 +88,21 @@ class FaceTable:
         f = sort_rows3(self.faces)
         keys, limit = row_keys(f[:, 0], f[:, 1], f[:, 2])
         self.order = stable_order(keys, limit)
-        ordered = keys[self.order]
-        self.same = ordered[1:] == ordered[:-1]      # sorted neighbours that are one face of two tets
+        self.keys = keys[self.order]
+        self.same = self.keys[1:] == self.keys[:-1]      # sorted neighbours that are one face of two tets
+
+    def take(self, keep: np.ndarray) -> "FaceTable":
+        """The table of the tets where `keep` (per tet, bool) holds, renumbered in order: the same as
+        FaceTable(tets[keep]) without a sort (a subsequence of a stable order keeps its order)."""
+        slot_keep = np.repeat(keep, 4)
+        new_slot = np.cumsum(slot_keep) - 1
+        table = FaceTable.__new__(FaceTable)
+        table.faces = self.faces[slot_keep]
+        kept = slot_keep[self.order]
+        table.order = new_slot[self.order[kept]]
+        table.keys = self.keys[kept]
+        table.same = table.keys[1:] == table.keys[:-1]
+        return table
 
     def boundary(self) -> tuple[np.ndarray, np.ndarray]:
         """Faces shared by no other tet, wound outward, (F, 3) int32 in slot order, and their tets."""
