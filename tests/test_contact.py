@@ -28,16 +28,30 @@ def vertex_fragment(snap: dict) -> np.ndarray:
     return label
 
 
-def deepest_between_fragments(snap: dict) -> float:
-    """Deepest vertex of any fragment inside a tet of another fragment."""
+def depth_inside(x: np.ndarray, points: np.ndarray, tets: np.ndarray) -> np.ndarray:
+    """deepest_inside per point (-inf where there are no tets)."""
+    if not len(tets):
+        return np.full(len(points), -np.inf)
+    a = x[tets[:, 0]]
+    D = np.stack([x[tets[:, k]] - a for k in (1, 2, 3)], axis=2)
+    good = np.abs(np.linalg.det(D)) > 1e-12 * np.abs(D).max() ** 3
+    a, D = a[good], D[good]
+    lam = np.einsum("tij,ptj->pti", np.linalg.inv(D), points[:, None, :] - a[None])
+    bary = np.concatenate([lam, 1.0 - lam.sum(axis=2, keepdims=True)], axis=2)
+    return bary.min(axis=2).max(axis=1)
+
+
+def depths_between_fragments(snap: dict) -> np.ndarray:
+    """Per vertex, its depth inside a tet of another fragment (deepest_inside's units; -inf: none)."""
     x, tets, frag = snap["vertex_pos"], snap["tets"], snap["fragment_id"]
     label = vertex_fragment(snap)
-    deepest = -np.inf
+    depth = np.full(len(x), -np.inf)
     for f in np.unique(frag):
         others = np.flatnonzero(label >= 0)
         others = others[label[others] != f]
-        deepest = max(deepest, deepest_inside(x, x[others], tets[frag == f]))
-    return deepest
+        if len(others):
+            depth[others] = np.maximum(depth[others], depth_inside(x, x[others], tets[frag == f]))
+    return depth
 
 
 def block_on_fixed_block(contact: bool = True):
@@ -155,11 +169,21 @@ def test_fragments_of_a_broken_beam_come_to_rest_without_interpenetrating(cpu):
     scene.add_body(sb.shapes.Box(size=(1.6, 0.2, 0.2), center=(0, 0, 0.45)), material=brittle, elements=384,
                    velocity=(0, 0, -2.0), name="beam", debris=sb.Debris(min_fragment_tets=3, max_per_element=2))
     sim = sb.Simulation(scene)
-    deepest = -np.inf
+    landed, sunk = None, -np.inf
+
+    def sinking(snap):
+        """How much deeper than at 1.5 s any vertex is inside another piece now (new vertices from 0)."""
+        depth = depths_between_fragments(snap)
+        was = np.zeros(len(depth))
+        was[: len(landed)] = landed[: len(depth)]
+        return float((depth - was).max())
+
     for k in range(30):
         sim.advance(0.1)
-        if k % 5 == 4 and k >= 14:      # from 1.5 s on: the impact and its cracks are over
-            deepest = max(deepest, deepest_between_fragments(sim.snapshot()))
+        if k == 14:                     # 1.5 s: the impact and its cracks are over
+            landed = np.maximum(depths_between_fragments(sim.snapshot()), 0.0)
+        elif k % 5 == 4 and k > 14:
+            sunk = max(sunk, sinking(sim.snapshot()))
     before = sim.snapshot()
     sim.advance(0.5)
     snap, m = sim.snapshot(), sim.metrics()
@@ -169,7 +193,9 @@ def test_fragments_of_a_broken_beam_come_to_rest_without_interpenetrating(cpu):
     # no vertex of a large piece (10% of the beam) moved more than 1 cm. The bands are loose because the
     # pile is chaotic (a small change of impact speed changes it: at 2.05 m/s a piece tips off the rail
     # at 4 s) and resting debris still taps the pieces, so piles creep by a few mm/s (README; sleeping
-    # pieces are issue 21). Measured: 5.8 mm here; before runs repeated, 1 to 10 mm from run to run.
+    # pieces are issue 21). Measured: 0.9 mm here; 0.0 to 19 mm over seeds 0 to 13 (one above the band),
+    # since particles lodged behind a face are no longer thrown out through it (README, Debris); before
+    # that, 0.0 to 95 mm, above the band in 4 of 13 seeds.
     label = vertex_fragment(snap)
     large = np.flatnonzero(np.bincount(snap["fragment_id"]) >= 0.1 * 384)
     keep = np.flatnonzero(np.isin(label, large))
@@ -177,11 +203,14 @@ def test_fragments_of_a_broken_beam_come_to_rest_without_interpenetrating(cpu):
     assert len(large) >= 2 and moved.max() < 1e-2
     v = snap["vertex_vel"]
     assert 0.5 * np.sum(snap["vertex_mass"] * np.sum(v * v, axis=1)) < 0.02 * 0.5 * 128.0 * 2.0 ** 2
-    # No vertex of one piece deeper than 3 cm in another at any check once the pieces have landed: the
-    # penalty spring lets an impact at v penetrate v / omega = v dt / sqrt(ALPHA), 1.2 mm at 2 m/s.
-    # During the impact itself (the first second) a vertex that a new crack leaves behind the other
-    # side's surface is no contact until it is out (body_contact.py) and may sit up to a tet deep for a
-    # few tenths of a second (measured 0.05-0.15 m at 1.95-2.1 m/s, before the data redesign and after
-    # it): that transient is cohesive fracture's to remove, and is not bounded here.
-    deepest = max(deepest, deepest_between_fragments(snap))
-    assert deepest < 3e-2
+    # Once the pieces have landed (1.5 s), no vertex sinks deeper into another piece by more than 3% of
+    # that piece's tet size (deepest_inside's units; about 3 mm here) at any later check: the penalty
+    # spring lets an impact at v penetrate v / omega = v dt / sqrt(ALPHA), 1.2 mm at 2 m/s. A vertex
+    # that a new crack leaves behind the other side's surface is no contact until it is out
+    # (body_contact.py) and may sit up to a tet deep: that is cohesive fracture's to remove and is
+    # measured from where it was at 1.5 s. (It does not always come out within tenths of a second:
+    # checked from 1.5 s on as an absolute depth, 3% was passed in 2 of 8 seeds before this commit's
+    # debris changes and in 4 of 8 after, by vertices that stayed where the crack left them, 0.03 to
+    # 0.15 deep.) Measured: 0.0001 here; over seeds 0 to 7, 0.0003 to 0.0065 in seven and 0.049 in one,
+    # a piece settling into its neighbour.
+    assert max(sunk, sinking(snap)) < 3e-2

@@ -568,3 +568,46 @@ def test_after_small_fragments_go_to_debris_the_pieces_and_surface_are_as_made_a
     sim = sb.Simulation(crushing_scene())
     sim.advance(0.06)
     assert len(taken) >= 3 and sim.metrics()["fragments"] > 5
+
+
+def _one_particle(sim, at, r=0.005, v=(0.0, 0.0, 0.0)):
+    sim.particles.add(np.array([at], float), np.array([v], float), np.array([r]),
+                      np.array([2400 * 4 / 3 * np.pi * r**3]), np.ones((1, 3)))
+
+
+def test_a_particle_lodged_behind_a_surface_is_not_thrown_out_through_it(cpu):
+    """A particle whose centre starts a step behind a body's face (inside it, as in a crack or under a
+    piece) is left there: thrown out through the face it rose by up to the contact thickness each
+    time, gaining that height for nothing (a particle in a crevice never came to rest). Inside a pinned
+    block, 4 mm under its top face, it falls instead and never rises."""
+    scene = sb.Scene(name="lodged", duration=1.0)
+    scene.add_ground()
+    scene.add_body(sb.shapes.Box(size=(0.3, 0.3, 0.3), center=(0, 0, 0.15)), material=sb.materials.CONCRETE,
+                   elements=64, pinned=lambda p: np.ones(len(p), dtype=bool), fracture=None)
+    sim = sb.Simulation(scene)
+    assert sim.particles.face_thickness > 0.004 + 0.005     # within reach of the face's contact
+    _one_particle(sim, (0.02, 0.01, 0.296))
+    highest = -np.inf
+    for _ in range(20):
+        sim.advance(0.005)
+        highest = max(highest, sim.snapshot()["particle_pos"][0, 2])
+    assert highest < 0.296
+
+
+def test_a_fast_face_still_sweeps_a_resting_particle_ahead_of_it(cpu):
+    """A face that comes 20 mm per particle step at a particle of 5 mm radius can find it 10 mm behind:
+    the particle was in front of where the face was at the step's start, so it is pushed out ahead,
+    not passed through. A free block at 20 m/s, no gravity."""
+    scene = sb.Scene(name="sweep", duration=1.0, gravity=(0, 0, 0))
+    scene.add_body(sb.shapes.Box(size=(0.2, 0.2, 0.2), center=(-0.2, 0, 0)), material=sb.materials.CONCRETE,
+                   elements=64, velocity=(20.0, 0, 0), fracture=None)
+    sim = sb.Simulation(scene)
+    step = sim.particle_every * sim.dt                     # particle steps at k step
+    assert step * 20.0 > 0.015                             # one covers 3 radii and more
+    # The face (x = -0.1 + 20 t) 10 mm short of the particle's centre at one particle step, 10 mm past
+    # it at the next.
+    _one_particle(sim, (-0.1 + 20.0 * 3 * step - 0.01, 0.0, 0.0))
+    sim.advance(0.02)
+    snap = sim.snapshot()
+    front = snap["vertex_pos"][:, 0].max()
+    assert snap["particle_pos"][0, 0] - 0.005 >= front - 1e-3 and snap["particle_vel"][0, 0] > 20.0

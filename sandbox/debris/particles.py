@@ -254,10 +254,14 @@ def build_face_hash(face_count: ti.i32, table_size: ti.i32, cell: float, margin:
 
 
 @ti.func
-def nearest_surface(p, r, table_size, cell, thickness, x: ti.template(), face: ti.template(),
+def nearest_surface(p, p0, r, dt, table_size, cell, thickness, x: ti.template(), v: ti.template(), face: ti.template(),
                     cell_count: ti.template(), cell_start: ti.template(), entries: ti.template(), plane: ti.template()):
     """The boundary triangle a particle at p of radius r penetrates most (closer than r in front of it, or
-    up to `thickness` behind it): (face or -1, gap < 0, barycentric weights, normal)."""
+    up to `thickness` behind it, having come from in front of it: its centre at the step's start, p0, in
+    front of where the triangle was then, x - dt v): (face or -1, gap < 0, barycentric weights, normal).
+    A particle already behind a triangle at the start (inside a piece, or lodged in a crack) is not
+    thrown out through it: each such throw lifted it by up to `thickness`, and a particle in a crevice
+    gained that height again and again, never came to rest and kept nudging the pieces around it."""
     h = cell_hash(cell_of(p, cell), table_size)
     best = -1
     best_gap = 0.0
@@ -278,13 +282,18 @@ def nearest_surface(p, r, table_size, cell, thickness, x: ti.template(), face: t
             if gap < 0.0 and d > -thickness and gap < best_gap:
                 w = contact.triangle_weights(p, d, nrm, area2, a, b, c)
                 if w.min() >= -1e-6:
-                    best, best_gap, best_b, best_n = f, gap, w, nrm
+                    d0 = d
+                    if d < 0.0:
+                        d0, _, _ = contact.triangle_plane(p0, a - dt * v[t[0]], b - dt * v[t[1]], c - dt * v[t[2]])
+                    if d0 >= 0.0:
+                        best, best_gap, best_b, best_n = f, gap, w, nrm
     return best, best_gap, best_b, best_n
 
 
 @ti.kernel
-def collide_with_surfaces(serial: ti.template(), n: ti.i32, table_size: ti.i32, cell: float, thickness: float,
-                          restitution: float, friction: float, pos: V3, vel: V3, radius: F1, mass: F1, x: V3, v: V3,
+def collide_with_surfaces(serial: ti.template(), n: ti.i32, dt: float, table_size: ti.i32, cell: float,
+                          thickness: float, restitution: float, friction: float, pos: V3, start: V3, vel: V3,
+                          radius: F1, mass: F1, x: V3, v: V3,
                           vertex_mass: F1, pinned: I1, face: I3, cell_count: I1, cell_start: I1, entries: I1,
                           plane: V4, hit_face: I1, hit_gap: F1, hit_normal: V3, hit_impulse: V3, hit_weight: V3,
                           ledger: V3):
@@ -299,8 +308,8 @@ def collide_with_surfaces(serial: ti.template(), n: ti.i32, table_size: ti.i32, 
     pair loses goes to the particle's ledger[i][1]. hit_gap, hit_normal, hit_weight (the triangle's
     barycentric weights, then on a GPU times its corners' inverse masses) and hit_impulse: scratch."""
     for i in range(n):
-        best, gap, b, nrm = nearest_surface(pos[i], radius[i], table_size, cell, thickness, x, face, cell_count,
-                                            cell_start, entries, plane)
+        best, gap, b, nrm = nearest_surface(pos[i], start[i], radius[i], dt, table_size, cell, thickness, x, v, face,
+                                            cell_count, cell_start, entries, plane)
         hit_face[i] = best
         hit_gap[i] = gap
         hit_weight[i] = b

@@ -146,8 +146,8 @@ class ParticleSystem:
             if needed > self.face_entries.shape[0]:
                 self.face_entries = A.new(A.ti.i32, int(1.25 * needed) + 16)
                 k.build_face_hash(*args, self.face_entries, self.face_plane)
-            k.collide_with_surfaces(self.serial, n, self.face_table, cell_b, self.face_thickness, RESTITUTION,
-                                    FRICTION, self.pos, self.vel, self.radius, self.mass, state.x, state.v,
+            k.collide_with_surfaces(self.serial, n, dt, self.face_table, cell_b, self.face_thickness, RESTITUTION,
+                                    FRICTION, self.pos, self.start, self.vel, self.radius, self.mass, state.x, state.v,
                                     topology.vertex_mass, topology.vertex_pinned, topology.face,
                                     self.face_cell_count, self.face_cell_start, self.face_entries, self.face_plane,
                                     self.hit_face, self.hit_gap, self.hit_normal, self.hit_impulse, self.hit_weight,
