@@ -7,7 +7,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from .sizes import mean_particle_volume
+from .sizes import inverse_cdf, mean_particle_volume
 
 
 @dataclass
@@ -89,14 +89,6 @@ def particle_count(debris, *, tet_mass: float, rest_volume: float) -> int:
     return int(particle_counts(debris, tet_mass=np.array([tet_mass]), rest_volume=np.array([rest_volume]))[0])
 
 
-def _radii(u, r_max, r_dust, m):
-    """Gaudin-Schuhmann radii at count quantiles u (sizes.inverse_cdf, per particle bounds)."""
-    k = 3.0 - m
-    if abs(k) < 1e-12:
-        return r_dust * (r_max / r_dust) ** u
-    return r_max * r_dust / (r_max**k - u * (r_max**k - r_dust**k)) ** (1.0 / k)
-
-
 def debris_from_tets(debris, *, tet_mass, rest_volume, x, v, rng: np.random.Generator, strain_energy=None,
                      count=None, dust_ratio=None, spread=None) -> Batch:
     """Particles sized by the Gaudin-Schuhmann law, placed uniformly in each tet (current corners x,
@@ -122,7 +114,7 @@ def debris_from_tets(debris, *, tet_mass, rest_volume, x, v, rng: np.random.Gene
     particle_mass = tet_mass * (1.0 - ratio**debris.m)
     # Stratified count quantiles, one uniform sample per stratum (sizes.gaudin_schuhmann_radii).
     u = (np.arange(N) - start[owner] + rng.random(N)) / np.maximum(n, 1)[owner]
-    radius = _radii(u, r_max[owner], ratio[owner] * r_max[owner], debris.m)
+    radius = inverse_cdf(u, r_max=r_max[owner], r_dust=ratio[owner] * r_max[owner], m=debris.m)
     cube = radius**3
     batch = Batch(np.zeros((N, 3)), np.zeros((N, 3)), radius, np.zeros(N), owner, tet_mass.copy(), momentum)
     batch.mass = particle_mass[owner] * cube / batch.sum(cube)[owner]

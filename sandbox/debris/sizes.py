@@ -15,17 +15,18 @@ import numpy as np
 from ..errors import BadInput, is_integer, is_real
 
 
-def _check(r_max: float, r_dust: float, m: float) -> None:
+def _check(r_max, r_dust, m: float) -> None:
     if not (is_real(m) and 0.0 < m <= 3.0):
         raise BadInput(f"m must be in (0, 3], got {m!r}")
-    if not (r_dust > 0 and r_max > 0):
+    if not (np.all(np.asarray(r_dust) > 0) and np.all(np.asarray(r_max) > 0)):
         raise BadInput(f"r_dust and r_max must be > 0 [m], got r_dust={r_dust!r}, r_max={r_max!r}")
-    if r_dust >= r_max:
+    if np.any(np.asarray(r_dust) >= np.asarray(r_max)):
         raise BadInput(f"r_dust must be < r_max, got r_dust={r_dust!r} >= r_max={r_max!r}")
 
 
-def inverse_cdf(u: np.ndarray, *, r_max: float, r_dust: float, m: float) -> np.ndarray:
-    """Radius at count quantile u in [0, 1] of the law's number distribution on [r_dust, r_max]."""
+def inverse_cdf(u: np.ndarray, *, r_max, r_dust, m: float) -> np.ndarray:
+    """Radius at count quantile u in [0, 1] of the law's number distribution on [r_dust, r_max] (r_max and
+    r_dust may be arrays like u: one law per sample)."""
     _check(r_max, r_dust, m)
     u = np.asarray(u, dtype=np.float64)
     k = 3.0 - m
