@@ -211,6 +211,6 @@ def test_fragments_of_a_broken_beam_come_to_rest_without_interpenetrating(cpu):
     # measured from where it was at 1.5 s. (It does not always come out within tenths of a second:
     # checked from 1.5 s on as an absolute depth, 3% was passed in 2 of 8 seeds before this commit's
     # debris changes and in 4 of 8 after, by vertices that stayed where the crack left them, 0.03 to
-    # 0.15 deep.) Measured: 0.0001 here; over seeds 0 to 7, 0.0003 to 0.0065 in seven and 0.049 in one,
+    # 0.15 deep.) Measured: 0.0001 here; over seeds 0 to 7, 0.0001 to 0.0065 in seven and 0.049 in one,
     # a piece settling into its neighbour.
     assert max(sunk, sinking(snap)) < 3e-2
