@@ -318,8 +318,8 @@ class Fracturing:
             if len(k):
                 made = debris_from_tets(self.debris[b], tet_mass=mass[k], rest_volume=volume[k], x=xs[k], v=vs[k],
                                         rng=self.rng, strain_energy=energy[k])
-                for i, t in enumerate(k):
-                    parts[t] = (made, i)
+                for j, i in enumerate(k):
+                    parts[i] = (made, j)
             k = np.flatnonzero((body == b) & cohesive)
             if len(k):
                 self._crush(b, k, tets, parts, spent, mass, volume, xs, vs, energy)
@@ -340,8 +340,8 @@ class Fracturing:
         if dropped.any():
             k = np.flatnonzero(dropped)
             dust = dust_of(mass[k], vs[k])
-            for i, t in enumerate(k):
-                parts[t] = (dust, i)
+            for j, i in enumerate(k):
+                parts[i] = (dust, j)
             spent[k] = np.nan
         done = np.flatnonzero([p is not None for p in parts])
         if not len(done):
