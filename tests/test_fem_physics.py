@@ -107,6 +107,50 @@ def test_spinning_body_keeps_momentum_and_volumes(cpu, damping, tolerance):
     assert np.all(np.abs(ratio - 1.0) < 1e-2)
 
 
+def _polar_rotations(sim):
+    x = sim.state.positions(sim.topology.vertex_count)
+    t = sim.topology.tets
+    F = np.stack([x[t[:, j]] - x[t[:, 0]] for j in (1, 2, 3)], axis=2) @ sim.model.tet_Dm_inv
+    U, _, Vt = np.linalg.svd(F)
+    return U @ Vt
+
+
+def _quaternion_matrices(q):
+    w, x, y, z = q.T
+    return np.stack([np.stack([1 - 2 * (y * y + z * z), 2 * (x * y - w * z), 2 * (x * z + w * y)], -1),
+                     np.stack([2 * (x * y + w * z), 1 - 2 * (x * x + z * z), 2 * (y * z - w * x)], -1),
+                     np.stack([2 * (x * z - w * y), 2 * (y * z + w * x), 1 - 2 * (x * x + y * y)], -1)], 1)
+
+
+@pytest.mark.parametrize("turn", [3e-7, 3e-6, 3e-5])
+def test_a_slowly_turning_ringing_body_keeps_its_angular_momentum_and_its_tets_polar_rotations(cpu, turn):
+    """The step takes a small rotation correction to first order (kernels.STEP_SETTLED): an undamped concrete
+    block turning by `turn` rad per substep while it rings. Angular momentum holds to 1e-9 (the elastic
+    forces are torque-free to the rotation's residual, |d| (|d| + strain) ~ 1e-11 here: measured 6e-11 for
+    the first two, 1e-15 for the third, which Newton solves; keeping the warm start without the first-order
+    step loses 1.6e-6), and each tet's stored rotation equals the polar rotation of the positions it was
+    computed from within 1e-9 rad (that bound: 1e-5 x (1e-5 + strain) at most)."""
+    material = dataclasses.replace(sb.materials.CONCRETE, damping=0.0)
+    size = dict(size=(0.4, 0.2, 0.1), elements=256, material=material)
+    omega = turn / sb.Simulation(box_scene(**size)).dt
+
+    def velocity(p):   # the turn about z plus an expansion that rings
+        return np.cross([0.0, 0.0, omega], p) + 0.1 * (p - p.mean(axis=0))
+
+    sim = sb.Simulation(box_scene(**size, velocity=velocity))
+    L0 = np.array(sim.metrics()["angular_momentum"])
+    sim.advance(0.01)
+    before = _polar_rotations(sim)
+    sim.advance(sim.dt)
+    L1 = np.array(sim.metrics()["angular_momentum"])
+    assert np.linalg.norm(L1 - L0) < 1e-9 * np.linalg.norm(L0)
+    stored = _quaternion_matrices(sim.state.rotation.to_numpy())
+    between = np.transpose(stored, (0, 2, 1)) @ before
+    skew = between - np.transpose(between, (0, 2, 1))         # 2 sin(angle) [axis]x: exact near 0, unlike acos
+    angle = 0.5 * np.linalg.norm(np.stack([skew[:, 2, 1], skew[:, 0, 2], skew[:, 1, 0]], -1), axis=1)
+    assert angle.max() < 1e-9
+
+
 def test_cube_dropped_on_ground_comes_to_rest(cpu):
     scene = box_scene(size=(0.2, 0.2, 0.2), center=(0, 0, 0.5), elements=64, gravity=(0, 0, -G),
                       ground={"friction": 0.5, "restitution": 0.0}, velocity=(0.3, 0, 0))

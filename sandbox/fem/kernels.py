@@ -11,7 +11,7 @@ from . import body_contact, contact, interface
 from ..runtime import WORKER_SLOTS
 from .arrays import PATH_SLOTS
 from .tetmath import (corner_forces_of, corotated_strain_stress, deformation, extract_rotation, local_stress,
-                      quat_to_matrix, tet_equivalent_stress)
+                      quat_to_matrix, rotation_stretch, stretch_strain_stress, tet_equivalent_stress)
 
 vec3 = ti.math.vec3
 mat3 = ti.math.mat3
@@ -34,6 +34,9 @@ STEP_ITERATIONS = 8        # most Newton iterations of the rotation per substep 
 # The step's rotation update stops after a Newton correction below this [rad]: the error left is of
 # the order of its square (1e-8 rad), the stress error that times the strain; read-outs converge fully.
 STEP_ACCEPT = 1e-4
+# The step takes a rotation correction below this [rad] to first order (most tets of a body at rest or
+# moving slowly): what that leaves, |d| (|d| + strain), is below what STEP_ACCEPT leaves.
+STEP_SETTLED = 1e-5
 
 
 @ti.func
@@ -72,12 +75,12 @@ def tet_corner_forces(e, dt, x: ti.template(), v: ti.template(), tet: ti.templat
     work at the substep's mean: dt W (sigma_d + sigma_d_previous) : eps_dot / 2 [J] into `damping_work`
     (the step does; a read-out does not, and gives the forces the next substep would apply)."""
     F = deformation(e, x, tet, Dm_inv)
-    q = extract_rotation(F, rotation[e], iterations, STEP_ACCEPT if ti.static(store) else 0.0)
+    q, R, S = rotation_stretch(F, rotation[e], iterations, STEP_ACCEPT if ti.static(store) else 0.0,
+                               STEP_SETTLED if ti.static(store) else 0.0)
     if ti.static(store):
         rotation[e] = q
-    R = quat_to_matrix(q)
     lam, mu = lame[e][0], lame[e][1]
-    _, sigma = corotated_strain_stress(F, R, lam, mu)
+    _, sigma = stretch_strain_stress(S, lam, mu)
     screen_tet(e, sigma, criterion, screen, flag)
     # Stiffness-proportional damping: beta times the stress of the corotated strain rate, relaxed over
     # tau where tau > 0 (exact update of tau sigma_d' + sigma_d = beta C eps' over the substep).

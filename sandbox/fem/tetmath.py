@@ -21,6 +21,7 @@ VON_MISES = Criterion.VON_MISES.value
 SEPARATION_TENSOR = Criterion.SEPARATION_TENSOR.value
 SPECTRAL = criteria.SPECTRAL   # the largest principal magnitude (cohesive and crushing screens)
 ROTATION_TOLERANCE = 1e-11   # rad; extraction stops when the correction is smaller
+SMALL_STRAIN = 1e-2          # |sym(R^T F) - I|_F below which a small rotation correction is taken to first order
 
 
 @ti.func
@@ -42,8 +43,9 @@ def quat_mul(a, b):
 
 
 @ti.func
-def extract_rotation(F, q, iterations: ti.i32, accept: float):
-    """The rotation R of the polar decomposition F = R S, warm-started from the quaternion q.
+def rotation_stretch(F, q, iterations: ti.i32, accept: float, settled: float):
+    """The rotation of the polar decomposition F = R S, warm-started from the quaternion q: returns
+    (q, R, S), R = R(q) and S = R^T F, which the caller's stress reuses.
 
     Newton's method on skew(R^T F) = 0 with R <- R exp([d]x): with S = R^T F and
     a = axial(skew(S)), the step solves (tr(S) I - S^T) d = 2 a (quadratic convergence, one or two
@@ -52,32 +54,64 @@ def extract_rotation(F, q, iterations: ti.i32, accept: float):
     d = 2 a / |tr S|. R is always a proper rotation, so inverted tets are pushed back.
     A correction smaller than `accept` [rad] ends the loop after it is applied: Newton's error after
     it is of the order of its square, so the check iteration that would follow is skipped (0: iterate
-    to ROTATION_TOLERANCE).
+    to ROTATION_TOLERANCE). Where the correction would be below `settled` [rad] (estimated as
+    2 |a| / (tr S - 1): A is (tr S - 1) I to first order in the strain) and the strain below
+    SMALL_STRAIN, it is applied to first order instead of solved for (0: always solve).
     """
+    R = quat_to_matrix(q)
+    S = R.transpose() @ F
     for _ in range(iterations):
-        R = quat_to_matrix(q)
-        S = R.transpose() @ F
         a = 0.5 * vec3(S[2, 1] - S[1, 2], S[0, 2] - S[2, 0], S[1, 0] - S[0, 1])
         tr = S.trace()
+        if tr > 1.0 and a.norm_sqr() < (0.5 * settled * (tr - 1.0)) ** 2:
+            E = 0.5 * (S + S.transpose()) - ti.Matrix.identity(float, 3)
+            if (E * E).sum() < SMALL_STRAIN ** 2:
+                # A small correction to a small strain: one step to first order, d = 2 a / (tr S - 1)
+                # (A's isotropic part), R <- R (I + [d]x), S <- (I - [d]x) S. What is left is of the order
+                # of |d| (|d| + |E|), as after Newton's step, without the solve or a new R^T F.
+                d = 2.0 * a / (tr - 1.0)
+                K = mat3([[0.0, -d[2], d[1]], [d[2], 0.0, -d[0]], [-d[1], d[0], 0.0]])
+                R = R + R @ K
+                S = S - K @ S
+                q = quat_mul(q, ti.math.vec4(1.0, 0.5 * d[0], 0.5 * d[1], 0.5 * d[2]))
+                q = q / q.norm()
+                break
         A = tr * ti.Matrix.identity(float, 3) - S.transpose()
+        # A^-1 = adj(A) / det(A): the cofactors once, for both.
+        adj = mat3(0.0)
+        for i in ti.static(range(3)):
+            for j in ti.static(range(3)):
+                adj[j, i] = A[(i + 1) % 3, (j + 1) % 3] * A[(i + 2) % 3, (j + 2) % 3] \
+                    - A[(i + 1) % 3, (j + 2) % 3] * A[(i + 2) % 3, (j + 1) % 3]
+        det = A[0, 0] * adj[0, 0] + A[0, 1] * adj[1, 0] + A[0, 2] * adj[2, 0]
         d = vec3(0.0)
-        det = A.determinant()
         if det > 1e-6 * ti.abs(tr) ** 3 and A[0, 0] > 0 and A[1, 1] > 0 and A[2, 2] > 0:
-            d = 2.0 * (A.inverse() @ a)
+            d = (2.0 / det) * (adj @ a)
         else:
             d = 2.0 * a / (ti.abs(tr) + 1e-12)
-        angle = d.norm()
-        if angle < ROTATION_TOLERANCE:
+        angle2 = d.norm_sqr()
+        if angle2 < ROTATION_TOLERANCE ** 2:
             break
         # R <- R exp([d]x), with the quaternion (1, d / 2) normalised (a rotation by 2 atan(|d| / 2):
         # the same direction, shorter by |d|^3 / 12, which Newton's next step absorbs; no trigonometry).
         # Steps are capped at 1 rad.
-        h = 0.5 * d * (ti.min(angle, 1.0) / angle)
+        h = 0.5 * d
+        if angle2 > 1.0:
+            h = h / ti.sqrt(angle2)
         q = quat_mul(q, ti.math.vec4(1.0, h[0], h[1], h[2]))
         q = q / q.norm()
-        if angle < accept:
+        R = quat_to_matrix(q)
+        S = R.transpose() @ F
+        if angle2 < accept * accept:
             break
-    return q
+    return q, R, S
+
+
+@ti.func
+def extract_rotation(F, q, iterations: ti.i32, accept: float):
+    """The quaternion of rotation_stretch (iterated to ROTATION_TOLERANCE where accept is 0)."""
+    qr, _, _ = rotation_stretch(F, q, iterations, accept, 0.0)
+    return qr
 
 
 @ti.func
@@ -102,7 +136,12 @@ def local_stress(eps, lam, mu):
 @ti.func
 def corotated_strain_stress(F, R, lam, mu):
     """The corotated strain eps = sym(R^T F) - I and the local (unrotated) stress of Hooke's law."""
-    S = R.transpose() @ F
+    return stretch_strain_stress(R.transpose() @ F, lam, mu)
+
+
+@ti.func
+def stretch_strain_stress(S, lam, mu):
+    """corotated_strain_stress from S = R^T F."""
     eps = 0.5 * (S + S.transpose()) - ti.Matrix.identity(float, 3)
     return eps, local_stress(eps, lam, mu)
 
