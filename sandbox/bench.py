@@ -14,16 +14,26 @@ DEFAULT_ELEMENTS = (1024, 4096, 16384, 65536)
 IMPLICIT_UP_TO = 16384      # the implicit step is measured at the sizes asked up to this (65k: seconds a step)
 
 
-def _wall_scene(elements: int, fracture="default"):
+# The turning wall's spin [rad/s]: every tet's rotation moves by more than kernels.STEP_SETTLED a substep
+# (1.4e-5 to 5.5e-5 rad at 65k to 1k tets), so each substep solves Newton's step (the step's slow case).
+TURNING = 5.0
+
+
+def _wall_scene(elements: int, fracture="default", turning: bool = False):
     from . import materials, shapes
     from .fracture import Fracture
     from .scene import Scene
 
     scene = Scene(name="bench_wall", duration=1.0)
+    box = shapes.Box(size=(2.0, 0.25, 1.5), center=(0.0, 0.0, 0.75))
+    fracture = Fracture() if fracture == "default" else fracture
+    if turning:
+        scene.add_body(box, material=materials.CONCRETE, elements=elements, angular_velocity=(0.0, 0.0, TURNING),
+                       fracture=fracture)
+        return scene
     scene.add_ground()
-    scene.add_body(shapes.Box(size=(2.0, 0.25, 1.5), center=(0.0, 0.0, 0.75)), material=materials.CONCRETE,
-                   elements=elements, pinned=lambda p: p[:, 2] < 1e-6, velocity=(0.0, 0.1, 0.0),
-                   fracture=Fracture() if fracture == "default" else fracture)
+    scene.add_body(box, material=materials.CONCRETE, elements=elements, pinned=lambda p: p[:, 2] < 1e-6,
+                   velocity=(0.0, 0.1, 0.0), fracture=fracture)
     return scene
 
 
@@ -123,16 +133,18 @@ def previous_dt(model) -> float:
     return substep(0.5 * float(kelvin_voigt_limit(omega, model.tet_beta).min()))
 
 
-def bench_step(elements: int, policy: str, arch: str, seconds: float = 1.0) -> dict:
-    """Time the explicit step on a concrete wall of about `elements` tets."""
+def bench_step(elements: int, policy: str, arch: str, seconds: float = 1.0, turning: bool = False) -> dict:
+    """Time the explicit step on a concrete wall of about `elements` tets: pinned at its base and ringing
+    (most tets' rotations move by less than kernels.STEP_SETTLED a substep), or free and `turning`."""
     from .simulation import Simulation
 
-    sim = Simulation(_wall_scene(elements), arch=arch, policy=policy)
+    sim = Simulation(_wall_scene(elements, turning=turning), arch=arch, policy=policy)
     wall, steps = _time_steps(sim, seconds)
     return {
         "elements": sim.model.tet_count,
         "vertices": sim.model.vertex_count,
         "policy": sim.stepper.policy,
+        "motion": "turning" if turning else "ringing",
         "workers": sim.stepper.workers if sim.stepper.policy != "parallel" else None,
         "dt": sim.dt,
         "dt_before": previous_dt(sim.model),
@@ -463,12 +475,14 @@ def run(elements=DEFAULT_ELEMENTS, arch: str = "cpu", json_path=None, seconds: f
     echo(f"{'tets':>8} {'policy':>9} {'dt [s]':>10} {'ms/step':>9} {'M el-steps/s':>13} {'sim s / wall s':>15} "
          f"{'dt before':>10}")
     for n in elements:
-        for policy in ("serial", "threads", "parallel"):
-            if rt.is_gpu and policy != "parallel":
+        for policy in ("serial", "threads", "parallel", "turning"):
+            if rt.is_gpu and policy not in ("parallel", "turning"):
                 continue
-            r = bench_step(n, policy, arch, seconds)
+            turning = policy == "turning"
+            r = bench_step(n, ("parallel" if rt.is_gpu else "serial") if turning else policy, arch, seconds, turning)
             results.append(r)
-            echo(f"{r['elements']:>8} {r['policy']:>9} {r['dt']:>10.3g} {r['ms_per_step']:>9.3f} "
+            label = "turning" if turning else r["policy"]
+            echo(f"{r['elements']:>8} {label:>9} {r['dt']:>10.3g} {r['ms_per_step']:>9.3f} "
                  f"{r['million_element_steps_per_s']:>13.2f} {r['realtime_factor']:>15.2e} {r['dt_before']:>10.3g}")
         if not rt.is_gpu:
             r = bench_numpy_reference(n, seconds)

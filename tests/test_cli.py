@@ -39,8 +39,11 @@ def test_bench_writes_json(tmp_path, capsys):
     assert main(["bench", "--elements", "64", "--seconds", "0.05", "--json", str(out), "--no-render",
                  "--no-fracture", "--no-play"]) == 0
     data = json.loads(out.read_text())
-    policies = {r["policy"]: r for r in data["results"]}
+    policies = {r["policy"]: r for r in data["results"] if r["motion"] == "ringing"}
     assert set(policies) == {"serial", "threads", "parallel"} and data["threads"] >= 1
+    # The free turning wall (every substep solves each tet's rotation), on the serial policy.
+    (turning,) = [r for r in data["results"] if r["motion"] == "turning"]
+    assert turning["policy"] == "serial" and turning["elements"] == policies["serial"]["elements"]
     assert policies["serial"]["workers"] == 1 and policies["threads"]["workers"] == min(2, data["threads"])
     assert all(r["million_element_steps_per_s"] > 0 and r["dt"] > 0 for r in data["results"])
     # The wall is cohesive: 0.67 of its element bound, the step before within 10% (README, Time step).
