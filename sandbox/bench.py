@@ -14,8 +14,8 @@ DEFAULT_ELEMENTS = (1024, 4096, 16384, 65536)
 IMPLICIT_UP_TO = 16384      # the implicit step is measured at the sizes asked up to this (65k: seconds a step)
 
 
-# The turning wall's spin [rad/s]: every tet's rotation moves by more than kernels.STEP_SETTLED a substep
-# (1.4e-5 to 5.5e-5 rad at 65k to 1k tets), so each substep solves Newton's step (the step's slow case).
+# The turning wall's spin [rad/s]: every tet's rotation moves by 1.4e-5 to 5.5e-5 rad a substep (65k to 1k
+# tets), ten to a hundred times the ringing wall's, most of it still taken to first order (kernels.STEP_FIRST_ORDER).
 TURNING = 5.0
 
 
@@ -135,7 +135,7 @@ def previous_dt(model) -> float:
 
 def bench_step(elements: int, policy: str, arch: str, seconds: float = 1.0, turning: bool = False) -> dict:
     """Time the explicit step on a concrete wall of about `elements` tets: pinned at its base and ringing
-    (most tets' rotations move by less than kernels.STEP_SETTLED a substep), or free and `turning`."""
+    (its tets' rotations move by 1e-7 to 4e-6 rad a substep), or free and `turning` at TURNING."""
     from .simulation import Simulation
 
     sim = Simulation(_wall_scene(elements, turning=turning), arch=arch, policy=policy)

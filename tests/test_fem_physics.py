@@ -122,14 +122,15 @@ def _quaternion_matrices(q):
                      np.stack([2 * (x * z - w * y), 2 * (y * z + w * x), 1 - 2 * (x * x + y * y)], -1)], 1)
 
 
-@pytest.mark.parametrize("turn", [3e-7, 3e-6, 3e-5])
+@pytest.mark.parametrize("turn", [3e-7, 3e-5, 3e-4])
 def test_a_slowly_turning_ringing_body_keeps_its_angular_momentum_and_its_tets_polar_rotations(cpu, turn):
-    """The step takes a small rotation correction to first order (kernels.STEP_SETTLED): an undamped concrete
-    block turning by `turn` rad per substep while it rings. Angular momentum holds to 1e-9 (the elastic
-    forces are torque-free to the rotation's residual, |d| (|d| + strain) ~ 1e-11 here: measured 6e-11 for
-    the first two, 1e-15 for the third, which Newton solves; keeping the warm start without the first-order
-    step loses 1.6e-6), and each tet's stored rotation equals the polar rotation of the positions it was
-    computed from within 1e-9 rad (that bound: 1e-5 x (1e-5 + strain) at most)."""
+    """The step takes a rotation correction to first order where that leaves under 1e-8 rad
+    (kernels.STEP_FIRST_ORDER): an undamped concrete block turning by `turn` rad per substep while it rings,
+    on that path for the first two, by Newton's step for the third. Angular momentum holds to 1e-9 (the
+    elastic forces are torque-free to the rotation's residual: measured 3e-11 on the first-order path,
+    1e-15 by Newton; keeping the warm start instead of the first-order step loses 1.6e-6), and each tet's
+    stored rotation equals the polar rotation of the positions it was computed from within 1e-9 rad
+    (measured 1e-12 to 3e-11; the first-order step's bound is 1e-8)."""
     material = dataclasses.replace(sb.materials.CONCRETE, damping=0.0)
     size = dict(size=(0.4, 0.2, 0.1), elements=256, material=material)
     omega = turn / sb.Simulation(box_scene(**size)).dt

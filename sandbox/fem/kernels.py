@@ -34,9 +34,10 @@ STEP_ITERATIONS = 8        # most Newton iterations of the rotation per substep 
 # The step's rotation update stops after a Newton correction below this [rad]: the error left is of
 # the order of its square (1e-8 rad), the stress error that times the strain; read-outs converge fully.
 STEP_ACCEPT = 1e-4
-# The step takes a rotation correction below this [rad] to first order (most tets of a body at rest or
-# moving slowly): what that leaves, |d| (|d| + strain), is below what STEP_ACCEPT leaves.
-STEP_SETTLED = 1e-5
+# The step takes a rotation correction to first order where what that leaves, |d| (|d| + strain), is
+# below this [rad], the order of what Newton's step leaves at STEP_ACCEPT (for concrete: corrections up
+# to about 7e-5 rad, most tets of a body at rest or moving, all but the fastest turning ones).
+STEP_FIRST_ORDER = 1e-8
 
 
 @ti.func
@@ -76,7 +77,7 @@ def tet_corner_forces(e, dt, x: ti.template(), v: ti.template(), tet: ti.templat
     (the step does; a read-out does not, and gives the forces the next substep would apply)."""
     F = deformation(e, x, tet, Dm_inv)
     q, R, S = rotation_stretch(F, rotation[e], iterations, STEP_ACCEPT if ti.static(store) else 0.0,
-                               STEP_SETTLED if ti.static(store) else 0.0)
+                               STEP_FIRST_ORDER if ti.static(store) else 0.0)
     if ti.static(store):
         rotation[e] = q
     lam, mu = lame[e][0], lame[e][1]

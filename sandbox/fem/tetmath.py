@@ -21,7 +21,6 @@ VON_MISES = Criterion.VON_MISES.value
 SEPARATION_TENSOR = Criterion.SEPARATION_TENSOR.value
 SPECTRAL = criteria.SPECTRAL   # the largest principal magnitude (cohesive and crushing screens)
 ROTATION_TOLERANCE = 1e-11   # rad; extraction stops when the correction is smaller
-SMALL_STRAIN = 1e-2          # |sym(R^T F) - I|_F below which a small rotation correction is taken to first order
 
 
 @ti.func
@@ -43,7 +42,7 @@ def quat_mul(a, b):
 
 
 @ti.func
-def rotation_stretch(F, q, iterations: ti.i32, accept: float, settled: float):
+def rotation_stretch(F, q, iterations: ti.i32, accept: float, first_order: float):
     """The rotation of the polar decomposition F = R S, warm-started from the quaternion q: returns
     (q, R, S), R = R(q) and S = R^T F, which the caller's stress reuses.
 
@@ -54,22 +53,23 @@ def rotation_stretch(F, q, iterations: ti.i32, accept: float, settled: float):
     d = 2 a / |tr S|. R is always a proper rotation, so inverted tets are pushed back.
     A correction smaller than `accept` [rad] ends the loop after it is applied: Newton's error after
     it is of the order of its square, so the check iteration that would follow is skipped (0: iterate
-    to ROTATION_TOLERANCE). Where the correction would be below `settled` [rad] (estimated as
-    2 |a| / (tr S - 1): A is (tr S - 1) I to first order in the strain) and the strain below
-    SMALL_STRAIN, it is applied to first order instead of solved for (0: always solve).
+    to ROTATION_TOLERANCE). Where a first-order step would leave less than `first_order` [rad], it is
+    taken instead of the solve (0: always solve): d = 2 a / (tr S - 1), A's isotropic part (A is
+    (tr S - 1) I to first order in the strain E), leaves of the order of |d| (|d| + |E|).
     """
     R = quat_to_matrix(q)
     S = R.transpose() @ F
     for _ in range(iterations):
         a = 0.5 * vec3(S[2, 1] - S[1, 2], S[0, 2] - S[2, 0], S[1, 0] - S[0, 1])
         tr = S.trace()
-        if tr > 1.0 and a.norm_sqr() < (0.5 * settled * (tr - 1.0)) ** 2:
+        if tr > 1.0 and first_order > 0.0:
+            d = 2.0 * a / (tr - 1.0)
             E = 0.5 * (S + S.transpose()) - ti.Matrix.identity(float, 3)
-            if (E * E).sum() < SMALL_STRAIN ** 2:
+            dd = d.norm_sqr()
+            if 2.0 * dd * (dd + (E * E).sum()) < first_order * first_order:   # (|d| (|d| + |E|))^2 at most
                 # A small correction to a small strain: one step to first order, d = 2 a / (tr S - 1)
                 # (A's isotropic part), R <- R (I + [d]x), S <- (I - [d]x) S. What is left is of the order
-                # of |d| (|d| + |E|), as after Newton's step, without the solve or a new R^T F.
-                d = 2.0 * a / (tr - 1.0)
+                # of |d| (|d| + |E|), without the solve or a new R^T F.
                 K = mat3([[0.0, -d[2], d[1]], [d[2], 0.0, -d[0]], [-d[1], d[0], 0.0]])
                 R = R + R @ K
                 S = S - K @ S
