@@ -474,16 +474,15 @@ def run(elements=DEFAULT_ELEMENTS, arch: str = "cpu", json_path=None, seconds: f
          + ("" if rt.is_gpu else f", {rt.threads} CPU thread(s)"))
     echo(f"{'tets':>8} {'policy':>9} {'dt [s]':>10} {'ms/step':>9} {'M el-steps/s':>13} {'sim s / wall s':>15} "
          f"{'dt before':>10}")
+    one = "parallel" if rt.is_gpu else "serial"
+    cases = ([] if rt.is_gpu else [("serial", False), ("threads", False)]) + [("parallel", False), (one, True)]
     for n in elements:
-        for policy in ("serial", "threads", "parallel", "turning"):
-            if rt.is_gpu and policy not in ("parallel", "turning"):
-                continue
-            turning = policy == "turning"
-            r = bench_step(n, ("parallel" if rt.is_gpu else "serial") if turning else policy, arch, seconds, turning)
+        for policy, turning in cases:
+            r = bench_step(n, policy, arch, seconds, turning)
             results.append(r)
-            label = "turning" if turning else r["policy"]
-            echo(f"{r['elements']:>8} {label:>9} {r['dt']:>10.3g} {r['ms_per_step']:>9.3f} "
-                 f"{r['million_element_steps_per_s']:>13.2f} {r['realtime_factor']:>15.2e} {r['dt_before']:>10.3g}")
+            echo(f"{r['elements']:>8} {'turning' if turning else r['policy']:>9} {r['dt']:>10.3g} "
+                 f"{r['ms_per_step']:>9.3f} {r['million_element_steps_per_s']:>13.2f} {r['realtime_factor']:>15.2e} "
+                 f"{r['dt_before']:>10.3g}")
         if not rt.is_gpu:
             r = bench_numpy_reference(n, seconds)
             best = max(x["million_element_steps_per_s"] for x in results if x["elements"] == r["elements"])

@@ -41,7 +41,7 @@ def test_bench_writes_json(tmp_path, capsys):
     data = json.loads(out.read_text())
     policies = {r["policy"]: r for r in data["results"] if r["motion"] == "ringing"}
     assert set(policies) == {"serial", "threads", "parallel"} and data["threads"] >= 1
-    # The free turning wall (every substep solves each tet's rotation), on the serial policy.
+    # The same wall free and turning (bench.TURNING), on the serial policy.
     (turning,) = [r for r in data["results"] if r["motion"] == "turning"]
     assert turning["policy"] == "serial" and turning["elements"] == policies["serial"]["elements"]
     assert policies["serial"]["workers"] == 1 and policies["threads"]["workers"] == min(2, data["threads"])

@@ -8,18 +8,23 @@ import sandbox as sb
 BLOCK = sb.Material(E=2e6, nu=0.3, density=1000.0, damping=2e-3, name="block")
 
 
-def deepest_inside(x: np.ndarray, points: np.ndarray, tets: np.ndarray) -> float:
-    """Largest smallest-barycentric-coordinate of any point in any tet: > 0 means inside (1/4 at a
-    centroid), so it reads as a penetration depth in units of the tet's own size."""
-    if not len(points) or not len(tets):
-        return -np.inf
+def depth_inside(x: np.ndarray, points: np.ndarray, tets: np.ndarray) -> np.ndarray:
+    """Per point, its largest smallest-barycentric-coordinate in any tet: > 0 means inside (1/4 at a
+    centroid), so it reads as a penetration depth in units of the tet's own size (-inf: no tets)."""
+    if not len(tets):
+        return np.full(len(points), -np.inf)
     a = x[tets[:, 0]]
     D = np.stack([x[tets[:, k]] - a for k in (1, 2, 3)], axis=2)
     good = np.abs(np.linalg.det(D)) > 1e-12 * np.abs(D).max() ** 3     # skip collapsed tets
     a, D = a[good], D[good]
     lam = np.einsum("tij,ptj->pti", np.linalg.inv(D), points[:, None, :] - a[None])
     bary = np.concatenate([lam, 1.0 - lam.sum(axis=2, keepdims=True)], axis=2)
-    return float(bary.min(axis=2).max())
+    return bary.min(axis=2).max(axis=1)
+
+
+def deepest_inside(x: np.ndarray, points: np.ndarray, tets: np.ndarray) -> float:
+    """The deepest of depth_inside over the points (-inf: none)."""
+    return float(depth_inside(x, points, tets).max()) if len(points) else -np.inf
 
 
 def vertex_fragment(snap: dict) -> np.ndarray:
@@ -28,21 +33,8 @@ def vertex_fragment(snap: dict) -> np.ndarray:
     return label
 
 
-def depth_inside(x: np.ndarray, points: np.ndarray, tets: np.ndarray) -> np.ndarray:
-    """deepest_inside per point (-inf where there are no tets)."""
-    if not len(tets):
-        return np.full(len(points), -np.inf)
-    a = x[tets[:, 0]]
-    D = np.stack([x[tets[:, k]] - a for k in (1, 2, 3)], axis=2)
-    good = np.abs(np.linalg.det(D)) > 1e-12 * np.abs(D).max() ** 3
-    a, D = a[good], D[good]
-    lam = np.einsum("tij,ptj->pti", np.linalg.inv(D), points[:, None, :] - a[None])
-    bary = np.concatenate([lam, 1.0 - lam.sum(axis=2, keepdims=True)], axis=2)
-    return bary.min(axis=2).max(axis=1)
-
-
 def depths_between_fragments(snap: dict) -> np.ndarray:
-    """Per vertex, its depth inside a tet of another fragment (deepest_inside's units; -inf: none)."""
+    """Per vertex, its depth inside a tet of another fragment (depth_inside's units; -inf: none)."""
     x, tets, frag = snap["vertex_pos"], snap["tets"], snap["fragment_id"]
     label = vertex_fragment(snap)
     depth = np.full(len(x), -np.inf)
@@ -204,7 +196,7 @@ def test_fragments_of_a_broken_beam_come_to_rest_without_interpenetrating(cpu):
     v = snap["vertex_vel"]
     assert 0.5 * np.sum(snap["vertex_mass"] * np.sum(v * v, axis=1)) < 0.02 * 0.5 * 128.0 * 2.0 ** 2
     # Once the pieces have landed (1.5 s), no vertex sinks deeper into another piece by more than 3% of
-    # that piece's tet size (deepest_inside's units; about 3 mm here) at any later check: the penalty
+    # that piece's tet size (depth_inside's units; about 3 mm here) at any later check: the penalty
     # spring lets an impact at v penetrate v / omega = v dt / sqrt(ALPHA), 1.2 mm at 2 m/s. A vertex
     # that a new crack leaves behind the other side's surface is no contact until it is out
     # (body_contact.py) and may sit up to a tet deep: that is cohesive fracture's to remove and is

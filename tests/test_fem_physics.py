@@ -108,18 +108,11 @@ def test_spinning_body_keeps_momentum_and_volumes(cpu, damping, tolerance):
 
 
 def _polar_rotations(sim):
+    from sandbox.pieces import polar_rotation
+
     x = sim.state.positions(sim.topology.vertex_count)
     t = sim.topology.tets
-    F = np.stack([x[t[:, j]] - x[t[:, 0]] for j in (1, 2, 3)], axis=2) @ sim.model.tet_Dm_inv
-    U, _, Vt = np.linalg.svd(F)
-    return U @ Vt
-
-
-def _quaternion_matrices(q):
-    w, x, y, z = q.T
-    return np.stack([np.stack([1 - 2 * (y * y + z * z), 2 * (x * y - w * z), 2 * (x * z + w * y)], -1),
-                     np.stack([2 * (x * y + w * z), 1 - 2 * (x * x + z * z), 2 * (y * z - w * x)], -1),
-                     np.stack([2 * (x * z - w * y), 2 * (y * z + w * x), 1 - 2 * (x * x + y * y)], -1)], 1)
+    return polar_rotation(np.stack([x[t[:, j]] - x[t[:, 0]] for j in (1, 2, 3)], axis=2) @ sim.model.tet_Dm_inv)
 
 
 @pytest.mark.parametrize("turn", [3e-7, 3e-5, 3e-4])
@@ -145,7 +138,9 @@ def test_a_slowly_turning_ringing_body_keeps_its_angular_momentum_and_its_tets_p
     sim.advance(sim.dt)
     L1 = np.array(sim.metrics()["angular_momentum"])
     assert np.linalg.norm(L1 - L0) < 1e-9 * np.linalg.norm(L0)
-    stored = _quaternion_matrices(sim.state.rotation.to_numpy())
+    from sandbox.impactors import quaternion_matrix
+
+    stored = quaternion_matrix(sim.state.rotation.to_numpy())
     between = np.transpose(stored, (0, 2, 1)) @ before
     skew = between - np.transpose(between, (0, 2, 1))         # 2 sin(angle) [axis]x: exact near 0, unlike acos
     angle = 0.5 * np.linalg.norm(np.stack([skew[:, 2, 1], skew[:, 0, 2], skew[:, 1, 0]], -1), axis=1)
