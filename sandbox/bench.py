@@ -237,6 +237,36 @@ def bench_numpy_reference(elements: int, seconds: float = 1.0) -> dict:
             "million_element_steps_per_s": model.tet_count * steps / wall / 1e6}
 
 
+def bench_floor(elements: int, threads: int, step_ns: float, rates: dict) -> dict:
+    """The step's floor on this machine for the benchmark wall of about `elements` tets: its bytes and flops
+    per element-step against the triad's bandwidth at the step's working set and the multiply-add rates
+    (`rates`: machine_rates), and `step_ns` [ns per element-step, on `threads`] as a multiple of each."""
+    from . import floor
+    from .simulation import Simulation
+
+    sim = Simulation(_wall_scene(elements), arch="cpu", policy="serial")
+    E, V = sim.model.tet_count, sim.model.vertex_count
+    nbytes = floor.step_traffic(sim)
+    flops = sum(floor.STEP_FLOPS.values()) + floor.STEP_VERTEX_FLOPS * V / E
+    bandwidth = floor.triad_bandwidth(nbytes * E, threads)
+    memory_ns = 1e9 * nbytes / bandwidth
+    scalar_ns = 1e9 * flops / rates["scalar"]
+    vector_ns = 1e9 * flops / rates["vector"]
+    return {"elements": E, "threads": threads, "bytes_per_element_step": nbytes, "flops_per_element_step": flops,
+            "working_set_bytes": nbytes * E, "bandwidth_gb_s": bandwidth / 1e9, "memory_floor_ns": memory_ns,
+            "scalar_gflop_s": rates["scalar"] / 1e9, "vector_gflop_s": rates["vector"] / 1e9,
+            "scalar_floor_ns": scalar_ns, "vector_floor_ns": vector_ns, "step_ns": step_ns,
+            "step_gflop_s": flops / step_ns, "times_scalar_floor": step_ns / max(memory_ns, scalar_ns),
+            "times_machine_floor": step_ns / max(memory_ns, vector_ns)}
+
+
+def machine_rates(threads: int) -> dict:
+    """multiply_add_rate scalar and 4 lanes wide, on `threads` workers."""
+    from . import floor
+
+    return {"scalar": floor.multiply_add_rate(threads, 1), "vector": floor.multiply_add_rate(threads, 4)}
+
+
 def _repeat(call, seconds: float, warm_up: int = 1, at_least: int = 3) -> tuple[float, int]:
     """Wall seconds and count of calling `call()` for about `seconds` (at least `at_least` times), after
     `warm_up` untimed calls; Taichi's queue is drained before and after."""
@@ -490,6 +520,7 @@ def run(elements=DEFAULT_ELEMENTS, arch: str = "cpu", json_path=None, seconds: f
             references.append(r)
             echo(f"{r['elements']:>8} {'numpy':>9} {'':>10} {r['ms_per_step']:>9.3f} "
                  f"{r['million_element_steps_per_s']:>13.2f}   (the same step in NumPy: sandbox {r['sandbox_speedup']:.1f}x)")
+    floors = [] if rt.is_gpu or rt.precision != "f64" else step_floors(results, rt.threads, echo)
     report = {
         "benchmark": "explicit_step",
         "arch": rt.actual,
@@ -498,6 +529,7 @@ def run(elements=DEFAULT_ELEMENTS, arch: str = "cpu", json_path=None, seconds: f
         "machine": _machine(),
         "results": results,
         "numpy_reference": references,    # bench.NumpyReference: the same step in NumPy, same meshes
+        "floor": floors,                  # bench_floor: bytes and flops per element-step against this machine's
     }
     if fracture:
         f = bench_fracture(arch=arch, seconds=seconds)
@@ -560,6 +592,34 @@ def run(elements=DEFAULT_ELEMENTS, arch: str = "cpu", json_path=None, seconds: f
                                              if p["integrator"] != "explicit" else ""))
     _write(report, json_path, echo)
     return report
+
+
+def step_floors(results: list, threads: int, echo=print) -> list:
+    """bench_floor for each size of `results` (bench_step's rows), serial on one thread and the threads
+    policy on `threads`, each against the rates measured on as many threads."""
+    from . import floor
+
+    rates = {1: machine_rates(1)}
+    if threads > 1:
+        rates[threads] = machine_rates(threads)
+    for n, r in rates.items():
+        echo(f"f64 multiply-add on {n} thread(s): {r['scalar'] / 1e9:.1f} GFLOP/s scalar, {r['vector'] / 1e9:.1f} "
+             f"4 lanes wide ({floor.CHAINS} independent chains each)")
+    floors = []
+    for row in results:
+        if row["motion"] != "ringing" or row["policy"] not in ("serial", "threads"):
+            continue
+        n = 1 if row["policy"] == "serial" else row["workers"]
+        f = bench_floor(row["elements"], n, 1e3 / row["million_element_steps_per_s"], rates.get(n) or machine_rates(n))
+        f["policy"] = row["policy"]
+        floors.append(f)
+        echo(f"{f['elements']:>8} {row['policy']:>9} floor: {f['bytes_per_element_step']} B and "
+             f"{f['flops_per_element_step']:.0f} flop per element-step; triad {f['bandwidth_gb_s']:.1f} GB/s at its "
+             f"{f['working_set_bytes'] / 2**20:.1f} MiB -> {f['memory_floor_ns']:.0f} ns, multiply-adds "
+             f"{f['scalar_floor_ns']:.0f} ns scalar / {f['vector_floor_ns']:.0f} ns 4 wide; the step "
+             f"{f['step_ns']:.0f} ns ({f['step_gflop_s']:.1f} GFLOP/s): {f['times_scalar_floor']:.1f}x the scalar "
+             f"floor, {f['times_machine_floor']:.1f}x the machine's")
+    return floors
 
 
 # -------------------------------------------------------------------------------- a render, by part

@@ -52,6 +52,16 @@ def test_bench_writes_json(tmp_path, capsys):
     (ref,) = data["numpy_reference"]
     assert ref["elements"] == data["results"][0]["elements"] and ref["sandbox_speedup"] > 0
     assert data["particles"]["particles"] == 100_000 and data["particles"]["ms_per_step"] > 0
+    # The machine's floor: one row per size and CPU policy; each ratio is the step's time over the larger of
+    # its bytes at the triad's bandwidth and its flops at the multiply-add rate, scalar or 4 lanes wide.
+    assert [(f["elements"], f["policy"]) for f in data["floor"]] == [(ref["elements"], "serial"),
+                                                                    (ref["elements"], "threads")]
+    for f in data["floor"]:
+        assert f["bandwidth_gb_s"] > 0 and 0 < f["scalar_gflop_s"] < f["vector_gflop_s"]
+        assert f["times_scalar_floor"] == pytest.approx(f["step_ns"] / max(f["memory_floor_ns"], f["scalar_floor_ns"]))
+        assert f["times_machine_floor"] == pytest.approx(f["step_ns"] / max(f["memory_floor_ns"], f["vector_floor_ns"]))
+        # No step beats the machine: a ratio below 1 would mean the flops or bytes are overcounted.
+        assert f["times_machine_floor"] > 1.0
     (implicit,) = data["implicit"]
     assert implicit["elements"] == ref["elements"] and implicit["cg_iterations_per_step"] > 0
     assert "M el-steps/s" in capsys.readouterr().out
