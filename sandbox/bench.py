@@ -529,7 +529,7 @@ def run(elements=DEFAULT_ELEMENTS, arch: str = "cpu", json_path=None, seconds: f
         "machine": _machine(),
         "results": results,
         "numpy_reference": references,    # bench.NumpyReference: the same step in NumPy, same meshes
-        "floor": floors,                  # bench_floor: bytes and flops per element-step against this machine's
+        "floor": floors,                  # bench_floor: the step's bytes and flops against this machine's rates
     }
     if fracture:
         f = bench_fracture(arch=arch, seconds=seconds)

@@ -71,7 +71,7 @@ def rotation_stretch(F, q, iterations: ti.i32, accept: float, first_order: float
                 # (A's isotropic part), R <- R (I + [d]x), S <- (I - [d]x) S. What is left is of the order
                 # of |d| (|d| + |E|), without the solve or a new R^T F.
                 # R [d]x and [d]x S by their six nonzero entries: the columns of R [d]x are R (d x e_j),
-                # the rows of [d]x S are the rows of S crossed with d.
+                # those of [d]x S are d x (S e_j).
                 Rk = mat3(0.0)
                 Ks = mat3(0.0)
                 for i in ti.static(range(3)):
