@@ -127,7 +127,8 @@ def build_parser() -> argparse.ArgumentParser:
     scenes = sub.add_parser("scenes", help="list the scenes with their descriptions")
     scenes.add_argument("--params", action="store_true", help="also list each scene's parameters and defaults")
 
-    bench = sub.add_parser("bench", help="measure the explicit step (million element-steps per second)")
+    bench = sub.add_parser("bench", help="measure the explicit step (million element-steps per second, against "
+                                         "this machine's floor) and the rest of the pipeline")
     bench.add_argument("--elements", type=_int_list, default=None, help="comma-separated (default 1024,4096,16384,65536)")
     bench.add_argument("--json", default="recordings/bench.json", help="where to write the JSON (default recordings/bench.json)")
     bench.add_argument("--seconds", type=_positive(float), default=1.0, help="time per measurement")
