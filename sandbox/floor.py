@@ -22,8 +22,8 @@ from .runtime import WORKER_SLOTS
 # zeros and ones of I and [d]x not at all.
 STEP_FLOPS = {
     "deformation gradient": 54,       # Ds 9, Ds Dm^-1 45
-    "rotation, first order": 257,     # R(q) 39, R^T F 45, a, tr S, d and the check's |E|^2 61, R (I + [d]x) and
-                                      # (I - [d]x) S 72, q (1, d/2) 27 and its renormalisation 13
+    "rotation, first order": 256,     # R(q) 39, R^T F 45, a, tr S, d and the check's |E|^2 61, R (I + [d]x) and
+                                      # (I - [d]x) S 72, q (1, d/2) and its norm 39
     "stress": 40,                     # sym(S) - I 21, Hooke 19
     "screen bound": 19,               # 2 sigma:sigma against the threshold squared
     "damping": 188,                   # the velocity gradient 54, R^T L 45, sym 21, beta Hooke 28, into sigma 9,

@@ -70,23 +70,11 @@ def rotation_stretch(F, q, iterations: ti.i32, accept: float, first_order: float
                 # A small correction to a small strain: one step to first order, d = 2 a / (tr S - 1)
                 # (A's isotropic part), R <- R (I + [d]x), S <- (I - [d]x) S. What is left is of the order
                 # of |d| (|d| + |E|), without the solve or a new R^T F.
-                # R [d]x and [d]x S by their six nonzero entries: the columns of R [d]x are R (d x e_j),
-                # those of [d]x S are d x (S e_j).
-                Rk = mat3(0.0)
-                Ks = mat3(0.0)
-                for i in ti.static(range(3)):
-                    Rk[i, 0] = d[2] * R[i, 1] - d[1] * R[i, 2]
-                    Rk[i, 1] = d[0] * R[i, 2] - d[2] * R[i, 0]
-                    Rk[i, 2] = d[1] * R[i, 0] - d[0] * R[i, 1]
-                    Ks[0, i] = d[1] * S[2, i] - d[2] * S[1, i]
-                    Ks[1, i] = d[2] * S[0, i] - d[0] * S[2, i]
-                    Ks[2, i] = d[0] * S[1, i] - d[1] * S[0, i]
-                R = R + Rk
-                S = S - Ks
-                # |q (1, d/2)|^2 = 1 + |d|^2 / 4 (at most 1 + 1e-9 here): one Newton step of 1 / sqrt leaves
-                # (|d|^2 / 4)^2, below rounding, without the root and the division.
+                K = mat3([[0.0, -d[2], d[1]], [d[2], 0.0, -d[0]], [-d[1], d[0], 0.0]])
+                R = R + R @ K
+                S = S - K @ S
                 q = quat_mul(q, ti.math.vec4(1.0, 0.5 * d[0], 0.5 * d[1], 0.5 * d[2]))
-                q = q * (1.5 - 0.5 * q.norm_sqr())
+                q = q / q.norm()
                 break
         A = tr * ti.Matrix.identity(float, 3) - S.transpose()
         # A^-1 = adj(A) / det(A): the cofactors once, for both.
