@@ -136,6 +136,7 @@ def previous_dt(model) -> float:
 def bench_step(elements: int, policy: str, arch: str, seconds: float = 1.0, turning: bool = False) -> dict:
     """Time the explicit step on a concrete wall of about `elements` tets: pinned at its base and ringing
     (its tets' rotations move by 1e-7 to 4e-6 rad a substep), or free and `turning` at TURNING."""
+    from .floor import step_traffic
     from .simulation import Simulation
 
     sim = Simulation(_wall_scene(elements, turning=turning), arch=arch, policy=policy)
@@ -153,6 +154,7 @@ def bench_step(elements: int, policy: str, arch: str, seconds: float = 1.0, turn
         "ms_per_step": 1e3 * wall / steps,
         "million_element_steps_per_s": sim.model.tet_count * steps / wall / 1e6,
         "realtime_factor": sim.dt * steps / wall,
+        "bytes_per_element_step": step_traffic(sim),   # floor.step_traffic
     }
 
 
@@ -237,34 +239,26 @@ def bench_numpy_reference(elements: int, seconds: float = 1.0) -> dict:
             "million_element_steps_per_s": model.tet_count * steps / wall / 1e6}
 
 
-def bench_floor(elements: int, threads: int, step_ns: float, rates: dict) -> dict:
-    """The step's floor on this machine for the benchmark wall of about `elements` tets: its bytes and flops
-    per element-step against the triad's bandwidth at the step's working set and the multiply-add rates
-    (`rates`: machine_rates), and `step_ns` [ns per element-step, on `threads`] as a multiple of each."""
+def bench_floor(row: dict, threads: int, rates: dict) -> dict:
+    """The step's floor on this machine for a bench_step `row` run on `threads`: its bytes and flops per
+    element-step against the triad's bandwidth at the step's working set and the multiply-add rates
+    (`rates`: floor.machine_rates on as many threads), and the step's time as a multiple of each."""
     from . import floor
-    from .simulation import Simulation
 
-    sim = Simulation(_wall_scene(elements), arch="cpu", policy="serial")
-    E, V = sim.model.tet_count, sim.model.vertex_count
-    nbytes = floor.step_traffic(sim)
-    flops = sum(floor.STEP_FLOPS.values()) + floor.STEP_VERTEX_FLOPS * V / E
+    E, nbytes = row["elements"], row["bytes_per_element_step"]
+    flops = sum(floor.STEP_FLOPS.values()) + floor.STEP_VERTEX_FLOPS * row["vertices"] / E
+    step_ns = 1e3 / row["million_element_steps_per_s"]
     bandwidth = floor.triad_bandwidth(nbytes * E, threads)
     memory_ns = 1e9 * nbytes / bandwidth
     scalar_ns = 1e9 * flops / rates["scalar"]
     vector_ns = 1e9 * flops / rates["vector"]
-    return {"elements": E, "threads": threads, "bytes_per_element_step": nbytes, "flops_per_element_step": flops,
-            "working_set_bytes": nbytes * E, "bandwidth_gb_s": bandwidth / 1e9, "memory_floor_ns": memory_ns,
-            "scalar_gflop_s": rates["scalar"] / 1e9, "vector_gflop_s": rates["vector"] / 1e9,
-            "scalar_floor_ns": scalar_ns, "vector_floor_ns": vector_ns, "step_ns": step_ns,
-            "step_gflop_s": flops / step_ns, "times_scalar_floor": step_ns / max(memory_ns, scalar_ns),
+    return {"elements": E, "policy": row["policy"], "threads": threads, "bytes_per_element_step": nbytes,
+            "flops_per_element_step": flops, "working_set_bytes": nbytes * E, "bandwidth_gb_s": bandwidth / 1e9,
+            "memory_floor_ns": memory_ns, "scalar_gflop_s": rates["scalar"] / 1e9,
+            "vector_gflop_s": rates["vector"] / 1e9, "scalar_floor_ns": scalar_ns, "vector_floor_ns": vector_ns,
+            "step_ns": step_ns, "step_gflop_s": flops / step_ns,
+            "times_scalar_floor": step_ns / max(memory_ns, scalar_ns),
             "times_machine_floor": step_ns / max(memory_ns, vector_ns)}
-
-
-def machine_rates(threads: int) -> dict:
-    """multiply_add_rate scalar and 4 lanes wide, on `threads` workers."""
-    from . import floor
-
-    return {"scalar": floor.multiply_add_rate(threads, 1), "vector": floor.multiply_add_rate(threads, 4)}
 
 
 def _repeat(call, seconds: float, warm_up: int = 1, at_least: int = 3) -> tuple[float, int]:
@@ -520,7 +514,7 @@ def run(elements=DEFAULT_ELEMENTS, arch: str = "cpu", json_path=None, seconds: f
             references.append(r)
             echo(f"{r['elements']:>8} {'numpy':>9} {'':>10} {r['ms_per_step']:>9.3f} "
                  f"{r['million_element_steps_per_s']:>13.2f}   (the same step in NumPy: sandbox {r['sandbox_speedup']:.1f}x)")
-    floors = [] if rt.is_gpu or rt.precision != "f64" else step_floors(results, rt.threads, echo)
+    floors = [] if rt.is_gpu or rt.precision != "f64" else step_floors(results, echo)
     report = {
         "benchmark": "explicit_step",
         "arch": rt.actual,
@@ -594,24 +588,21 @@ def run(elements=DEFAULT_ELEMENTS, arch: str = "cpu", json_path=None, seconds: f
     return report
 
 
-def step_floors(results: list, threads: int, echo=print) -> list:
-    """bench_floor for each size of `results` (bench_step's rows), serial on one thread and the threads
-    policy on `threads`, each against the rates measured on as many threads."""
+def step_floors(results: list, echo=print) -> list:
+    """bench_floor for the ringing wall's serial and threads rows of `results` (bench_step's), each against
+    the multiply-add rates measured once on as many threads as it ran on."""
     from . import floor
 
-    rates = {1: machine_rates(1)}
-    if threads > 1:
-        rates[threads] = machine_rates(threads)
-    for n, r in rates.items():
-        echo(f"f64 multiply-add on {n} thread(s): {r['scalar'] / 1e9:.1f} GFLOP/s scalar, {r['vector'] / 1e9:.1f} "
-             f"4 lanes wide ({floor.CHAINS} independent chains each)")
-    floors = []
+    rates, floors = {}, []
     for row in results:
         if row["motion"] != "ringing" or row["policy"] not in ("serial", "threads"):
             continue
         n = 1 if row["policy"] == "serial" else row["workers"]
-        f = bench_floor(row["elements"], n, 1e3 / row["million_element_steps_per_s"], rates.get(n) or machine_rates(n))
-        f["policy"] = row["policy"]
+        if n not in rates:
+            r = rates[n] = floor.machine_rates(n)
+            echo(f"f64 multiply-add on {n} thread(s): {r['scalar'] / 1e9:.1f} GFLOP/s scalar, "
+                 f"{r['vector'] / 1e9:.1f} 4 lanes wide ({floor.CHAINS} independent chains each)")
+        f = bench_floor(row, n, rates[n])
         floors.append(f)
         echo(f"{f['elements']:>8} {row['policy']:>9} floor: {f['bytes_per_element_step']} B and "
              f"{f['flops_per_element_step']:.0f} flop per element-step; triad {f['bandwidth_gb_s']:.1f} GB/s at its "

@@ -10,9 +10,9 @@ holds in f64 and what the machine could do with the step vectorised across tets.
 import math
 import time
 
-import numpy as np
 import taichi as ti
 
+from .fem import arrays as A
 from .runtime import WORKER_SLOTS
 
 # Floating-point operations of one tet's substep on the step's common path (fem/kernels.py: tet_corner_forces
@@ -97,6 +97,11 @@ def multiply_add_rate(workers: int, lanes: int, iterations: int = 5_000_000) -> 
     return 2.0 * CHAINS * lanes * iterations * workers / seconds
 
 
+def machine_rates(threads: int) -> dict:
+    """multiply_add_rate scalar and 4 lanes wide [flop/s], on `threads` workers."""
+    return {"scalar": multiply_add_rate(threads, 1), "vector": multiply_add_rate(threads, 4)}
+
+
 def step_traffic(sim) -> int:
     """Bytes one substep of the step's common path moves per tet: every row it touches counted once per
     read and once per write, at the arrays' own row sizes (the positions and velocities a tet gathers
@@ -110,11 +115,4 @@ def step_traffic(sim) -> int:
         (st.corner_force, 4 * E, 2), (t.adj_corner, 4 * E, 1),
         (state.x, V, 2), (state.v, V, 2), (t.vertex_mass, V, 1), (t.vertex_gravity, V, 1), (t.vertex_pinned, V, 1),
         (t.adj_offset, V, 1), (st.contact.contact_force, V, 2), (st.cohesive_force, V, 2), (st.ledger, V, 2)]
-    return sum(row_bytes(a) * rows * k for a, rows, k in touched) // E
-
-
-def row_bytes(arr) -> int:
-    """Bytes of one row of a Taichi ndarray."""
-    from taichi.lang.util import to_numpy_type
-
-    return int(np.prod(arr.element_shape, dtype=np.int64)) * np.dtype(to_numpy_type(arr.dtype)).itemsize
+    return sum(A.row_bytes(a) * rows * k for a, rows, k in touched) // E

@@ -31,6 +31,11 @@ def _np_type(arr) -> type:
     return np.int32 if arr.dtype == ti.i32 else np_real()
 
 
+def row_bytes(arr) -> int:
+    """Bytes of one row of an ndarray of i32 or the runtime's floats (scalar, vector or matrix rows)."""
+    return int(np.prod(tuple(getattr(arr, "element_shape", ())), dtype=np.int64)) * np.dtype(_np_type(arr)).itemsize
+
+
 def new(dtype, shape, fill=None):
     """A new ndarray of `dtype` (a scalar or vector/matrix type; None: the runtime's float). Empty
     dimensions get one row (Taichi refuses zero-size arrays)."""
