@@ -146,13 +146,6 @@ class Simulation:
         self.particles = ParticleSystem(model.particle_budget, model.tet_count)
         self.fracture = Fracturing(model, self.tets, self.topology, self.state, self.particles,
                                    stress_energy=self._readout, contact=self.contact)
-        if integrator == "implicit" and self.fracture.cohesive.body_is_cohesive.any():
-            # Their softening, stepped at 1/120 s even as secant springs, flung pieces at 25 m/s and blew
-            # pillar_quake up within 0.9 s: the hybrid leaves growing damage to the explicit step.
-            name = model.bodies[int(np.flatnonzero(self.fracture.cohesive.body_is_cohesive)[0])].name
-            raise BadInput(f"integrator='implicit' cannot step cohesive crack faces (body {name!r} has "
-                           "FractureModel.COHESIVE, the default): use integrator='hybrid', or give the body "
-                           "sandbox.Fracture(model=sandbox.FractureModel.BRITTLE)")
         if integrator != "explicit":
             from .fem.implicit import ImplicitStepper
             stepper = ImplicitStepper
@@ -163,6 +156,8 @@ class Simulation:
                                is_gpu=self.runtime.is_gpu)
         # The two steps of a hybrid run; it starts explicit and looks at the scene before every chunk.
         self._explicit_dt, self._implicit_dt = substep(float(tet_dt.min())), float(implicit_dt)
+        # Cohesive springs are kept within the explicit substep whichever step runs (a hybrid run may go explicit).
+        self.fracture.spring_dt = self._explicit_dt
         self._last_event = -math.inf       # when the last fracture pass ran [s]
         self._next_look = 0.0              # when an explicit hybrid run looks at the scene next [s]
         if integrator != "explicit":
@@ -262,7 +257,7 @@ class Simulation:
         faces, pieces in contact, a fracture pass in the last HYBRID_HOLD seconds, an impactor within
         what it can travel in that time (plus its size) of a body's bounding box, or pieces spinning so
         fast that an implicit step would split into more than HYBRID_SPLITS solves."""
-        if self.time - self._last_event < HYBRID_HOLD or self.fracture.cohesive.count:
+        if self.time - self._last_event < HYBRID_HOLD:
             return True
         if self.contact.active and self.contact.stale:
             self.stepper._window(self.state, 1)      # the pair lists, before the first step

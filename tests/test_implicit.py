@@ -7,12 +7,14 @@ import pytest
 
 import sandbox as sb
 from conftest import box_scene
+from structured import write_box
 from test_fem_physics import cantilever_sag
 
 G = 9.81
 
 
 RUBBER = dataclasses.replace(sb.materials.RUBBER, tensile_strength=float("inf"))   # unbreakable
+CONCRETE = sb.materials.CONCRETE
 
 
 def energy(sim) -> float:
@@ -136,10 +138,6 @@ def test_bad_integrator_arguments_are_refused(cpu):
         sb.Simulation(scene, integrator="backward")
     with pytest.raises(sb.BadInput, match=r"implicit_dt must be in \[1e-06, 0.1\] s"):
         sb.Simulation(scene, integrator="implicit", implicit_dt=0.5)
-    cohesive = box_scene(elements=64, material=sb.materials.CONCRETE)
-    with pytest.raises(sb.BadInput, match="cannot step cohesive crack faces.*hybrid.*BRITTLE"):
-        sb.Simulation(cohesive, integrator="implicit")
-    sb.Simulation(cohesive, integrator="hybrid")
 
 
 def test_block_stack_stands_without_drift(cpu):
@@ -377,3 +375,52 @@ def test_a_spinning_block_is_split_into_solves_it_can_follow(cpu, split):
         assert stress < 0.5e6 and sim.metrics()["first_fracture_time"] is None
     else:
         assert sim.metrics()["first_fracture_time"] is not None
+
+
+def torn_bar(tmp_path, integrator, h, g=1000.0):
+    """A concrete bar 1 x 0.1 x 0.1 m (damping off, cohesive) hanging from its end x = 0.5 m under gravity g
+    along -x, with a sharp pre-crack over 80% of its depth at mid-length: its ligament, 0.1 x 0.02 m,
+    carries 6 MPa at 1000 m/s^2, twice the strength, and tears within half a millisecond."""
+    path = write_box(tmp_path / "bar.vtu", (1.0, 0.1, 0.1), (20, 4, 10), notch=(0.0, 0.08))
+    scene = sb.Scene(name="torn_bar", duration=1.0, gravity=(-g, 0.0, 0.0))
+    scene.add_body(sb.shapes.TetFile(path), material=dataclasses.replace(CONCRETE, damping=0.0), elements=None,
+                   pinned=lambda p: p[:, 0] > 0.5 - 1e-9, fracture=sb.Fracture(), debris=None)
+    return sb.Simulation(scene, integrator=integrator, implicit_dt=h)
+
+
+def test_cohesive_faces_torn_implicitly_spend_g_f_per_broken_area(cpu, tmp_path):
+    """The bar stepped by backward Euler at h = 1e-5 s (8.5 explicit substeps), its crack faces in the
+    solve: it tears through the ligament into two pieces, the broken area is the ligament's (within 5%),
+    the faces' own account of what they spent is G_f x that area (within 2%, as explicitly: partly opened
+    faces beside the crack are the difference) and the ledger's work of their forces agrees within 5%
+    (measured 3%: while a face softens, a solve holds its start's secant, OPEN_SHARE). Their springs keep
+    the law of the explicit substep (spring_dt): every face's peak is its strength, where the cap at a
+    step of h would have lowered it."""
+    sim = torn_bar(tmp_path, "implicit", 1e-5)
+    sim.advance(0.0008)
+    m = sim.metrics()
+    co = sim.fracture.cohesive
+    assert m["fragments"] == 2
+    assert m["crack_area"] == pytest.approx(0.1 * 0.02, rel=0.05)
+    own = co.dissipated()
+    assert own == pytest.approx(CONCRETE.fracture_energy * m["crack_area"], rel=0.02)
+    assert m["energy"]["dissipated"]["fracture"] == pytest.approx(own, rel=0.05)
+    held = np.flatnonzero(co.state != 0)
+    assert len(held) > 10 and np.array_equal(co.peak[held], co.sigma_c[held])
+    assert sim.stepper.splits_total > sim.stepper.implicit_steps       # softening faces split steps
+
+
+def test_hybrid_steps_implicitly_beside_cohesive_faces_that_hold(cpu, tmp_path):
+    """The bar under 400 m/s^2: the first implicit step loads its ligament quasi-statically, the notch
+    tip's faces activate (a few: the crack stops), the hybrid runs explicit for HYBRID_HOLD after that
+    pass, then implicit with the faces active, and the bar comes to rest (it used to stay explicit as
+    long as any face was active). The faces activated during an implicit step keep the law of the
+    explicit substep (spring_dt): their peak is their strength (capped at h = 1/120 s, the peak fell
+    to a fraction of it)."""
+    sim = torn_bar(tmp_path, "hybrid", 1 / 120, g=400.0)
+    sim.advance(0.2)
+    co = sim.fracture.cohesive
+    assert sim.mode == "implicit" and sim.stepper.implicit_steps >= 10
+    assert co.count >= 1 and sim.metrics()["fragments"] == 1
+    assert np.array_equal(co.peak[co.active], co.sigma_c[co.active])
+    assert np.abs(sim.snapshot()["vertex_vel"]).max() < 1e-6

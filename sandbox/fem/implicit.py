@@ -30,9 +30,12 @@ elastically). A pair that separates within the step leaves the system; pairs are
 end; a depth the approach does not explain is pushed out at RECOVERY at most. A resting piece sinks
 g h^2 / CONTACT_OMEGA_H^2 times its mass over its touching vertices'.
 
-Cohesive crack faces are not part of this system (their softening, stepped at 1/120 s as secant
-springs, flung pieces and blew a shaken scene up): `Simulation` refuses them with integrator="implicit",
-and a hybrid run steps explicitly while any is active.
+Cohesive crack faces are in the system: each active face's law at the solve's start (its force in b,
+its history updated) and, in the matrix, per corner the spring of its unloading secant on the opening
+(interface.face_springs; the closing penalty's stiffness for a closing corner). That is the law itself
+below the history and stiffer than it while the face softens, and never negative, so the system stays
+positive definite; the next solve starts from the law's own force. (Their force in b alone, a spring
+stepped explicitly at 1/120 s, flung pieces at 25 m/s and blew a shaken scene up.)
 
 It is unconditionally stable for the linear model and dissipative: an undamped free vibration loses
 energy, contacts are inelastic, and stress waves, which the explicit step resolves, are smeared over a
@@ -47,9 +50,9 @@ import numpy as np
 import taichi as ti
 
 from . import arrays as A
-from . import body_contact, contact, kernels
+from . import body_contact, contact, interface, kernels
 from .explicit import EXACT_ITERATIONS, STEP_ITERATIONS, ExplicitStepper
-from .kernels import F1, I1, I3, I4, L2, M3, P2, Q4, V3
+from .kernels import F1, I1, I3, I4, I6, L2, M3, P2, Q4, V3, V4
 from .tetmath import corner_forces_of, corotated_strain_stress, deformation, extract_rotation, local_stress, \
     quat_to_matrix
 
@@ -63,6 +66,10 @@ MIN_ITERATIONS = 20    # a time budget never caps a solve below this
 TOLERANCE = 1e-6       # CG stops at |r| <= TOLERANCE |b| in the preconditioner's norm (relative)
 MAX_ITERATIONS = 1000  # CG iterations per solve at most (the solve then goes on from there next step)
 GROUND_SLACK = 1e-9    # m: a vertex this close above the ground at a step's start is on it
+# A softening face corner's history may grow by at most this x max(delta_max, delta_0) in one solve: the solve
+# holds the start's secant, and the cohesive forces' work then exceeds the law's (a notched bar torn under
+# gravity: 14% over G_f x area unsplit at 8.5 explicit steps a step, 1.5% at one).
+OPEN_SHARE = 0.05
 
 
 # Friction passes per solve: each lets the sticking pairs whose Coulomb bound the last solve exceeded slip,
@@ -98,12 +105,14 @@ def stiffness_apply(tet_count, vertex_count, dt, p: ti.template(), out: ti.templ
                     frozen: ti.template(), corner: ti.template(), adj_offset: ti.template(),
                     adj_corner: ti.template(), mass: ti.template(), with_mass, pairs, cv_vertex: ti.template(),
                     face: ti.template(), pair_face: ti.template(), pair_normal: ti.template(),
-                    pair_weight: ti.template(), pair_k: ti.template(), pair_kt: ti.template()):
+                    pair_weight: ti.template(), pair_k: ti.template(), pair_kt: ti.template(), faces,
+                    face_vertex: ti.template(), face_spring: ti.template()):
     """out = (with_mass M +) K_c p, K_c = sum_e (dt^2 + dt beta_e) K_e + dt^2 sum_pairs (k n n^T + kt (I - n n^T))
     (on the relative motion d = p_i - sum_j w_j p_j: the normal spring on the gap n . d, a sticking pair's
-    tangential one, kt, on the rest), in a fixed order: each tet's -K_e p into its corner slots (the linear Hooke
-    stress of sym(grad p) over the tet's present shape, `frozen`), the CSR gather, then the pairs in list
-    order."""
+    tangential one, kt, on the rest) + the cohesive faces' corner springs (face_spring: dt^2 (area / 3) S on
+    the opening p(side 1) - p(side 0), interface.face_springs), in a fixed order: each tet's -K_e p into its
+    corner slots (the linear Hooke stress of sym(grad p) over the tet's present shape, `frozen`), the CSR
+    gather, the pairs in list order, then the faces in list order."""
     for e in range(tet_count):
         G = deformation(e, p, tet, frozen)          # grad p over the present shape (frozen: its gradients)
         lam, mu = lame[e][0], lame[e][1]
@@ -123,6 +132,12 @@ def stiffness_apply(tet_count, vertex_count, dt, p: ti.template(), out: ti.templ
             d = body_contact.pair_relative(p, i, f, w)
             gap = n.dot(d)
             scatter_pair(out, i, f, w, dt * dt * (pair_k[c] * gap * n + pair_kt[c] * (d - gap * n)))
+    for c in range(faces):
+        ids = face_vertex[c]
+        for j in ti.static(range(3)):
+            t = face_spring[3 * c + j] @ (p[ids[j + 3]] - p[ids[j]])
+            out[ids[j]] -= t
+            out[ids[j + 3]] += t
 
 
 @ti.kernel
@@ -139,6 +154,37 @@ def largest_spin(tet_count: ti.i32, x: V3, v: V3, tet: I4, Dm_inv: M3, alive_vol
                 L = deformation(e, v, tet, Dm_inv) @ F.inverse()
                 spin = 0.5 * vec3(L[2, 1] - L[1, 2], L[0, 2] - L[2, 0], L[1, 0] - L[0, 1])
                 ti.atomic_max(top, spin.norm())
+    return top
+
+
+@ti.kernel
+def cohesive_springs(count: ti.i32, dt: float, x: V3, vertex: I6, param: V4, history: V4, force: V3, flag: I1,
+                     spring: M3):
+    """The active faces' forces at the solve's start into `force` (their histories updated, the flag raised
+    where one first breaks) and their corner springs for a solve of dt, in face order (serial)."""
+    ti.loop_config(serialize=True)
+    for c in range(count):
+        interface.face_force(c, x, vertex, param, history, force, flag)
+        interface.face_springs(c, dt, x, vertex, param, history, spring)
+
+
+@ti.kernel
+def largest_opening(count: ti.i32, h: float, x: V3, v: V3, vertex: I6, param: V4, history: V4) -> float:
+    """The largest growth of an active face corner's history over a step of h at its present relative
+    velocity, |d + h v_rel| - delta_max (|d| bounds the effective opening, beta = 1), in units of
+    OPEN_SHARE x max(delta_max, delta_0), for corners short of delta_c: how many solves the step needs
+    for each to hold its start's secant over little of the softening (face_springs)."""
+    top = 0.0
+    for c in range(count):
+        ids = vertex[c]
+        p = param[c]
+        hist = history[c]
+        d0 = p[1] / p[3]
+        for j in ti.static(range(3)):
+            if hist[j] < p[2]:
+                a, b = ids[j], ids[j + 3]
+                grow = (x[b] - x[a] + h * (v[b] - v[a])).norm() - hist[j]
+                ti.atomic_max(top, grow / (OPEN_SHARE * ti.max(hist[j], d0)))
     return top
 
 
@@ -204,9 +250,13 @@ def implicit_step(tet_count: ti.i32, vertex_count: ti.i32, dt: float, gravity: v
                   cg_z: V3, cg_p: V3, cg_q: V3, block: M3, vblock: M3, frozen: M3, on_ground: I1, tolerance: float,
                   max_iterations: ti.i32, pairs: ti.i32, cv_vertex: I1, face: I3, pair_face: I1,
                   pair_normal: V3, pair_weight: V3, pair_depth: F1, pair_k: F1, pair_mu: F1, pair_kt: F1,
-                  pair_p: V3, release_gap: float, stats: F1):
-    """One backward-Euler step (module docstring), serial on the CPU so its sums repeat bitwise.
-    stats = (CG iterations, final relative residual, solves, vertices released from the ground)."""
+                  pair_p: V3, release_gap: float, faces: ti.i32, face_vertex: I6, face_spring: M3, cohesive_force: V3,
+                  ledger: V4, stats: F1):
+    """One backward-Euler step (module docstring), serial on the CPU so its sums repeat bitwise. The active
+    cohesive faces enter with their force at the step's start in cohesive_force and their corner springs
+    (cohesive_springs); their work, at the mean of that force and the solved one, goes to ledger[i][2] as
+    in the explicit step. stats = (CG iterations, final relative residual, solves, vertices released from the
+    ground)."""
     ti.loop_config(serialize=True)
     for _once in range(1):
         # Rotations at the step's start (warm-started), the elastic forces f into the corner slots, the
@@ -247,7 +297,7 @@ def implicit_step(tet_count: ti.i32, vertex_count: ti.i32, dt: float, gravity: v
             for k in range(adj_offset[i], adj_offset[i + 1]):
                 f += corner[adj_corner[k]]
                 D += block[adj_corner[k]]
-            cg_b[i] = dt * (f + mass[i] * gravity_scale[i] * gravity)
+            cg_b[i] = dt * (f + cohesive_force[i] + mass[i] * gravity_scale[i] * gravity)
             on_ground[i] = 0
             # On the ground, or reaching it within the step at its present velocity (a speculative contact:
             # projecting a vertex that landed 1 cm deep, after the solve, compressed its tets by 10%).
@@ -269,6 +319,11 @@ def implicit_step(tet_count: ti.i32, vertex_count: ti.i32, dt: float, gravity: v
                 vblock[i] += nn
                 for j in ti.static(range(3)):
                     vblock[f[j]] += w[j] * w[j] * nn
+        for c in range(faces):
+            ids = face_vertex[c]
+            for j in ti.static(range(3)):
+                vblock[ids[j]] += face_spring[3 * c + j]
+                vblock[ids[j + 3]] += face_spring[3 * c + j]
         for i in range(vertex_count):
             D = vblock[i]
             vblock[i] = mat3(0.0)
@@ -276,7 +331,7 @@ def implicit_step(tet_count: ti.i32, vertex_count: ti.i32, dt: float, gravity: v
                 vblock[i] = D.inverse()
         stiffness_apply(tet_count, vertex_count, dt, v, cg_q, tet, Dm_inv, rest_volume, lame, damping, frozen, corner,
                         adj_offset, adj_corner, mass, False, pairs, cv_vertex, face, pair_face,
-                        pair_normal, pair_weight, pair_k, pair_kt)
+                        pair_normal, pair_weight, pair_k, pair_kt, faces, face_vertex, face_spring)
         for i in range(vertex_count):
             cg_b[i] -= cg_q[i]
             # The constrained values: a pinned vertex's prescribed velocity, zero normal velocity on the ground.
@@ -303,7 +358,7 @@ def implicit_step(tet_count: ti.i32, vertex_count: ti.i32, dt: float, gravity: v
             # Preconditioned CG on the free rows, from the warm start dv.
             stiffness_apply(tet_count, vertex_count, dt, dv, cg_q, tet, Dm_inv, rest_volume, lame, damping, frozen,
                             corner, adj_offset, adj_corner, mass, True, pairs, cv_vertex, face,
-                            pair_face, pair_normal, pair_weight, pair_k, pair_kt)
+                            pair_face, pair_normal, pair_weight, pair_k, pair_kt, faces, face_vertex, face_spring)
             rz = 0.0
             bnorm = 0.0
             for i in range(vertex_count):
@@ -318,7 +373,7 @@ def implicit_step(tet_count: ti.i32, vertex_count: ti.i32, dt: float, gravity: v
             while it < max_iterations and rz > goal:
                 stiffness_apply(tet_count, vertex_count, dt, cg_p, cg_q, tet, Dm_inv, rest_volume, lame, damping, frozen,
                                 corner, adj_offset, adj_corner, mass, True, pairs, cv_vertex, face,
-                                pair_face, pair_normal, pair_weight, pair_k, pair_kt)
+                                pair_face, pair_normal, pair_weight, pair_k, pair_kt, faces, face_vertex, face_spring)
                 pq = 0.0
                 for i in range(vertex_count):
                     cg_q[i] = filter_row(i, cg_q[i], pinned, on_ground)
@@ -341,7 +396,7 @@ def implicit_step(tet_count: ti.i32, vertex_count: ti.i32, dt: float, gravity: v
             if solves == 1 and has_ground != 0:
                 stiffness_apply(tet_count, vertex_count, dt, dv, cg_q, tet, Dm_inv, rest_volume, lame, damping, frozen,
                                 corner, adj_offset, adj_corner, mass, True, pairs, cv_vertex, face,
-                                pair_face, pair_normal, pair_weight, pair_k, pair_kt)
+                                pair_face, pair_normal, pair_weight, pair_k, pair_kt, faces, face_vertex, face_spring)
                 for i in range(vertex_count):
                     if on_ground[i] != 0 and cg_q[i][2] - cg_b[i][2] < 0.0:
                         on_ground[i] = 0
@@ -402,7 +457,16 @@ def implicit_step(tet_count: ti.i32, vertex_count: ti.i32, dt: float, gravity: v
         if has_ground != 0 and solves > 1:
             stiffness_apply(tet_count, vertex_count, dt, dv, cg_q, tet, Dm_inv, rest_volume, lame, damping, frozen,
                             corner, adj_offset, adj_corner, mass, True, pairs, cv_vertex, face,
-                            pair_face, pair_normal, pair_weight, pair_k, pair_kt)
+                            pair_face, pair_normal, pair_weight, pair_k, pair_kt, faces, face_vertex, face_spring)
+        # The cohesive force over the solve, the mean of its start and its solved end (the springs' change on
+        # the solved opening h (v' (side 1) - v' (side 0))): a spring's work so equals its stored energy's change.
+        for c in range(faces):
+            ids = face_vertex[c]
+            for j in ti.static(range(3)):
+                a, b = ids[j], ids[j + 3]
+                t = face_spring[3 * c + j] @ ((v[b] + dv[b]) - (v[a] + dv[a])) * (0.5 / dt)
+                cohesive_force[a] += t
+                cohesive_force[b] -= t
         # The update, the ground's reaction impulse as friction, new contacts projected.
         for i in range(vertex_count):
             if mass[i] > 0.0:
@@ -417,8 +481,13 @@ def implicit_step(tet_count: ti.i32, vertex_count: ti.i32, dt: float, gravity: v
                     else:
                         xi, vi = contact.ground_response(xi, vi, 0.0, ground_height, ground_friction,
                                                          ground_restitution)
+                if faces > 0:
+                    spent = ledger[i]
+                    spent[2] -= cohesive_force[i].dot(xi - x[i])
+                    ledger[i] = spent
                 v[i] = vi
                 x[i] = xi
+            cohesive_force[i] = vec3(0.0)
         stats[0] = total
         stats[1] = residual
         stats[2] = solves
@@ -440,6 +509,7 @@ class ImplicitStepper(ExplicitStepper):
         self.frozen = A.new(A.mat3, E, fill=0.0)        # (E,) shape gradients of the step's stiffness
         self.on_ground = A.new(A.ti.i32, cap, fill=0)
         self.stats = A.new(None, 4, fill=0.0)
+        self.face_spring = A.new(A.mat3, 3 * max(1, len(self.cohesive.tet0)), fill=0.0)  # (3K,) dt^2 (A/3) S
         self._grow_pairs(64)
         self.last = {"iterations": 0, "residual": 0.0, "solves": 0, "released": 0}
         self.iterations_total, self.solves_total, self.implicit_steps = 0, 0, 0
@@ -466,10 +536,14 @@ class ImplicitStepper(ExplicitStepper):
 
     def splits(self, state, h: float | None = None) -> int:
         """Solves a step of h (default state.dt) takes: enough that no element turns more than
-        `spin_angle` in one (largest_spin)."""
-        spin = self.largest_spin(state)
+        `spin_angle` in one (largest_spin), and no softening cohesive face corner opens by more than
+        OPEN_SHARE of its history in one (largest_opening)."""
         h = state.dt if h is None else h
-        return int(min(MAX_SPLITS, max(1, math.ceil(spin * h / self.spin_angle - 1e-9))))
+        k = self.largest_spin(state) * h / self.spin_angle
+        co = self.cohesive
+        if co.count:
+            k = max(k, largest_opening(co.count, h, state.x, state.v, co.vertex, co.param, co.history))
+        return int(min(MAX_SPLITS, max(1, math.ceil(k - 1e-9))))
 
     def step(self, state, substeps: int) -> tuple[int, bool]:
         """Up to `substeps` implicit steps of state.dt, each split into `splits` solves of state.dt / k
@@ -484,6 +558,12 @@ class ImplicitStepper(ExplicitStepper):
                 self._solve(state, state.time + j * h, h)
             update_rotations(self.tets.tet_count, state.x, self.topology.tet, self.tets.Dm_inv, state.rotation,
                              EXACT_ITERATIONS)
+            co = self.cohesive
+            if co.count:
+                # The faces' histories at the step's end (a face broken in it raises the flag now).
+                kernels.compute_cohesive_forces(self.serial_sums, co.count, state.x, co.vertex, co.param,
+                                                co.history, self.cohesive_force, self.screen.flag)
+                self.cohesive_force.fill(0.0)
             self.splits_total += k
             self.implicit_steps += 1
             state.step += 1
@@ -513,6 +593,11 @@ class ImplicitStepper(ExplicitStepper):
             contact_pairs(pairs, h, c.thickness, c.cv_vertex, c.cv_normal, c.cv_offset, c.cand_face, t.face,
                           state.x, state.v, t.vertex_mass, t.vertex_pinned, t.vertex_contact, t.vertex_omega, self.pair_face,
                           self.pair_normal, self.pair_weight, self.pair_depth, self.pair_k, self.pair_mu)
+        co = self.cohesive
+        faces = co.count
+        if faces:
+            cohesive_springs(faces, h, state.x, co.vertex, co.param, co.history, self.cohesive_force, sc.flag,
+                             self.face_spring)
         cap = self.max_iterations
         if self.budget is not None and self._iteration_cost:
             cap = int(min(cap, max(MIN_ITERATIONS, self.budget / self._iteration_cost)))
@@ -524,7 +609,8 @@ class ImplicitStepper(ExplicitStepper):
                       self.supports.path, self.dv, b, r, z, p, q, self.block, self.vblock, self.frozen,
                       self.on_ground, self.tolerance, cap, pairs, c.cv_vertex, t.face, self.pair_face,
                       self.pair_normal, self.pair_weight, self.pair_depth, self.pair_k, self.pair_mu, self.pair_kt,
-                      self.pair_p, RELEASE * c.thickness, self.stats)
+                      self.pair_p, RELEASE * c.thickness, faces, co.vertex, self.face_spring, self.cohesive_force,
+                      self.ledger, self.stats)
         if im.count:
             kernels.collide_vertices_impactors(self.serial_sums, t.vertex_count, h, state.x, state.v, t.vertex_mass,
                                                t.vertex_pinned, im.count, im.table, im.impulse,

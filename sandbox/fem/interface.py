@@ -77,3 +77,44 @@ def face_force(c, x: ti.template(), vertex: ti.template(), param: ti.template(),
         h[3] = 1.0
         flag[0] = 1
     history[c] = h
+
+
+@ti.func
+def face_springs(c, dt, x: ti.template(), vertex: ti.template(), param: ti.template(), history: ti.template(),
+                 spring: ti.template()):
+    """Face c's law linearised for a backward-Euler solve of dt (fem/implicit.py), per corner j the 3x3
+    dt^2 (area / 3) S into spring[3 c + j], the traction t = S d on the opening d at the frozen normal n
+    and history (face_force has updated it at the solve's start): the unloading secant in the
+    effective opening's metric, S = secant (beta^2 (I - n n^T) + n n^T) for an opening corner, the
+    closing penalty k w n n^T in place of the normal part for a closing one. S d is the law's own
+    traction wherever the corner stays below its history, so the solve is exact on unloading and
+    reloading; on softening it holds the start's secant, which is stiffer than the law (the next solve
+    starts from the law's own force), and it is never negative, so the system stays positive definite
+    (the softening tangent would not be)."""
+    ids = vertex[c]
+    p = param[c]
+    h = history[c]
+    area, sigma_c, delta_c, k = p[0], p[1], p[2], p[3]
+    m0 = 0.5 * (x[ids[0]] + x[ids[3]])
+    m1 = 0.5 * (x[ids[1]] + x[ids[4]])
+    m2 = 0.5 * (x[ids[2]] + x[ids[5]])
+    n = (m1 - m0).cross(m2 - m0)
+    n /= ti.max(n.norm(), 1e-300)
+    nn = n.outer_product(n)
+    shear = ti.Matrix.identity(float, 3) - nn
+    reach2 = REACH * REACH * 6.0 * area
+    for j in ti.static(range(3)):
+        d = x[ids[j + 3]] - x[ids[j]]
+        dn = d.dot(n)
+        dmax = h[j]
+        d0 = sigma_c / k
+        secant = k
+        if dmax > d0:
+            secant = sigma_c * ti.max((delta_c - dmax) / (delta_c - d0), 0.0) / dmax
+        S = secant * BETA2 * shear
+        if dn >= 0.0:
+            S += secant * nn
+        elif d.dot(d) < reach2:
+            s2 = d.dot(d) / reach2
+            S += k * (1.0 - s2) * (1.0 - s2) * nn
+        spring[3 * c + j] = dt * dt * area * S
