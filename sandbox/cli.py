@@ -155,8 +155,7 @@ def build_parser() -> argparse.ArgumentParser:
     compare.add_argument("--fracture", type=_name_list, default=("cohesive", "brittle"),
                          help="comma-separated fracture models: cohesive, brittle (default both)")
     compare.add_argument("--integrator", type=_name_list, default=("explicit",),
-                         help="comma-separated integrators, an axis: explicit, implicit, hybrid (default explicit; "
-                              "implicit runs the brittle variants only)")
+                         help="comma-separated integrators, an axis: explicit, implicit, hybrid (default explicit)")
     compare.add_argument("--seeds", type=_seed_list, default=(0,), help="comma-separated seeds (default 0)")
     compare.add_argument("--seconds", type=_positive(float), help="simulated seconds (default: the scene's duration)")
     compare.add_argument("--size", type=_size, default=(320, 180), help="tile WIDTHxHEIGHT (default 320x180)")

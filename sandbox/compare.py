@@ -412,8 +412,7 @@ def compare(scene: str, elements=(64, 256, 1024, 4096, 16384), scalings=SCALINGS
     workers need sandbox installed and one thread each: Taichi's runtime is one per process), and the
     files each run writes come back to `out`. `resume`: keep the runs whose JSON in `out` says "ok"
     (with their video) instead of running them again. `arch` is passed to every run. `integrators`:
-    Simulation's integrators to run each variant with (another axis; the implicit one does not step
-    cohesive faces, so it runs the brittle variants only, and says so)."""
+    Simulation's integrators to run each variant with (another axis)."""
     from .scenes import load_scene
 
     from .scene import SceneParams
@@ -434,12 +433,7 @@ def compare(scene: str, elements=(64, 256, 1024, 4096, 16384), scalings=SCALINGS
         if i not in INTEGRATORS:
             raise BadInput(f"integrator must be among {', '.join(INTEGRATORS)}, got {i!r}")
     pairs = variants(fractures, scalings)
-    runs = [(f, s, i) for f, s in pairs for i in integrators if not (f == "cohesive" and i == "implicit")]
-    if not runs:
-        raise BadInput("the implicit integrator cannot step cohesive crack faces: add --fracture brittle, or "
-                       "--integrator hybrid or explicit")
-    if len(runs) < len(pairs) * len(integrators):
-        echo("  the implicit integrator runs the brittle variants only (it does not step cohesive crack faces)")
+    runs = [(f, s, i) for f, s in pairs for i in integrators]
     from .pieces import COUNTS
 
     pieces = tuple(dict.fromkeys(pieces))

@@ -94,11 +94,10 @@ class Simulation:
     (auto | serial | threads | parallel). `precision` is f64 or f32 (default: f64 on the CPU, f32 on a GPU).
     `spare_impactors` reserves room for impactors added while running (`add_impactor`).
     `integrator`: "explicit" (symplectic Euler at the stable step: stress waves, the default),
-    "implicit" (backward Euler at `implicit_dt`, fem/implicit.py: unconditionally stable, dissipative;
-    brittle fracture only),
+    "implicit" (backward Euler at `implicit_dt`, fem/implicit.py: unconditionally stable, dissipative),
     "hybrid" (explicit substeps while something is happening: an impactor near a body, a fracture
-    pass in the last HYBRID_HOLD seconds, active cohesive faces, pieces in contact, fast spin; implicit
-    steps otherwise;
+    pass in the last HYBRID_HOLD seconds, pieces in contact, fast spin or cohesive faces opening fast;
+    implicit steps otherwise;
     `mode` says which runs now).
 
     >>> import sandbox as sb
@@ -253,10 +252,11 @@ class Simulation:
         return self.integrator
 
     def _active(self) -> bool:
-        """Is something happening that the explicit step must resolve (the hybrid's test)? Active cohesive
-        faces, pieces in contact, a fracture pass in the last HYBRID_HOLD seconds, an impactor within
-        what it can travel in that time (plus its size) of a body's bounding box, or pieces spinning so
-        fast that an implicit step would split into more than HYBRID_SPLITS solves."""
+        """Is something happening that the explicit step must resolve (the hybrid's test)? Pieces in
+        contact, a fracture pass in the last HYBRID_HOLD seconds, an impactor within what it can travel in
+        that time (plus its size) of a body's bounding box, or pieces spinning, or cohesive faces opening,
+        so fast that an implicit step would split into more than HYBRID_SPLITS solves (ImplicitStepper.splits).
+        Active faces that hold still do not count."""
         if self.time - self._last_event < HYBRID_HOLD:
             return True
         if self.contact.active and self.contact.stale:

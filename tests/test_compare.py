@@ -66,14 +66,14 @@ def test_compare_cli_rejects_bad_input_with_exit_2(capsys):
     assert "fracture must be among cohesive, brittle" in capsys.readouterr().err
 
 
-def test_the_integrator_is_an_axis_and_implicit_runs_the_brittle_variants_only(tmp_path):
+def test_the_integrator_is_an_axis(tmp_path):
+    """Each fracture variant runs with each integrator, the implicit one with cohesive faces too."""
     lines = []
     report = compare("heavy_drop", elements=(64,), scalings=("none",), fractures=("cohesive", "brittle"),
                      integrators=("explicit", "implicit"), seconds=0.1, size=(96, 54), fps=20, out=tmp_path,
                      jobs=2, echo=lines.append)
-    assert "  the implicit integrator runs the brittle variants only (it does not step cohesive crack faces)" in lines
     runs = {r["variant"]: r for r in report["runs"]}
-    assert set(runs) == {"cohesive/none", "brittle/none", "brittle/none/implicit"}
+    assert set(runs) == {"cohesive/none", "cohesive/none/implicit", "brittle/none", "brittle/none/implicit"}
     assert all(r["status"] == "ok" for r in runs.values())
     assert runs["brittle/none/implicit"]["run"].endswith("_implicit")
     for variant, r in runs.items():
@@ -81,11 +81,10 @@ def test_the_integrator_is_an_axis_and_implicit_runs_the_brittle_variants_only(t
         assert m["integrator"] == r["integrator"] == ("implicit" if variant.endswith("implicit") else "explicit")
         # 0.1 s at implicit_dt = 1/120 s: 12 implicit steps; the explicit runs take none.
         assert m.get("implicit_steps", 0) == (12 if m["integrator"] == "implicit" else 0)
-    assert [v["variant"] for v in report["verdicts"]] == ["cohesive/none", "brittle/none", "brittle/none/implicit"]
-    assert report["verdicts"][2]["integrator"] == "implicit"
+    assert [v["variant"] for v in report["verdicts"]] == ["cohesive/none", "cohesive/none/implicit", "brittle/none",
+                                                          "brittle/none/implicit"]
+    assert [v["integrator"] for v in report["verdicts"]] == ["explicit", "implicit", "explicit", "implicit"]
     assert any(line.startswith("verdict, brittle, fixed, implicit:") for line in lines)
-    with pytest.raises(BadInput, match="implicit integrator cannot step cohesive"):
-        compare("heavy_drop", elements=(64,), fractures=("cohesive",), integrators=("implicit",), out=tmp_path)
     with pytest.raises(BadInput, match="integrator must be among explicit, implicit, hybrid"):
         compare("heavy_drop", elements=(64,), integrators=("leapfrog",), out=tmp_path)
 

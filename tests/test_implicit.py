@@ -388,26 +388,37 @@ def torn_bar(tmp_path, integrator, h, g=1000.0):
     return sb.Simulation(scene, integrator=integrator, implicit_dt=h)
 
 
+def tears_at(sim, step=1e-5, until=0.002) -> float:
+    """When the bar has come apart into two pieces [s] (looked at every `step`)."""
+    t = 0.0
+    while sim.metrics()["fragments"] < 2 and t < until:
+        t += step
+        sim.advance_to(t)
+    return sim.time
+
+
 def test_cohesive_faces_torn_implicitly_spend_g_f_per_broken_area(cpu, tmp_path):
     """The bar stepped by backward Euler at h = 1e-5 s (8.5 explicit substeps), its crack faces in the
-    solve: it tears through the ligament into two pieces, the broken area is the ligament's (within 5%),
-    the faces' own account of what they spent is G_f x that area (within 2%, as explicitly: partly opened
-    faces beside the crack are the difference) and the ledger's work of their forces agrees within 5%
-    (measured 3%: while a face softens, a solve holds its start's secant, OPEN_SHARE). Their springs keep
-    the law of the explicit substep (spring_dt): every face's peak is its strength, where the cap at a
-    step of h would have lowered it."""
+    solve: it tears through the ligament into two pieces, within 10% of when the explicit run does
+    (measured 0.570 against 0.550 ms; 0.63 ms at h = 3e-5 s), the broken area is the ligament's (within
+    5%) and the faces spent G_f x that area (within 2%, as explicitly: partly opened faces beside the
+    crack are the difference; measured 0.0%). The steps were split, so that softening faces hold their
+    start's secant over little of their law (OPEN_SHARE), and the ledger books the faces' own account for
+    implicit steps (to rounding). Their springs keep the law of the explicit substep (spring_dt): every
+    face's peak is its strength."""
     sim = torn_bar(tmp_path, "implicit", 1e-5)
-    sim.advance(0.0008)
+    explicit = tears_at(torn_bar(tmp_path, "explicit", 1 / 120))
+    assert tears_at(sim) == pytest.approx(explicit, rel=0.10)
     m = sim.metrics()
     co = sim.fracture.cohesive
     assert m["fragments"] == 2
     assert m["crack_area"] == pytest.approx(0.1 * 0.02, rel=0.05)
     own = co.dissipated()
     assert own == pytest.approx(CONCRETE.fracture_energy * m["crack_area"], rel=0.02)
-    assert m["energy"]["dissipated"]["fracture"] == pytest.approx(own, rel=0.05)
+    assert m["energy"]["dissipated"]["fracture"] == pytest.approx(own, rel=1e-9)
     held = np.flatnonzero(co.state != 0)
     assert len(held) > 10 and np.array_equal(co.peak[held], co.sigma_c[held])
-    assert sim.stepper.splits_total > sim.stepper.implicit_steps       # softening faces split steps
+    assert sim.stepper.splits_total > sim.stepper.implicit_steps
 
 
 def test_hybrid_steps_implicitly_beside_cohesive_faces_that_hold(cpu, tmp_path):
@@ -424,3 +435,35 @@ def test_hybrid_steps_implicitly_beside_cohesive_faces_that_hold(cpu, tmp_path):
     assert co.count >= 1 and sim.metrics()["fragments"] == 1
     assert np.array_equal(co.peak[co.active], co.sigma_c[co.active])
     assert np.abs(sim.snapshot()["vertex_vel"]).max() < 1e-6
+
+
+def test_pillar_quake_cracks_implicitly_with_its_crack_faces_closing_under_their_penalty(cpu):
+    """pillar_quake (cohesive, 1024 tets) stepped implicitly at 1/120 s over 1.2 s: its columns crack where
+    the shaken slab bends them, and the faces' corners that close within a step meet the closing penalty in
+    that step: a corner's spring is switched to the regime it ends the solve in, and the solve repeated.
+    Checked every step: no corner within the penalty's reach goes deeper than 0.1 mm, and the faces never
+    hold more than 10 J (measured 21 um and 2.2 J; without the switch, a corner predicted to open that
+    closed went 0.16 mm deep by 1.1 s, the penalty then held 66 J, and threw it back out)."""
+    from sandbox.fem import arrays as A
+
+    scene = sb.load_scene("pillar_quake").build(sb.SceneParams(elements=1024))
+    sim = sb.Simulation(scene, integrator="implicit")
+    co = sim.fracture.cohesive
+    deepest, held = 0.0, 0.0
+    while sim.time < 1.2 - 1e-9:
+        sim.advance(sim.dt)
+        if co.count:
+            x = sim.state.positions(sim.topology.vertex_count)
+            ids = A.read(co.vertex, co.count)
+            a, b = x[ids[:, :3]], x[ids[:, 3:]]
+            mid = 0.5 * (a + b)
+            n = np.cross(mid[:, 1] - mid[:, 0], mid[:, 2] - mid[:, 0])
+            n /= np.linalg.norm(n, axis=1, keepdims=True)
+            d = b - a
+            reach = np.linalg.norm(d, axis=2) < 0.1 * np.sqrt(2.0 * co.area[co.active])[:, None]
+            deepest = min(deepest, float((np.einsum("fkj,fj->fk", d, n) * reach).min()))
+            held = max(held, co.stored(x))
+    m = sim.metrics()
+    assert m["crack_area"] > 0.0 and co.count > 0
+    assert deepest > -1e-4 and held < 10.0
+    assert np.isfinite(sim.snapshot()["vertex_vel"]).all()

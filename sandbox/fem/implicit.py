@@ -30,17 +30,19 @@ elastically). A pair that separates within the step leaves the system; pairs are
 end; a depth the approach does not explain is pushed out at RECOVERY at most. A resting piece sinks
 g h^2 / CONTACT_OMEGA_H^2 times its mass over its touching vertices'.
 
-Cohesive crack faces are in the system: each active face's law at the solve's start (its force in b,
-its history updated) and, in the matrix, per corner the spring of its unloading secant on the opening
-(interface.face_springs; the closing penalty's stiffness for a closing corner). That is the law itself
-below the history and stiffer than it while the face softens, and never negative, so the system stays
-positive definite; the next solve starts from the law's own force. (Their force in b alone, a spring
-stepped explicitly at 1/120 s, flung pieces at 25 m/s and blew a shaken scene up.)
+Cohesive crack faces are in the system (interface.face_springs): per face corner a linear spring on
+the opening at the solve's frozen normal, the law's unloading secant for a corner that ends the solve
+opening, the closing penalty for one that ends it closing (guessed from its velocity; a wrong guess is
+switched and the system solved again). That is the law itself below the history and stiffer than it
+while the face softens (so steps are split: OPEN_SHARE), never negative, so the system stays positive
+definite. (Their force in b alone, a spring stepped explicitly at 1/120 s, flung pieces at 25 m/s and
+blew a shaken scene up.)
 
 It is unconditionally stable for the linear model and dissipative: an undamped free vibration loses
 energy, contacts are inelastic, and stress waves, which the explicit step resolves, are smeared over a
-step. The energy ledger books no damping, contact or moving-support work for implicit steps: backward
-Euler's own loss goes to the balance's residual.
+step. The energy ledger books no damping, contact or moving-support work for implicit steps, and the
+cohesive faces' share by their law (spent plus held), not by the solve's forces: backward Euler's own
+loss goes to the balance's residual.
 """
 
 import math
@@ -67,8 +69,8 @@ TOLERANCE = 1e-6       # CG stops at |r| <= TOLERANCE |b| in the preconditioner'
 MAX_ITERATIONS = 1000  # CG iterations per solve at most (the solve then goes on from there next step)
 GROUND_SLACK = 1e-9    # m: a vertex this close above the ground at a step's start is on it
 # A softening face corner's history may grow by at most this x max(delta_max, delta_0) in one solve: the solve
-# holds the start's secant, and the cohesive forces' work then exceeds the law's (a notched bar torn under
-# gravity: 14% over G_f x area unsplit at 8.5 explicit steps a step, 1.5% at one).
+# holds the start's secant, and the face forces' work then exceeds the law's (a notched bar torn under gravity
+# at 8.5 explicit substeps a step: 14% over G_f x area unsplit, 3% at 0.05, 2% at 0.03).
 OPEN_SHARE = 0.05
 
 
@@ -135,7 +137,7 @@ def stiffness_apply(tet_count, vertex_count, dt, p: ti.template(), out: ti.templ
     for c in range(faces):
         ids = face_vertex[c]
         for j in ti.static(range(3)):
-            t = face_spring[3 * c + j] @ (p[ids[j + 3]] - p[ids[j]])
+            t = face_spring[4 * c + j] @ (p[ids[j + 3]] - p[ids[j]])
             out[ids[j]] -= t
             out[ids[j + 3]] += t
 
@@ -158,14 +160,13 @@ def largest_spin(tet_count: ti.i32, x: V3, v: V3, tet: I4, Dm_inv: M3, alive_vol
 
 
 @ti.kernel
-def cohesive_springs(count: ti.i32, dt: float, x: V3, vertex: I6, param: V4, history: V4, force: V3, flag: I1,
-                     spring: M3):
-    """The active faces' forces at the solve's start into `force` (their histories updated, the flag raised
-    where one first breaks) and their corner springs for a solve of dt, in face order (serial)."""
+def cohesive_springs(count: ti.i32, dt: float, x: V3, v: V3, vertex: I6, param: V4, history: V4, force: V3,
+                     flag: I1, spring: M3):
+    """The active faces' corner springs for a solve of dt and their forces at its start into `force` (their
+    histories updated, the flag raised where one first breaks), in face order (serial; interface.face_springs)."""
     ti.loop_config(serialize=True)
     for c in range(count):
-        interface.face_force(c, x, vertex, param, history, force, flag)
-        interface.face_springs(c, dt, x, vertex, param, history, spring)
+        interface.face_springs(c, dt, x, v, vertex, param, history, force, flag, spring)
 
 
 @ti.kernel
@@ -251,11 +252,10 @@ def implicit_step(tet_count: ti.i32, vertex_count: ti.i32, dt: float, gravity: v
                   max_iterations: ti.i32, pairs: ti.i32, cv_vertex: I1, face: I3, pair_face: I1,
                   pair_normal: V3, pair_weight: V3, pair_depth: F1, pair_k: F1, pair_mu: F1, pair_kt: F1,
                   pair_p: V3, release_gap: float, faces: ti.i32, face_vertex: I6, face_spring: M3, cohesive_force: V3,
-                  ledger: V4, stats: F1):
+                  stats: F1):
     """One backward-Euler step (module docstring), serial on the CPU so its sums repeat bitwise. The active
-    cohesive faces enter with their force at the step's start in cohesive_force and their corner springs
-    (cohesive_springs); their work, at the mean of that force and the solved one, goes to ledger[i][2] as
-    in the explicit step. stats = (CG iterations, final relative residual, solves, vertices released from the
+    cohesive faces enter with their springs' force at the step's start in cohesive_force (cleared here)
+    and their corner springs (cohesive_springs). stats = (CG iterations, final relative residual, solves, vertices released from the
     ground)."""
     ti.loop_config(serialize=True)
     for _once in range(1):
@@ -322,8 +322,8 @@ def implicit_step(tet_count: ti.i32, vertex_count: ti.i32, dt: float, gravity: v
         for c in range(faces):
             ids = face_vertex[c]
             for j in ti.static(range(3)):
-                vblock[ids[j]] += face_spring[3 * c + j]
-                vblock[ids[j + 3]] += face_spring[3 * c + j]
+                vblock[ids[j]] += face_spring[4 * c + j]
+                vblock[ids[j + 3]] += face_spring[4 * c + j]
         for i in range(vertex_count):
             D = vblock[i]
             vblock[i] = mat3(0.0)
@@ -402,6 +402,35 @@ def implicit_step(tet_count: ti.i32, vertex_count: ti.i32, dt: float, gravity: v
                         on_ground[i] = 0
                         released += 1
                         again = 1
+            # A cohesive face corner that ends the solve in the other regime than its springs assumed (a corner
+            # that closes gets the closing penalty, one that opens its secant) is switched and the system
+            # solved again: an opening corner that closed within an 8 ms step went deep under its secant alone,
+            # and the penalty then threw it out (pillar_quake's ledger read -115 J of fracture energy).
+            if solves < 2 + FRICTION_PASSES - 1:
+                for c in range(faces):
+                    ids = face_vertex[c]
+                    meta = face_spring[4 * c + 3]
+                    n = interface.face_normal(ids, x)
+                    for j in ti.static(range(3)):
+                        a, b = ids[j], ids[j + 3]
+                        d0 = x[b] - x[a]
+                        rel = v[b] - v[a]
+                        closing = 0
+                        if (d0 + dt * (rel + dv[b] - dv[a])).dot(n) < 0.0:
+                            closing = 1
+                        if closing != int(meta[j, 2]):
+                            dk = meta[j, 1] - meta[j, 0]
+                            if closing == 0:
+                                dk = -dk
+                            dS = dk * n.outer_product(n)
+                            face_spring[4 * c + j] += dS
+                            # Its share of b, dt f + the -K_c v term: dS (v_rel + d / dt).
+                            push = dS @ (rel + d0 / dt)
+                            cg_b[a] += push
+                            cg_b[b] -= push
+                            meta[j, 2] = closing
+                            again = 1
+                    face_spring[4 * c + 3] = meta
             # Coulomb friction at the contact pairs: a sticking pair's tangential spring took the impulse
             # dt^2 kt |v_t| (v_t the solved relative sliding); where that exceeds mu times the solved normal
             # impulse dt k (depth - dt v_n), the pair slips instead: no tangential spring, the kinetic
@@ -458,15 +487,6 @@ def implicit_step(tet_count: ti.i32, vertex_count: ti.i32, dt: float, gravity: v
             stiffness_apply(tet_count, vertex_count, dt, dv, cg_q, tet, Dm_inv, rest_volume, lame, damping, frozen,
                             corner, adj_offset, adj_corner, mass, True, pairs, cv_vertex, face,
                             pair_face, pair_normal, pair_weight, pair_k, pair_kt, faces, face_vertex, face_spring)
-        # The cohesive force over the solve, the mean of its start and its solved end (the springs' change on
-        # the solved opening h (v' (side 1) - v' (side 0))): a spring's work so equals its stored energy's change.
-        for c in range(faces):
-            ids = face_vertex[c]
-            for j in ti.static(range(3)):
-                a, b = ids[j], ids[j + 3]
-                t = face_spring[3 * c + j] @ ((v[b] + dv[b]) - (v[a] + dv[a])) * (0.5 / dt)
-                cohesive_force[a] += t
-                cohesive_force[b] -= t
         # The update, the ground's reaction impulse as friction, new contacts projected.
         for i in range(vertex_count):
             if mass[i] > 0.0:
@@ -481,10 +501,6 @@ def implicit_step(tet_count: ti.i32, vertex_count: ti.i32, dt: float, gravity: v
                     else:
                         xi, vi = contact.ground_response(xi, vi, 0.0, ground_height, ground_friction,
                                                          ground_restitution)
-                if faces > 0:
-                    spent = ledger[i]
-                    spent[2] -= cohesive_force[i].dot(xi - x[i])
-                    ledger[i] = spent
                 v[i] = vi
                 x[i] = xi
             cohesive_force[i] = vec3(0.0)
@@ -509,7 +525,7 @@ class ImplicitStepper(ExplicitStepper):
         self.frozen = A.new(A.mat3, E, fill=0.0)        # (E,) shape gradients of the step's stiffness
         self.on_ground = A.new(A.ti.i32, cap, fill=0)
         self.stats = A.new(None, 4, fill=0.0)
-        self.face_spring = A.new(A.mat3, 3 * max(1, len(self.cohesive.tet0)), fill=0.0)  # (3K,) dt^2 (A/3) S
+        self.face_spring = A.new(A.mat3, 4 * max(1, len(self.cohesive.tet0)), fill=0.0)  # (4K,) face_springs
         self._grow_pairs(64)
         self.last = {"iterations": 0, "residual": 0.0, "solves": 0, "released": 0}
         self.iterations_total, self.solves_total, self.implicit_steps = 0, 0, 0
@@ -521,6 +537,25 @@ class ImplicitStepper(ExplicitStepper):
         self.splits_total = 0           # solves over all steps
         self._contact_time = -math.inf  # [s] until when the contact pair lists hold
         self.implicit = True       # False: ExplicitStepper's step (a hybrid run's explicit phase)
+        self.cohesive_taken = 0.0  # [J] the active faces' spent + stored energy gained over implicit steps
+
+    def _cohesive_account(self, state) -> float:
+        """What the active faces have spent and hold now by their law [J] (CohesiveFaces.dissipated + stored)."""
+        co = self.cohesive
+        return co.dissipated() + co.stored(state.positions(self.topology.vertex_count))
+
+    def spent(self) -> dict:
+        """ExplicitStepper.spent, the cohesive forces' share of implicit steps booked by the faces' law:
+        the forces of the linearised solve are not the law's (a corner predicted to close is pulled shut
+        from where it starts, a softening one holds its start's secant), and their work read as the law's
+        booked -115 J of fracture in pillar_quake."""
+        out = super().spent()
+        out["cohesive"] += self.cohesive_taken
+        return out
+
+    def reset_ledger(self) -> None:
+        super().reset_ledger()
+        self.cohesive_taken = 0.0
 
     def largest_spin(self, state) -> float:
         """The largest spin of a live tet [rad/s] (largest_spin)."""
@@ -551,19 +586,22 @@ class ImplicitStepper(ExplicitStepper):
         step whose stress raised the fracture screen's flag (checked after every step: a step is long)."""
         if not self.implicit:
             return ExplicitStepper.step(self, state, substeps)
+        co = self.cohesive
         for s in range(substeps):
+            held = self._cohesive_account(state) if co.count else 0.0
             k = self.splits(state)
             h = state.dt / k
             for j in range(k):
                 self._solve(state, state.time + j * h, h)
             update_rotations(self.tets.tet_count, state.x, self.topology.tet, self.tets.Dm_inv, state.rotation,
                              EXACT_ITERATIONS)
-            co = self.cohesive
             if co.count:
-                # The faces' histories at the step's end (a face broken in it raises the flag now).
+                # The faces' histories at the step's end (a face broken in it raises the flag now), and what
+                # they took by their law's account.
                 kernels.compute_cohesive_forces(self.serial_sums, co.count, state.x, co.vertex, co.param,
                                                 co.history, self.cohesive_force, self.screen.flag)
                 self.cohesive_force.fill(0.0)
+                self.cohesive_taken += self._cohesive_account(state) - held
             self.splits_total += k
             self.implicit_steps += 1
             state.step += 1
@@ -596,8 +634,8 @@ class ImplicitStepper(ExplicitStepper):
         co = self.cohesive
         faces = co.count
         if faces:
-            cohesive_springs(faces, h, state.x, co.vertex, co.param, co.history, self.cohesive_force, sc.flag,
-                             self.face_spring)
+            cohesive_springs(faces, h, state.x, state.v, co.vertex, co.param, co.history, self.cohesive_force,
+                             sc.flag, self.face_spring)
         cap = self.max_iterations
         if self.budget is not None and self._iteration_cost:
             cap = int(min(cap, max(MIN_ITERATIONS, self.budget / self._iteration_cost)))
@@ -610,7 +648,7 @@ class ImplicitStepper(ExplicitStepper):
                       self.on_ground, self.tolerance, cap, pairs, c.cv_vertex, t.face, self.pair_face,
                       self.pair_normal, self.pair_weight, self.pair_depth, self.pair_k, self.pair_mu, self.pair_kt,
                       self.pair_p, RELEASE * c.thickness, faces, co.vertex, self.face_spring, self.cohesive_force,
-                      self.ledger, self.stats)
+                      self.stats)
         if im.count:
             kernels.collide_vertices_impactors(self.serial_sums, t.vertex_count, h, state.x, state.v, t.vertex_mass,
                                                t.vertex_pinned, im.count, im.table, im.impulse,

@@ -79,42 +79,78 @@ def face_force(c, x: ti.template(), vertex: ti.template(), param: ti.template(),
     history[c] = h
 
 
+
 @ti.func
-def face_springs(c, dt, x: ti.template(), vertex: ti.template(), param: ti.template(), history: ti.template(),
-                 spring: ti.template()):
-    """Face c's law linearised for a backward-Euler solve of dt (fem/implicit.py), per corner j the 3x3
-    dt^2 (area / 3) S into spring[3 c + j], the traction t = S d on the opening d at the frozen normal n
-    and history (face_force has updated it at the solve's start): the unloading secant in the
-    effective opening's metric, S = secant (beta^2 (I - n n^T) + n n^T) for an opening corner, the
-    closing penalty k w n n^T in place of the normal part for a closing one. S d is the law's own
-    traction wherever the corner stays below its history, so the solve is exact on unloading and
-    reloading; on softening it holds the start's secant, which is stiffer than the law (the next solve
-    starts from the law's own force), and it is never negative, so the system stays positive definite
-    (the softening tangent would not be)."""
-    ids = vertex[c]
-    p = param[c]
-    h = history[c]
-    area, sigma_c, delta_c, k = p[0], p[1], p[2], p[3]
+def face_normal(ids, x: ti.template()):
+    """The unit normal of an active face with corner vertices ids (side 0, side 1): through the corners'
+    midpoints, side 0 towards side 1."""
     m0 = 0.5 * (x[ids[0]] + x[ids[3]])
     m1 = 0.5 * (x[ids[1]] + x[ids[4]])
     m2 = 0.5 * (x[ids[2]] + x[ids[5]])
     n = (m1 - m0).cross(m2 - m0)
-    n /= ti.max(n.norm(), 1e-300)
+    return n / ti.max(n.norm(), 1e-300)
+
+
+@ti.func
+def face_springs(c, dt, x: ti.template(), v: ti.template(), vertex: ti.template(), param: ti.template(),
+                 history: ti.template(), force: ti.template(), flag: ti.template(), spring: ti.template()):
+    """Face c's law as linear springs for a backward-Euler solve of dt (fem/implicit.py): per corner j the
+    traction t = S d on the opening d at the solve's frozen normal n, its history updated at the start
+    (as face_force does, the flag raised where the face first breaks). S is the unloading secant in the
+    effective opening's metric, secant (beta^2 (I - n n^T) + n n^T), for a corner that ends the solve
+    opening, and secant beta^2 (I - n n^T) + k w n n^T (the closing penalty, its fade w frozen) for one
+    that ends it closing, as predicted from its present velocity (the solve corrects a wrong guess). S d
+    is the law itself wherever the corner stays below its history and in its regime; on softening the
+    solve holds the start's secant, stiffer than the law, and never negative, so the system stays
+    positive definite (the softening tangent would not be).
+    Writes spring[4c + j] = dt^2 (area / 3) S for the corners, spring[4c + 3] row j = (dt^2 (area / 3) x
+    (secant, k w), closing 1 / 0), and each corner's start force (area / 3) S d into `force` (both sides)."""
+    ids = vertex[c]
+    p = param[c]
+    h = history[c]
+    area, sigma_c, delta_c, k = p[0], p[1], p[2], p[3]
+    n = face_normal(ids, x)
     nn = n.outer_product(n)
     shear = ti.Matrix.identity(float, 3) - nn
     reach2 = REACH * REACH * 6.0 * area
+    meta = ti.Matrix.zero(float, 3, 3)
+    c2 = dt * dt * area
+    broken = 1
     for j in ti.static(range(3)):
-        d = x[ids[j + 3]] - x[ids[j]]
+        a, b = ids[j], ids[j + 3]
+        d = x[b] - x[a]
         dn = d.dot(n)
+        ds = d - dn * n
+        dnp = ti.max(dn, 0.0)
+        delta = ti.sqrt(dnp * dnp + BETA2 * ds.dot(ds))
+        if delta > h[j]:
+            h[j] = delta
         dmax = h[j]
+        if dmax < delta_c:
+            broken = 0
         d0 = sigma_c / k
         secant = k
         if dmax > d0:
             secant = sigma_c * ti.max((delta_c - dmax) / (delta_c - d0), 0.0) / dmax
-        S = secant * BETA2 * shear
-        if dn >= 0.0:
-            S += secant * nn
-        elif d.dot(d) < reach2:
+        w = 0.0
+        if d.dot(d) < reach2:
             s2 = d.dot(d) / reach2
-            S += k * (1.0 - s2) * (1.0 - s2) * nn
-        spring[3 * c + j] = dt * dt * area * S
+            w = (1.0 - s2) * (1.0 - s2)
+        closing = 0
+        if dn + dt * (v[b] - v[a]).dot(n) < 0.0:
+            closing = 1
+        S = secant * BETA2 * shear + secant * nn
+        if closing != 0:
+            S = secant * BETA2 * shear + k * w * nn
+        meta[j, 0] = c2 * secant
+        meta[j, 1] = c2 * k * w
+        meta[j, 2] = closing
+        spring[4 * c + j] = c2 * S
+        f = area * (S @ d)
+        force[a] += f
+        force[b] -= f
+    spring[4 * c + 3] = meta
+    if broken != 0 and h[3] == 0.0:
+        h[3] = 1.0
+        flag[0] = 1
+    history[c] = h
