@@ -182,17 +182,18 @@ def test_fragments_of_a_broken_beam_come_to_rest_without_interpenetrating(cpu):
     pieces = [mass for mass in m["fragment_masses"] if mass > 0.02 * 128.0]   # 2% of the beam's mass
     assert len(pieces) >= 3                           # the rail and at least two beam pieces
     # At rest: the pieces hold less than 2% of the beam's impact energy, and over the last half second
-    # no vertex of a large piece (10% of the beam) moved more than 1 cm. The bands are loose because the
+    # no vertex of a large piece (10% of the beam) moved more than 2 cm. The bands are loose because the
     # pile is chaotic (a small change of impact speed changes it: at 2.05 m/s a piece tips off the rail
-    # at 4 s) and resting debris still taps the pieces, so piles creep by a few mm/s (README; sleeping
-    # pieces are issue 21). Measured: 0.9 mm here; 0.0 to 19 mm over seeds 0 to 13 (one above the band),
-    # since particles lodged behind a face are no longer thrown out through it (README, Debris); before
-    # that, 0.0 to 95 mm, above the band in 4 of 13 seeds.
+    # at 4 s; so does the host CPU's floating point: the same code measured 0.9 mm on one machine and
+    # 13.3 mm on another, a piece beside the rail lifted by the debris around it) and resting debris
+    # still taps the pieces, so piles creep by a few mm/s (README; sleeping pieces are issue 21).
+    # Measured 0.0 to 19 mm over seeds 0 to 13 since particles lodged behind a face are no longer thrown
+    # out through it (README, Debris); before that, 0.0 to 95 mm.
     label = vertex_fragment(snap)
     large = np.flatnonzero(np.bincount(snap["fragment_id"]) >= 0.1 * 384)
     keep = np.flatnonzero(np.isin(label, large))
     moved = np.linalg.norm(snap["vertex_pos"][keep] - before["vertex_pos"][keep], axis=1)
-    assert len(large) >= 2 and moved.max() < 1e-2
+    assert len(large) >= 2 and moved.max() < 2e-2
     v = snap["vertex_vel"]
     assert 0.5 * np.sum(snap["vertex_mass"] * np.sum(v * v, axis=1)) < 0.02 * 0.5 * 128.0 * 2.0 ** 2
     # Once the pieces have landed (1.5 s), no vertex sinks deeper into another piece by more than 3% of

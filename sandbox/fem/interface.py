@@ -26,6 +26,33 @@ REACH = 0.1             # the closing penalty acts on corners opened less than t
 
 
 @ti.func
+def face_normal(ids, x: ti.template()):
+    """The unit normal of an active face with corner vertices ids (side 0, side 1): through the corners'
+    midpoints, side 0 towards side 1."""
+    m0 = 0.5 * (x[ids[0]] + x[ids[3]])
+    m1 = 0.5 * (x[ids[1]] + x[ids[4]])
+    m2 = 0.5 * (x[ids[2]] + x[ids[5]])
+    n = (m1 - m0).cross(m2 - m0)
+    return n / ti.max(n.norm(), 1e-300)
+
+
+@ti.func
+def corner_law(d, n, dmax, sigma_c, delta_c, k):
+    """A corner's opening d split along the face's normal n, its history dmax raised to its effective
+    opening delta = sqrt(<d_n>^2 + beta^2 |d_s|^2), and the envelope's secant at that history (k on the
+    rising branch, T(dmax) / dmax past it; both <= k): (d_n, d_s, history, secant)."""
+    dn = d.dot(n)
+    ds = d - dn * n
+    dnp = ti.max(dn, 0.0)
+    dmax = ti.max(dmax, ti.sqrt(dnp * dnp + BETA2 * ds.dot(ds)))
+    d0 = sigma_c / k
+    secant = k
+    if dmax > d0:
+        secant = sigma_c * ti.max((delta_c - dmax) / (delta_c - d0), 0.0) / dmax
+    return dn, ds, dmax, secant
+
+
+@ti.func
 def face_force(c, x: ti.template(), vertex: ti.template(), param: ti.template(), history: ti.template(),
                force: ti.template(), flag: ti.template()):
     """Cohesive and closing forces of active face c into `force` (both sides), its history updated.
@@ -36,11 +63,7 @@ def face_force(c, x: ti.template(), vertex: ti.template(), param: ti.template(),
     p = param[c]
     h = history[c]
     area, sigma_c, delta_c, k = p[0], p[1], p[2], p[3]
-    m0 = 0.5 * (x[ids[0]] + x[ids[3]])
-    m1 = 0.5 * (x[ids[1]] + x[ids[4]])
-    m2 = 0.5 * (x[ids[2]] + x[ids[5]])
-    n = (m1 - m0).cross(m2 - m0)
-    n /= ti.max(n.norm(), 1e-300)
+    n = face_normal(ids, x)
     # The closing penalty acts within REACH x the face's size: a corner torn far open (its face still
     # held by the others) has no meaningful normal, and k d_n there would be an enormous force.
     reach2 = REACH * REACH * 6.0 * area
@@ -48,20 +71,9 @@ def face_force(c, x: ti.template(), vertex: ti.template(), param: ti.template(),
     for j in ti.static(range(3)):
         a, b = ids[j], ids[j + 3]
         d = x[b] - x[a]
-        dn = d.dot(n)
-        ds = d - dn * n
-        dnp = ti.max(dn, 0.0)
-        delta = ti.sqrt(dnp * dnp + BETA2 * ds.dot(ds))
-        dmax = h[j]
-        if delta > dmax:
-            dmax = delta
-            h[j] = delta
-        # The envelope's secant at dmax: k on the rising branch, T(dmax) / dmax past it (both <= k).
-        d0 = sigma_c / k
-        secant = k
-        if dmax > d0:
-            secant = sigma_c * ti.max((delta_c - dmax) / (delta_c - d0), 0.0) / dmax
-        t = secant * (BETA2 * ds + dnp * n)
+        dn, ds, dmax, secant = corner_law(d, n, h[j], sigma_c, delta_c, k)
+        h[j] = dmax
+        t = secant * (BETA2 * ds + ti.max(dn, 0.0) * n)
         if dn < 0.0 and d.dot(d) < reach2:
             # The penalty's potential k d_n^2 w / 2 fades out with w = (1 - |d|^2 / reach^2)^2, so a corner
             # that closed while torn beyond the reach and comes back is not struck at once by k d_n (a
@@ -78,17 +90,6 @@ def face_force(c, x: ti.template(), vertex: ti.template(), param: ti.template(),
         flag[0] = 1
     history[c] = h
 
-
-
-@ti.func
-def face_normal(ids, x: ti.template()):
-    """The unit normal of an active face with corner vertices ids (side 0, side 1): through the corners'
-    midpoints, side 0 towards side 1."""
-    m0 = 0.5 * (x[ids[0]] + x[ids[3]])
-    m1 = 0.5 * (x[ids[1]] + x[ids[4]])
-    m2 = 0.5 * (x[ids[2]] + x[ids[5]])
-    n = (m1 - m0).cross(m2 - m0)
-    return n / ti.max(n.norm(), 1e-300)
 
 
 @ti.func
@@ -119,19 +120,10 @@ def face_springs(c, dt, x: ti.template(), v: ti.template(), vertex: ti.template(
     for j in ti.static(range(3)):
         a, b = ids[j], ids[j + 3]
         d = x[b] - x[a]
-        dn = d.dot(n)
-        ds = d - dn * n
-        dnp = ti.max(dn, 0.0)
-        delta = ti.sqrt(dnp * dnp + BETA2 * ds.dot(ds))
-        if delta > h[j]:
-            h[j] = delta
-        dmax = h[j]
+        dn, _, dmax, secant = corner_law(d, n, h[j], sigma_c, delta_c, k)
+        h[j] = dmax
         if dmax < delta_c:
             broken = 0
-        d0 = sigma_c / k
-        secant = k
-        if dmax > d0:
-            secant = sigma_c * ti.max((delta_c - dmax) / (delta_c - d0), 0.0) / dmax
         w = 0.0
         if d.dot(d) < reach2:
             s2 = d.dot(d) / reach2
