@@ -254,9 +254,9 @@ def implicit_step(tet_count: ti.i32, vertex_count: ti.i32, dt: float, gravity: v
                   pair_p: V3, release_gap: float, faces: ti.i32, face_vertex: I6, face_spring: M3, cohesive_force: V3,
                   stats: F1):
     """One backward-Euler step (module docstring), serial on the CPU so its sums repeat bitwise. The active
-    cohesive faces enter with their springs' force at the step's start in cohesive_force (cleared here)
-    and their corner springs (cohesive_springs). stats = (CG iterations, final relative residual, solves, vertices released from the
-    ground)."""
+    cohesive faces enter with their corner springs and those springs' force at the step's start in
+    cohesive_force (cleared here), both from cohesive_springs. stats = (CG iterations, final relative
+    residual, solves, vertices released from the ground)."""
     ti.loop_config(serialize=True)
     for _once in range(1):
         # Rotations at the step's start (warm-started), the elastic forces f into the corner slots, the
@@ -405,7 +405,7 @@ def implicit_step(tet_count: ti.i32, vertex_count: ti.i32, dt: float, gravity: v
             # A cohesive face corner that ends the solve in the other regime than its springs assumed (a corner
             # that closes gets the closing penalty, one that opens its secant) is switched and the system
             # solved again: an opening corner that closed within an 8 ms step went deep under its secant alone,
-            # and the penalty then threw it out (pillar_quake's ledger read -115 J of fracture energy).
+            # and the penalty then threw it out (pillar_quake: 0.45 mm deep and 507 J held, against 21 um, 2.2 J).
             if solves < 2 + FRICTION_PASSES - 1:
                 for c in range(faces):
                     ids = face_vertex[c]

@@ -67,7 +67,7 @@ class Fracturing:
         self.stress_energy = stress_energy    # () -> (stress, energy) per tet at the current state (a read-out)
         self.contact = contact                # BodyContact: told of every new surface
         self.cohesive = CohesiveFaces(model)
-        self.spring_dt = None           # [s] the explicit substep the cohesive springs must stay stable at (None: state.dt)
+        self.spring_dt = None           # [s] the explicit substep cohesive springs must stay stable at (None: state.dt)
         self.labels = fragment_labels(topology.tets)                  # per alive tet
         self.crushing_energy = 0.0      # [J] taken out of the bodies by debris conversion (surface, heat, dust)
         self.cracks = CrackCounter(model.tets, model.rest_pos)
@@ -433,7 +433,8 @@ class Fracturing:
         if co.any:
             tet_label = np.full(topo.tet_count, -1, dtype=np.int64)
             tet_label[topo.alive] = self.labels
-            co.sync(new_faces, topo.tets, topo.origin, topo.alive, tet_label, topo.mass, self.spring_dt or self.state.dt)
+            co.sync(new_faces, topo.tets, topo.origin, topo.alive, tet_label, topo.mass,
+                    self.spring_dt or self.state.dt)
             holding = co.rest_keys[co.active[co.state[co.active] == ACTIVE]]
         self._refresh()
         topo.update_faces(table)
