@@ -288,7 +288,8 @@ def bench_implicit(elements: int, arch: str = "cpu", steps: int = 4) -> dict:
     from .fracture import Fracture, FractureModel
     from .simulation import Simulation
 
-    # Brittle: the implicit integrator steps no cohesive faces.
+    # Brittle, as first measured (the implicit step did not carry cohesive faces then): a wall at rest
+    # activates none, so its cost is the same either way.
     sim = Simulation(_wall_scene(elements, fracture=Fracture(model=FractureModel.BRITTLE)), arch=arch,
                      integrator="implicit")
     sim._step(1)        # compile, warm up
