@@ -418,10 +418,12 @@ def implicit_step(tet_count: ti.i32, vertex_count: ti.i32, dt: float, gravity: v
                         closing = 0
                         if (d0 + dt * (rel + dv[b] - dv[a])).dot(n) < 0.0:
                             closing = 1
-                        if closing != int(meta[j, 2]):
-                            dk = meta[j, 1] - meta[j, 0]
-                            if closing == 0:
-                                dk = -dk
+                        dk = meta[j, 1] - meta[j, 0]
+                        if closing == 0:
+                            dk = -dk
+                        # A corner whose two regimes are alike (torn past delta_c and beyond the penalty's
+                        # reach: both nothing) needs no new solve.
+                        if closing != int(meta[j, 2]) and dk != 0.0:
                             dS = dk * n.outer_product(n)
                             face_spring[4 * c + j] += dS
                             # Its share of b, dt f + the -K_c v term: dS (v_rel + d / dt).
@@ -587,8 +589,8 @@ class ImplicitStepper(ExplicitStepper):
         if not self.implicit:
             return ExplicitStepper.step(self, state, substeps)
         co = self.cohesive
+        held = self._cohesive_account(state) if co.count else 0.0     # no pass runs between these steps
         for s in range(substeps):
-            held = self._cohesive_account(state) if co.count else 0.0
             k = self.splits(state)
             h = state.dt / k
             for j in range(k):
@@ -601,7 +603,9 @@ class ImplicitStepper(ExplicitStepper):
                 kernels.compute_cohesive_forces(self.serial_sums, co.count, state.x, co.vertex, co.param,
                                                 co.history, self.cohesive_force, self.screen.flag)
                 self.cohesive_force.fill(0.0)
-                self.cohesive_taken += self._cohesive_account(state) - held
+                now = self._cohesive_account(state)
+                self.cohesive_taken += now - held
+                held = now
             self.splits_total += k
             self.implicit_steps += 1
             state.step += 1
